@@ -1,0 +1,2 @@
+//! The `rlforge` command-line tool.
+fn main() {}
