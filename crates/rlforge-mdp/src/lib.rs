@@ -1,1 +1,23 @@
-//! rlforge-mdp.
+//! rlforge-mdp: tabular MDPs and Markov chains, grid worlds, POMDP beliefs, exact solvers and
+//! Monte Carlo evaluation.
+//!
+//! The central type is [`Mdp`], a validated finite MDP built with [`MdpBuilder`]; see
+//! [`model`] for its layout. Policies are [`Policy`] values aligned with a model's rows.
+#![warn(missing_docs)]
+
+pub mod chain;
+pub mod error;
+pub mod grid;
+pub mod import;
+pub mod io;
+pub mod mc;
+pub mod model;
+pub mod plot;
+pub mod policy;
+pub mod pomdp;
+pub mod random;
+pub mod solve;
+
+pub use error::{MdpError, Result};
+pub use model::{Kernel, Mdp, MdpBuilder, Storage, Transitions};
+pub use policy::{Policy, greedy_actions};

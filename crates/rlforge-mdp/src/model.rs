@@ -1,0 +1,791 @@
+//! The validated tabular MDP: states, per-state action sets, P(s'|s,a), r(s,a,s'), discount,
+//! terminal states and a start distribution, in dense or sparse (CSR) storage.
+//!
+//! # Layout
+//! Every available (state, action) pair is a *row*. Rows are numbered state by state, actions
+//! in increasing order inside a state: the rows of state `s` are `state_ptr[s]..state_ptr[s+1]`
+//! and `row_action[row]` is the action of a row. Terminal states have no rows: entering one
+//! ends the episode and its value is 0. A row's successors live either in a dense `rows x S`
+//! matrix or in CSR arrays (`row_ptr`, `next`, `prob`, `reward`); solvers are written once,
+//! generic over [`Kernel`], and monomorphised for each storage.
+//!
+//! # Rewards
+//! The reward of a transition is r(s, a, s'); the solvers use its expectation
+//! R(s, a) = Σ_s' P(s'|s,a) r(s,a,s'), computed once at construction.
+
+use crate::error::{MdpError, Result};
+use rlforge_core::Rng;
+
+/// Tolerance on |Σ_s' P(s'|s,a) − 1| accepted at construction.
+pub const PROB_TOLERANCE: f64 = 1e-9;
+
+/// Above this many bytes a dense matrix is never chosen automatically.
+pub const DENSE_AUTO_LIMIT_BYTES: usize = 64 << 20;
+
+/// How a model stores its transitions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Storage {
+    /// Dense when at least a quarter of the `rows x S` entries are non-zero and the matrix fits
+    /// in [`DENSE_AUTO_LIMIT_BYTES`], sparse otherwise.
+    #[default]
+    Auto,
+    /// A dense `rows x S` probability matrix (and reward matrix).
+    Dense,
+    /// Compressed sparse rows: successor lists.
+    Sparse,
+}
+
+/// Dense transitions: `prob[row * S + s']` and `reward[row * S + s']`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DenseTransitions {
+    n_states: usize,
+    prob: Vec<f64>,
+    reward: Vec<f64>,
+}
+
+/// Sparse transitions in CSR form: the successors of `row` are entries
+/// `row_ptr[row]..row_ptr[row+1]` of `next`, `prob` and `reward`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SparseTransitions {
+    row_ptr: Vec<usize>,
+    next: Vec<u32>,
+    prob: Vec<f64>,
+    reward: Vec<f64>,
+}
+
+/// Read access to one row's successors, the inner loop of every solver.
+pub trait Kernel: Sync {
+    /// Σ_s' P(s'|row) v[s'].
+    fn expect(&self, row: usize, v: &[f64]) -> f64;
+    /// Calls `f(s', p, r)` for every successor with non-zero probability.
+    fn for_each<F: FnMut(usize, f64, f64)>(&self, row: usize, f: F);
+    /// Bytes of transition data one full sweep over all rows reads (for bandwidth reports).
+    fn sweep_bytes(&self) -> usize;
+}
+
+impl Kernel for DenseTransitions {
+    #[inline]
+    fn expect(&self, row: usize, v: &[f64]) -> f64 {
+        let p = &self.prob[row * self.n_states..(row + 1) * self.n_states];
+        // Four independent accumulators let the compiler vectorise the dot product; the
+        // summation order is fixed, so results do not depend on threads.
+        let mut acc = [0.0f64; 4];
+        let chunks = p.len() / 4;
+        for c in 0..chunks {
+            for k in 0..4 {
+                acc[k] += p[4 * c + k] * v[4 * c + k];
+            }
+        }
+        let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        for i in 4 * chunks..p.len() {
+            s += p[i] * v[i];
+        }
+        s
+    }
+
+    #[inline]
+    fn for_each<F: FnMut(usize, f64, f64)>(&self, row: usize, mut f: F) {
+        let base = row * self.n_states;
+        for s in 0..self.n_states {
+            let p = self.prob[base + s];
+            if p != 0.0 {
+                f(s, p, self.reward[base + s]);
+            }
+        }
+    }
+
+    fn sweep_bytes(&self) -> usize {
+        self.prob.len() * 8
+    }
+}
+
+impl Kernel for SparseTransitions {
+    #[inline]
+    fn expect(&self, row: usize, v: &[f64]) -> f64 {
+        let (lo, hi) = (self.row_ptr[row], self.row_ptr[row + 1]);
+        let mut s = 0.0;
+        for k in lo..hi {
+            s += self.prob[k] * v[self.next[k] as usize];
+        }
+        s
+    }
+
+    #[inline]
+    fn for_each<F: FnMut(usize, f64, f64)>(&self, row: usize, mut f: F) {
+        for k in self.row_ptr[row]..self.row_ptr[row + 1] {
+            if self.prob[k] != 0.0 {
+                f(self.next[k] as usize, self.prob[k], self.reward[k]);
+            }
+        }
+    }
+
+    fn sweep_bytes(&self) -> usize {
+        self.next.len() * 12 + self.row_ptr.len() * 8
+    }
+}
+
+impl SparseTransitions {
+    /// CSR row pointers (length rows + 1).
+    pub fn row_ptr(&self) -> &[usize] {
+        &self.row_ptr
+    }
+    /// Successor state of each entry.
+    pub fn next(&self) -> &[u32] {
+        &self.next
+    }
+    /// Probability of each entry.
+    pub fn prob(&self) -> &[f64] {
+        &self.prob
+    }
+    /// Reward r(s,a,s') of each entry.
+    pub fn reward(&self) -> &[f64] {
+        &self.reward
+    }
+}
+
+impl DenseTransitions {
+    /// The `rows x S` probability matrix, row-major.
+    pub fn prob(&self) -> &[f64] {
+        &self.prob
+    }
+    /// The `rows x S` reward matrix r(s,a,s'), row-major.
+    pub fn reward(&self) -> &[f64] {
+        &self.reward
+    }
+}
+
+/// The transitions of a model in one of the two storages.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Transitions {
+    /// Dense storage.
+    Dense(DenseTransitions),
+    /// Sparse storage.
+    Sparse(SparseTransitions),
+}
+
+/// Calls `$body` with `$k` bound to the concrete kernel of `$mdp`, so generic solver code is
+/// monomorphised once per storage instead of branching on every row.
+#[macro_export]
+macro_rules! with_kernel {
+    ($mdp:expr, |$k:ident| $body:expr) => {
+        match $mdp.transitions() {
+            $crate::model::Transitions::Dense($k) => $body,
+            $crate::model::Transitions::Sparse($k) => $body,
+        }
+    };
+}
+
+/// A validated finite MDP. Build one with [`MdpBuilder`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mdp {
+    n_states: usize,
+    n_actions: usize,
+    state_ptr: Vec<usize>,
+    row_action: Vec<u32>,
+    row_reward: Vec<f64>,
+    trans: Transitions,
+    gamma: f64,
+    terminal: Vec<bool>,
+    start: Vec<f64>,
+    state_labels: Option<Vec<String>>,
+    action_labels: Vec<String>,
+}
+
+impl Mdp {
+    /// Number of states S.
+    pub fn n_states(&self) -> usize {
+        self.n_states
+    }
+    /// Number of actions A (the size of the global action set; a state may offer fewer).
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+    /// Number of available (state, action) pairs.
+    pub fn n_rows(&self) -> usize {
+        self.row_action.len()
+    }
+    /// Number of stored transition entries (non-zeros for sparse, rows x S for dense).
+    pub fn n_entries(&self) -> usize {
+        match &self.trans {
+            Transitions::Dense(d) => d.prob.len(),
+            Transitions::Sparse(s) => s.next.len(),
+        }
+    }
+    /// The discount γ.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+    /// The same model with another discount.
+    pub fn with_gamma(mut self, gamma: f64) -> Result<Self> {
+        check_gamma(gamma)?;
+        self.gamma = gamma;
+        Ok(self)
+    }
+    /// The rows of state `s` (empty for a terminal state).
+    #[inline]
+    pub fn rows(&self, s: usize) -> std::ops::Range<usize> {
+        self.state_ptr[s]..self.state_ptr[s + 1]
+    }
+    /// Row pointer array (length S + 1).
+    pub fn state_ptr(&self) -> &[usize] {
+        &self.state_ptr
+    }
+    /// The action of a row.
+    #[inline]
+    pub fn row_action(&self, row: usize) -> usize {
+        self.row_action[row] as usize
+    }
+    /// The state a row belongs to (binary search).
+    pub fn row_state(&self, row: usize) -> usize {
+        self.state_ptr.partition_point(|&p| p <= row) - 1
+    }
+    /// The actions available in state `s`, increasing.
+    pub fn actions(&self, s: usize) -> impl Iterator<Item = usize> + '_ {
+        self.rows(s).map(move |r| self.row_action[r] as usize)
+    }
+    /// The row of (s, a), if `a` is available in `s`.
+    pub fn row(&self, s: usize, a: usize) -> Option<usize> {
+        let r = self.rows(s);
+        let slice = &self.row_action[r.clone()];
+        slice.binary_search(&(a as u32)).ok().map(|i| r.start + i)
+    }
+    /// The row of (s, a), or an error naming what the state offers.
+    pub fn row_checked(&self, s: usize, a: usize) -> Result<usize> {
+        if s >= self.n_states {
+            return Err(MdpError::StateOutOfRange { what: "state", state: s, n_states: self.n_states });
+        }
+        self.row(s, a).ok_or_else(|| MdpError::ActionNotAvailable {
+            state: s,
+            action: a,
+            available: self.actions(s).collect(),
+        })
+    }
+    /// Whether `s` is terminal.
+    #[inline]
+    pub fn is_terminal(&self, s: usize) -> bool {
+        self.terminal[s]
+    }
+    /// Terminal flags of all states.
+    pub fn terminal(&self) -> &[bool] {
+        &self.terminal
+    }
+    /// The start distribution.
+    pub fn start(&self) -> &[f64] {
+        &self.start
+    }
+    /// Expected immediate reward R(s,a) of a row.
+    #[inline]
+    pub fn expected_reward(&self, row: usize) -> f64 {
+        self.row_reward[row]
+    }
+    /// Expected immediate rewards of all rows.
+    pub fn row_rewards(&self) -> &[f64] {
+        &self.row_reward
+    }
+    /// The transition storage.
+    pub fn transitions(&self) -> &Transitions {
+        &self.trans
+    }
+    /// Whether the storage is dense.
+    pub fn is_dense(&self) -> bool {
+        matches!(self.trans, Transitions::Dense(_))
+    }
+    /// Optional state names.
+    pub fn state_labels(&self) -> Option<&[String]> {
+        self.state_labels.as_deref()
+    }
+    /// Action names (defaults to "0", "1", ...).
+    pub fn action_labels(&self) -> &[String] {
+        &self.action_labels
+    }
+    /// The same model with state names.
+    pub fn with_state_labels(mut self, labels: Vec<String>) -> Result<Self> {
+        if labels.len() != self.n_states {
+            return Err(shape("state_labels", self.n_states, labels.len()));
+        }
+        self.state_labels = Some(labels);
+        Ok(self)
+    }
+    /// The same model with action names.
+    pub fn with_action_labels(mut self, labels: Vec<String>) -> Result<Self> {
+        if labels.len() != self.n_actions {
+            return Err(shape("action_labels", self.n_actions, labels.len()));
+        }
+        self.action_labels = labels;
+        Ok(self)
+    }
+    /// Σ_s' P(s'|row) v[s'].
+    #[inline]
+    pub fn expect(&self, row: usize, v: &[f64]) -> f64 {
+        with_kernel!(self, |k| k.expect(row, v))
+    }
+    /// Q(row) = R(row) + γ Σ_s' P(s'|row) v[s'].
+    #[inline]
+    pub fn q(&self, row: usize, v: &[f64]) -> f64 {
+        self.row_reward[row] + self.gamma * self.expect(row, v)
+    }
+    /// The successors of a row as `(s', P, r)` triples with non-zero probability.
+    pub fn successors(&self, row: usize) -> Vec<(usize, f64, f64)> {
+        let mut out = Vec::new();
+        with_kernel!(self, |k| k.for_each(row, |s, p, r| out.push((s, p, r))));
+        out
+    }
+    /// Samples a successor of `row` by inversion (as Gymnasium's `categorical_sample`):
+    /// returns `(s', r(s,a,s'))`. Cost: one uniform draw and a scan of the row's successors.
+    #[inline]
+    pub fn sample(&self, row: usize, rng: &mut Rng) -> (usize, f64) {
+        let u = rng.uniform();
+        let mut acc = 0.0;
+        let mut last = (0usize, 0.0f64);
+        let mut hit = None;
+        with_kernel!(self, |k| k.for_each(row, |s, p, r| {
+            if hit.is_none() {
+                acc += p;
+                last = (s, r);
+                if u < acc {
+                    hit = Some((s, r));
+                }
+            }
+        }));
+        // Round-off (Σp slightly below 1) falls to the last successor with mass.
+        hit.unwrap_or(last)
+    }
+    /// Samples a start state.
+    pub fn sample_start(&self, rng: &mut Rng) -> usize {
+        rng.categorical(&self.start)
+    }
+    /// A copy in the given storage.
+    pub fn to_storage(&self, storage: Storage) -> Result<Mdp> {
+        let mut b = MdpBuilder::new(self.n_states, self.n_actions);
+        b.gamma(self.gamma).storage(storage).start(self.start.clone());
+        for s in 0..self.n_states {
+            if self.terminal[s] {
+                b.terminal(s);
+            }
+            for row in self.rows(s) {
+                let a = self.row_action(row);
+                b.action(s, a);
+                with_kernel!(self, |k| k.for_each(row, |s2, p, r| {
+                    b.transition(s, a, s2, p, r);
+                }));
+            }
+        }
+        let mut m = b.build()?;
+        m.state_labels = self.state_labels.clone();
+        m.action_labels = self.action_labels.clone();
+        Ok(m)
+    }
+}
+
+fn shape(what: &str, expected: usize, found: usize) -> MdpError {
+    MdpError::ShapeMismatch {
+        what: what.to_string(),
+        expected: expected.to_string(),
+        found: found.to_string(),
+    }
+}
+
+pub(crate) fn check_gamma(gamma: f64) -> Result<()> {
+    if !gamma.is_finite() {
+        return Err(MdpError::NonFinite { what: "discount gamma", location: "gamma".into(), value: gamma });
+    }
+    if !(0.0..=1.0).contains(&gamma) {
+        return Err(MdpError::Gamma { value: gamma });
+    }
+    Ok(())
+}
+
+#[derive(Clone, Debug)]
+enum StartSpec {
+    Dist(Vec<f64>),
+    State(usize),
+}
+
+/// One declared transition entry.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    state: usize,
+    action: usize,
+    next: usize,
+    prob: f64,
+    reward: f64,
+}
+
+/// Collects a model piece by piece and validates it in [`MdpBuilder::build`].
+///
+/// ```
+/// use rlforge_mdp::MdpBuilder;
+/// // Two states; action 0 stays, action 1 moves; reward 1 for arriving in state 1.
+/// let mut b = MdpBuilder::new(2, 2);
+/// b.gamma(0.9);
+/// for s in 0..2 {
+///     b.transition(s, 0, s, 1.0, if s == 1 { 1.0 } else { 0.0 });
+///     b.transition(s, 1, 1 - s, 1.0, if s == 0 { 1.0 } else { 0.0 });
+/// }
+/// let mdp = b.build().unwrap();
+/// assert_eq!(mdp.n_rows(), 4);
+/// ```
+#[derive(Clone, Debug)]
+pub struct MdpBuilder {
+    n_states: usize,
+    n_actions: usize,
+    gamma: f64,
+    entries: Vec<Entry>,
+    declared: Vec<(usize, usize)>,
+    sa_reward: Vec<(usize, usize, f64)>,
+    terminal: Vec<usize>,
+    start: Option<StartSpec>,
+    storage: Storage,
+    tolerance: f64,
+}
+
+impl MdpBuilder {
+    /// A builder for `n_states` states and `n_actions` actions, γ = 1 until set.
+    pub fn new(n_states: usize, n_actions: usize) -> Self {
+        Self {
+            n_states,
+            n_actions,
+            gamma: 1.0,
+            entries: Vec::new(),
+            declared: Vec::new(),
+            sa_reward: Vec::new(),
+            terminal: Vec::new(),
+            start: None,
+            storage: Storage::Auto,
+            tolerance: PROB_TOLERANCE,
+        }
+    }
+    /// Reserves room for `n` transition entries.
+    pub fn reserve(&mut self, n: usize) -> &mut Self {
+        self.entries.reserve(n);
+        self
+    }
+    /// Sets the discount.
+    pub fn gamma(&mut self, gamma: f64) -> &mut Self {
+        self.gamma = gamma;
+        self
+    }
+    /// Chooses the storage.
+    pub fn storage(&mut self, storage: Storage) -> &mut Self {
+        self.storage = storage;
+        self
+    }
+    /// Sets the row-sum tolerance (default [`PROB_TOLERANCE`]).
+    pub fn tolerance(&mut self, tolerance: f64) -> &mut Self {
+        self.tolerance = tolerance;
+        self
+    }
+    /// Adds P(next | state, action) = prob with reward r(state, action, next) = reward.
+    /// Entries for the same (s, a, s') are kept separately and add up.
+    pub fn transition(&mut self, state: usize, action: usize, next: usize, prob: f64, reward: f64) -> &mut Self {
+        self.entries.push(Entry { state, action, next, prob, reward });
+        self
+    }
+    /// Declares that `action` is available in `state` (implied by any transition from it).
+    pub fn action(&mut self, state: usize, action: usize) -> &mut Self {
+        self.declared.push((state, action));
+        self
+    }
+    /// Adds a reward r(s, a) to every transition of (s, a) (on top of per-transition rewards).
+    pub fn reward_sa(&mut self, state: usize, action: usize, reward: f64) -> &mut Self {
+        self.sa_reward.push((state, action, reward));
+        self
+    }
+    /// Marks `state` terminal: entering it ends the episode; it must have no transitions.
+    pub fn terminal(&mut self, state: usize) -> &mut Self {
+        self.terminal.push(state);
+        self
+    }
+    /// Sets the start distribution (default: uniform over non-terminal states).
+    pub fn start(&mut self, dist: Vec<f64>) -> &mut Self {
+        self.start = Some(StartSpec::Dist(dist));
+        self
+    }
+    /// Starts every episode in `state`.
+    pub fn start_state(&mut self, state: usize) -> &mut Self {
+        self.start = Some(StartSpec::State(state));
+        self
+    }
+
+    /// Validates everything and builds the model.
+    pub fn build(&self) -> Result<Mdp> {
+        let (ns, na) = (self.n_states, self.n_actions);
+        if ns == 0 {
+            return Err(MdpError::NoStates);
+        }
+        if na == 0 {
+            return Err(MdpError::NoActions);
+        }
+        if ns > u32::MAX as usize || na > u32::MAX as usize {
+            return Err(MdpError::BadParameter {
+                name: "n_states/n_actions",
+                value: format!("{ns}/{na}"),
+                expected: format!("at most {}", u32::MAX),
+            });
+        }
+        check_gamma(self.gamma)?;
+        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
+            return Err(MdpError::BadParameter {
+                name: "tolerance",
+                value: self.tolerance.to_string(),
+                expected: "a finite number >= 0".into(),
+            });
+        }
+        let mut terminal = vec![false; ns];
+        for &t in &self.terminal {
+            if t >= ns {
+                return Err(MdpError::StateOutOfRange { what: "terminal", state: t, n_states: ns });
+            }
+            terminal[t] = true;
+        }
+        let loc = |e: &Entry| format!("s={}, a={}, s'={}", e.state, e.action, e.next);
+        for e in &self.entries {
+            if e.state >= ns {
+                return Err(MdpError::StateOutOfRange { what: "transition state", state: e.state, n_states: ns });
+            }
+            if e.next >= ns {
+                return Err(MdpError::StateOutOfRange { what: "transition next state", state: e.next, n_states: ns });
+            }
+            if e.action >= na {
+                return Err(MdpError::ActionOutOfRange { what: "transition action", action: e.action, n_actions: na });
+            }
+            if !e.prob.is_finite() {
+                return Err(MdpError::NonFinite { what: "probability", location: loc(e), value: e.prob });
+            }
+            if !e.reward.is_finite() {
+                return Err(MdpError::NonFinite { what: "reward", location: loc(e), value: e.reward });
+            }
+            if e.prob < 0.0 {
+                return Err(MdpError::NegativeProbability {
+                    state: e.state,
+                    action: e.action,
+                    next: e.next,
+                    value: e.prob,
+                });
+            }
+            if terminal[e.state] {
+                return Err(MdpError::BadParameter {
+                    name: "transition",
+                    value: format!("from terminal state {} (action {})", e.state, e.action),
+                    expected: "no transitions out of a terminal state".into(),
+                });
+            }
+        }
+        for &(s, a) in &self.declared {
+            if s >= ns {
+                return Err(MdpError::StateOutOfRange { what: "action declaration", state: s, n_states: ns });
+            }
+            if a >= na {
+                return Err(MdpError::ActionOutOfRange { what: "action declaration", action: a, n_actions: na });
+            }
+        }
+        for &(s, a, r) in &self.sa_reward {
+            if s >= ns {
+                return Err(MdpError::StateOutOfRange { what: "reward r(s,a)", state: s, n_states: ns });
+            }
+            if a >= na {
+                return Err(MdpError::ActionOutOfRange { what: "reward r(s,a)", action: a, n_actions: na });
+            }
+            if !r.is_finite() {
+                return Err(MdpError::NonFinite { what: "reward r(s,a)", location: format!("s={s}, a={a}"), value: r });
+            }
+        }
+
+        // Group entries by (state, action) with a counting sort on the row key.
+        let key = |s: usize, a: usize| s * na + a;
+        let nkeys = ns.checked_mul(na).ok_or(MdpError::BadParameter {
+            name: "n_states * n_actions",
+            value: format!("{ns} * {na}"),
+            expected: "a product that fits in memory".into(),
+        })?;
+        let mut present = vec![false; nkeys];
+        for e in &self.entries {
+            present[key(e.state, e.action)] = true;
+        }
+        for &(s, a) in &self.declared {
+            if !terminal[s] {
+                present[key(s, a)] = true;
+            }
+        }
+        // Row numbering.
+        let mut row_of_key = vec![u32::MAX; nkeys];
+        let mut state_ptr = Vec::with_capacity(ns + 1);
+        let mut row_action = Vec::new();
+        state_ptr.push(0);
+        for s in 0..ns {
+            for a in 0..na {
+                if present[key(s, a)] {
+                    row_of_key[key(s, a)] = row_action.len() as u32;
+                    row_action.push(a as u32);
+                }
+            }
+            if !terminal[s] && row_action.len() == state_ptr[s] {
+                return Err(MdpError::EmptyActionSet { state: s });
+            }
+            state_ptr.push(row_action.len());
+        }
+        drop(present);
+        let nrows = row_action.len();
+        let mut count = vec![0usize; nrows + 1];
+        for e in &self.entries {
+            count[row_of_key[key(e.state, e.action)] as usize + 1] += 1;
+        }
+        for r in 0..nrows {
+            count[r + 1] += count[r];
+        }
+        let row_ptr = count.clone();
+        let mut fill = count;
+        let nnz = self.entries.len();
+        let mut next = vec![0u32; nnz];
+        let mut prob = vec![0.0f64; nnz];
+        let mut reward = vec![0.0f64; nnz];
+        for e in &self.entries {
+            let r = row_of_key[key(e.state, e.action)] as usize;
+            let k = fill[r];
+            fill[r] += 1;
+            next[k] = e.next as u32;
+            prob[k] = e.prob;
+            reward[k] = e.reward;
+        }
+        let mut extra = vec![0.0f64; nrows];
+        for &(s, a, r) in &self.sa_reward {
+            match row_of_key[key(s, a)] {
+                u32::MAX => {
+                    return Err(MdpError::BadParameter {
+                        name: "reward r(s,a)",
+                        value: format!("for s={s}, a={a}"),
+                        expected: "a reward only for an available (state, action)".into(),
+                    });
+                }
+                row => extra[row as usize] += r,
+            }
+        }
+        drop(row_of_key);
+        // Row sums and expected rewards; successors sorted by next state for cache order.
+        let mut row_reward = vec![0.0f64; nrows];
+        let mut scratch: Vec<(u32, f64, f64)> = Vec::new();
+        for s in 0..ns {
+            for row in state_ptr[s]..state_ptr[s + 1] {
+                let (lo, hi) = (row_ptr[row], row_ptr[row + 1]);
+                if !next[lo..hi].is_sorted() {
+                    scratch.clear();
+                    scratch.extend((lo..hi).map(|k| (next[k], prob[k], reward[k])));
+                    scratch.sort_by_key(|t| t.0);
+                    for (j, &(n2, p2, r2)) in scratch.iter().enumerate() {
+                        next[lo + j] = n2;
+                        prob[lo + j] = p2;
+                        reward[lo + j] = r2;
+                    }
+                }
+                let sum: f64 = prob[lo..hi].iter().sum();
+                if (sum - 1.0).abs() > self.tolerance {
+                    return Err(MdpError::RowSum {
+                        state: s,
+                        action: row_action[row] as usize,
+                        sum,
+                        tolerance: self.tolerance,
+                    });
+                }
+                let er: f64 = (lo..hi).map(|k| prob[k] * reward[k]).sum();
+                row_reward[row] = er + extra[row];
+                if extra[row] != 0.0 {
+                    for r in &mut reward[lo..hi] {
+                        *r += extra[row];
+                    }
+                }
+            }
+        }
+        // Start distribution.
+        let start = match &self.start {
+            Some(StartSpec::State(s0)) => {
+                if *s0 >= ns {
+                    return Err(MdpError::StateOutOfRange { what: "start state", state: *s0, n_states: ns });
+                }
+                let mut d = vec![0.0; ns];
+                d[*s0] = 1.0;
+                d
+            }
+            Some(StartSpec::Dist(d)) => {
+                if d.len() != ns {
+                    return Err(shape("start distribution", ns, d.len()));
+                }
+                check_distribution("start distribution", d, self.tolerance.max(PROB_TOLERANCE))?;
+                d.clone()
+            }
+            None => {
+                let live = terminal.iter().filter(|t| !**t).count();
+                if live == 0 {
+                    vec![1.0 / ns as f64; ns]
+                } else {
+                    terminal.iter().map(|&t| if t { 0.0 } else { 1.0 / live as f64 }).collect()
+                }
+            }
+        };
+        let dense_bytes = nrows.saturating_mul(ns).saturating_mul(16);
+        let dense = match self.storage {
+            Storage::Dense => true,
+            Storage::Sparse => false,
+            Storage::Auto => dense_bytes <= DENSE_AUTO_LIMIT_BYTES && nnz * 4 >= nrows * ns,
+        };
+        let trans = if dense {
+            let mut dp = vec![0.0f64; nrows * ns];
+            let mut dr = vec![0.0f64; nrows * ns];
+            for row in 0..nrows {
+                for k in row_ptr[row]..row_ptr[row + 1] {
+                    let i = row * ns + next[k] as usize;
+                    // Merge duplicates of (s,a,s'): probabilities add, the reward becomes the
+                    // probability-weighted mean so R(s,a) is unchanged.
+                    let p0 = dp[i];
+                    let p1 = p0 + prob[k];
+                    if p1 > 0.0 {
+                        dr[i] = (dr[i] * p0 + reward[k] * prob[k]) / p1;
+                    } else {
+                        dr[i] = reward[k];
+                    }
+                    dp[i] = p1;
+                }
+            }
+            Transitions::Dense(DenseTransitions { n_states: ns, prob: dp, reward: dr })
+        } else {
+            Transitions::Sparse(SparseTransitions { row_ptr, next, prob, reward })
+        };
+        Ok(Mdp {
+            n_states: ns,
+            n_actions: na,
+            state_ptr,
+            row_action,
+            row_reward,
+            trans,
+            gamma: self.gamma,
+            terminal,
+            start,
+            state_labels: None,
+            action_labels: (0..na).map(|a| a.to_string()).collect(),
+        })
+    }
+}
+
+/// Checks that `d` is a probability vector: finite, non-negative, summing to 1 within `tol`.
+pub fn check_distribution(what: &'static str, d: &[f64], tol: f64) -> Result<()> {
+    for (i, &p) in d.iter().enumerate() {
+        if !p.is_finite() {
+            return Err(MdpError::NonFinite { what, location: format!("index {i}"), value: p });
+        }
+        if p < 0.0 {
+            return Err(MdpError::BadDistribution {
+                what,
+                location: format!("index {i}"),
+                problem: format!("probability {p} is negative"),
+            });
+        }
+    }
+    let sum: f64 = d.iter().sum();
+    if (sum - 1.0).abs() > tol {
+        return Err(MdpError::BadDistribution {
+            what,
+            location: "all entries".into(),
+            problem: format!("sums to {sum} (expected 1 within {tol:e})"),
+        });
+    }
+    Ok(())
+}
