@@ -1,2 +1,70 @@
-//! The `rlforge` command-line tool.
-fn main() {}
+//! The `rlforge` command-line tool: solve MDPs, check and convert model files, propagate
+//! Markov chains (and, as the environment and agent crates land, train, evaluate, render).
+//!
+//! `main` maps `run() -> anyhow::Result<ExitCode>` to an exit code, as ripgrep does: an error
+//! prints once on stderr as a chain of causes and exits with code 2; a closed stdout pipe
+//! (`rlforge solve ... | head`) is not an error.
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod chain;
+mod load;
+mod mdp_cmd;
+mod output;
+mod solve;
+
+/// rlforge: reinforcement learning from exact tabular MDPs to policy-gradient agents.
+#[derive(Debug, Parser)]
+#[command(name = "rlforge", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Solve an MDP (a preset or a file) and print its values and greedy policy.
+    Solve(solve::Args),
+    /// Check or convert MDP files.
+    #[command(subcommand)]
+    Mdp(mdp_cmd::MdpCommand),
+    /// Propagate a state distribution through the Markov chain a policy induces.
+    Chain(chain::Args),
+}
+
+fn run() -> anyhow::Result<ExitCode> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Solve(args) => solve::run(args),
+        Command::Mdp(cmd) => mdp_cmd::run(cmd),
+        Command::Chain(args) => chain::run(args),
+    }
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(code) => code,
+        Err(err) => {
+            if is_broken_pipe(&err) {
+                return ExitCode::SUCCESS;
+            }
+            let mut stderr = std::io::stderr().lock();
+            let _ = write!(stderr, "error: {err}");
+            for cause in err.chain().skip(1) {
+                let _ = write!(stderr, "\n  caused by: {cause}");
+            }
+            let _ = writeln!(stderr);
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
+}

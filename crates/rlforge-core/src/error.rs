@@ -97,7 +97,9 @@ pub enum CoreError {
         index: usize,
     },
     /// `low[i] > high[i]`, `low[i] == +inf` or `high[i] == -inf` in a `Box` space.
-    #[error("invalid Box space: at index {index} low = {low} and high = {high}, expected low <= high, low < +inf, high > -inf")]
+    #[error(
+        "invalid Box space: at index {index} low = {low} and high = {high}, expected low <= high, low < +inf, high > -inf"
+    )]
     InvalidBounds {
         /// Flat index of the element.
         index: usize,
@@ -202,11 +204,11 @@ pub enum CoreError {
         /// The env's error.
         source: Box<CoreError>,
     },
-    /// A worker thread of a threaded vector env panicked or could not be started.
-    #[error("vector env worker {worker} failed: {reason}")]
+    /// A chunk of a threaded vector env panicked, or its threads could not be started.
+    #[error("threaded vector env chunk {chunk} failed: {reason}")]
     Worker {
-        /// Worker index.
-        worker: usize,
+        /// Index of the chunk of envs (0 when the pool could not be started).
+        chunk: usize,
         /// What happened.
         reason: String,
     },

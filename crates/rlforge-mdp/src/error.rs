@@ -190,7 +190,160 @@ pub enum MdpError {
         /// The operating system's message.
         message: String,
     },
+    /// A model problem found while reading a file, with where in the file it is.
+    ///
+    /// `error` is the problem itself (the same variant [`crate::MdpBuilder`] would return);
+    /// it is part of the message rather than a `source`, so an error chain prints it once.
+    #[error("{path}: {location}: {error}")]
+    InFile {
+        /// The file (or "<input>").
+        path: String,
+        /// Where in the file, e.g. "`transition[3].next` (line 12)".
+        location: String,
+        /// The problem.
+        error: Box<MdpError>,
+    },
+    /// A grid-world map (see `docs/grid-format.md`) is invalid. `line` and `column` are
+    /// 1-based; the column counts characters, not bytes.
+    #[error("{path}:{line}:{column}: {problem}")]
+    GridMap {
+        /// The file (or "<input>").
+        path: String,
+        /// The line of the problem.
+        line: usize,
+        /// The column of the problem.
+        column: usize,
+        /// What is wrong.
+        problem: GridMapProblem,
+    },
 }
 
 /// Result alias of this crate.
 pub type Result<T, E = MdpError> = std::result::Result<T, E>;
+
+/// What is wrong in a grid-world map; carried by [`MdpError::GridMap`] with its position.
+#[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum GridMapProblem {
+    /// The header never ends: no `---` line before the grid.
+    #[error(
+        "missing the `---` line that ends the header (expected `key = value` lines, then `---`, then the grid)"
+    )]
+    MissingSeparator,
+    /// A header line is not `key = value`.
+    #[error("expected `key = value` in the header, found {text:?}")]
+    ExpectedKeyValue {
+        /// The line's text.
+        text: String,
+    },
+    /// A header key is not one the format defines.
+    #[error("unknown header key {key:?} (expected one of: {expected})")]
+    UnknownKey {
+        /// The key found.
+        key: String,
+        /// The keys the format defines.
+        expected: String,
+    },
+    /// A header key appears twice.
+    #[error("header key {key:?} is given twice (first on line {first_line})")]
+    DuplicateKey {
+        /// The key.
+        key: String,
+        /// Where it was first given.
+        first_line: usize,
+    },
+    /// A number does not parse.
+    #[error("{key}: {text:?} is not a number (expected e.g. 0.9, -0.04, +1 or 1/3)")]
+    BadNumber {
+        /// The header key (or declaration) holding the number.
+        key: String,
+        /// The text found.
+        text: String,
+    },
+    /// A probability is outside [0, 1].
+    #[error("{key}: {value} is not a probability (expected 0 <= p <= 1)")]
+    BadProbability {
+        /// The header key holding the probability.
+        key: String,
+        /// The value found.
+        value: f64,
+    },
+    /// A number is outside the range its key allows.
+    #[error("{key} = {value} is out of range (expected {expected})")]
+    OutOfRange {
+        /// The header key.
+        key: String,
+        /// The value found.
+        value: f64,
+        /// The allowed range.
+        expected: String,
+    },
+    /// The slip model is not one the format defines.
+    #[error(
+        "unknown slip model {text:?} (expected `none`, `perpendicular P`, `random P`, `other P` or `slippery`)"
+    )]
+    UnknownSlip {
+        /// The text found.
+        text: String,
+    },
+    /// The action order is not a permutation of the four directions.
+    #[error(
+        "actions = {text:?}: {problem} (expected up, right, down and left, each once, in any order)"
+    )]
+    BadActions {
+        /// The text found.
+        text: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// A symbol declaration is malformed.
+    #[error(
+        "{key}: bad symbol declaration {text:?} (expected SYMBOL, SYMBOL:REWARD or SYMBOL:=REWARD, with a one-character symbol)"
+    )]
+    BadSymbolDecl {
+        /// The header key (`terminal`, `free` or `reset`).
+        key: String,
+        /// The declaration found.
+        text: String,
+    },
+    /// A declaration tries to redefine a built-in symbol.
+    #[error("symbol {symbol:?} is built in ({meaning}) and cannot be declared")]
+    ReservedSymbol {
+        /// The symbol.
+        symbol: char,
+        /// What it already means.
+        meaning: &'static str,
+    },
+    /// A symbol is declared twice.
+    #[error("symbol {symbol:?} is declared twice (first on line {first_line})")]
+    DuplicateSymbol {
+        /// The symbol.
+        symbol: char,
+        /// Where it was first declared.
+        first_line: usize,
+    },
+    /// A grid cell uses a symbol that is neither built in nor declared.
+    #[error(
+        "unknown cell symbol {symbol:?} (expected `.`, `#`, `S` or a symbol declared in `terminal`, `free` or `reset`)"
+    )]
+    UnknownSymbol {
+        /// The symbol found.
+        symbol: char,
+    },
+    /// A grid row is longer or shorter than the first.
+    #[error("grid row {row} has {found} cells (expected {expected}, as in the first row)")]
+    RaggedRow {
+        /// The grid row, 1-based.
+        row: usize,
+        /// The first row's width.
+        expected: usize,
+        /// This row's width.
+        found: usize,
+    },
+    /// Nothing follows the `---` line.
+    #[error("the grid is empty (expected at least one row of cells after `---`)")]
+    EmptyGrid,
+    /// No cell is a start cell.
+    #[error("the grid has no start cell `S` (expected at least one)")]
+    NoStart,
+}

@@ -1,1 +1,1499 @@
-//! (placeholder: module being written)
+//! MDP files: the `rlforge-mdp/1` schema, written by hand or by [`write_mdp`], in JSON or TOML.
+//!
+//! One serde schema ([`MdpFile`]) is read from `.json` or `.toml` files, chosen by extension.
+//! `docs/mdp-format.md` documents it with examples; in short:
+//!
+//! ```toml
+//! format = "rlforge-mdp/1"
+//! gamma = 0.9
+//! states = ["start", "middle", "goal"]   # or a count: states = 3
+//! actions = ["left", "right"]            # or a count: actions = 2
+//! terminal = ["goal"]
+//! start_state = "start"                   # or start = [1.0, 0.0, 0.0]
+//!
+//! [[transition]]
+//! s = "start"
+//! a = "right"
+//! next = [["middle", 0.8], ["start", 0.2]]   # [s', p] or [s', p, r(s,a,s')]
+//! reward = -0.04                               # r(s,a), added to every successor
+//!
+//! [[transition]]
+//! s = "middle"
+//! a = "right"
+//! to = "goal"          # shorthand for next = [["goal", 1.0]]
+//! reward = 1.0
+//! ```
+//!
+//! # Rewards
+//! The reward of a transition s --a--> s' is the sum of the three optional parts:
+//! `r` in the successor entry (r(s,a,s')), the transition's `reward` (r(s,a)), and
+//! `state_reward[s]` (r(s), received on every step *taken from* s, whatever the action and
+//! successor; this is pymdptoolbox's meaning of a reward vector of shape (S,)). A terminal
+//! state is never left, so a non-zero `state_reward` there is an error.
+//!
+//! # Errors
+//! Syntax and type errors carry the file, the field path (`transition[3].next[1]`) and the
+//! parser's line and column. Model errors (a row not summing to 1, a negative probability...)
+//! are [`MdpError::InFile`] values wrapping the variant [`MdpBuilder`] would return, located by
+//! field path and line. [`check_file`] lists every problem of a file; [`read_mdp`] stops at
+//! the first.
+
+use crate::error::{MdpError, Result};
+use crate::model::{Mdp, MdpBuilder, PROB_TOLERANCE, Storage, check_gamma};
+use serde::de::{self, IgnoredAny, MapAccess, SeqAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+use std::collections::HashMap;
+use std::fmt;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The value of the `format` field of every file this module reads and writes.
+pub const FORMAT_TAG: &str = "rlforge-mdp/1";
+
+/// At most this many (state, action) pairs: [`MdpBuilder`] keeps an index table of S x A
+/// entries, so a file declaring more is refused before anything that large is allocated.
+pub const MAX_STATE_ACTION_PAIRS: usize = 1 << 28;
+
+/// [`check_file`] lists at most this many problems, then one line counting the rest.
+pub const MAX_REPORTED_PROBLEMS: usize = 200;
+
+/// The syntax of an MDP file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// JSON (`.json`).
+    Json,
+    /// TOML (`.toml`).
+    Toml,
+}
+
+impl Format {
+    /// The format of a path, from its extension (`.json` or `.toml`, any case).
+    pub fn from_path(path: &Path) -> Result<Format> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        match ext.as_deref() {
+            Some("json") => Ok(Format::Json),
+            Some("toml") => Ok(Format::Toml),
+            _ => Err(MdpError::Parse {
+                path: path.display().to_string(),
+                message: format!(
+                    "cannot tell the file format from the extension {:?} (expected .json or .toml)",
+                    path.extension()
+                        .map(|e| e.to_string_lossy().into_owned())
+                        .unwrap_or_default()
+                ),
+            }),
+        }
+    }
+
+    /// The file extension of this format, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Toml => "toml",
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The schema
+// ---------------------------------------------------------------------------------------------
+
+/// A state or an action, named by its index or by its name.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Ref {
+    /// A 0-based index.
+    Index(usize),
+    /// A name from the `states` or `actions` list.
+    Name(String),
+}
+
+impl fmt::Display for Ref {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Ref::Index(i) => write!(f, "{i}"),
+            Ref::Name(n) => write!(f, "{n:?}"),
+        }
+    }
+}
+
+impl Serialize for Ref {
+    fn serialize<S: Serializer>(&self, ser: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            Ref::Index(i) => ser.serialize_u64(*i as u64),
+            Ref::Name(n) => ser.serialize_str(n),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Ref {
+    fn deserialize<D: Deserializer<'de>>(de: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl Visitor<'_> for V {
+            type Value = Ref;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("an index (an integer >= 0) or a name (a string)")
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> std::result::Result<Ref, E> {
+                usize::try_from(v)
+                    .map(Ref::Index)
+                    .map_err(|_| E::invalid_value(de::Unexpected::Unsigned(v), &self))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> std::result::Result<Ref, E> {
+                if v < 0 {
+                    return Err(E::invalid_value(de::Unexpected::Signed(v), &self));
+                }
+                self.visit_u64(v as u64)
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> std::result::Result<Ref, E> {
+                Ok(Ref::Name(v.to_string()))
+            }
+        }
+        de.deserialize_any(V)
+    }
+}
+
+/// A number of states or actions, or the list of their names.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Names {
+    /// `n` unnamed items, referred to by index.
+    Count(usize),
+    /// Named items, referred to by index or name; names must be unique.
+    List(Vec<String>),
+}
+
+impl Names {
+    fn len(&self) -> usize {
+        match self {
+            Names::Count(n) => *n,
+            Names::List(v) => v.len(),
+        }
+    }
+}
+
+impl Serialize for Names {
+    fn serialize<S: Serializer>(&self, ser: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            Names::Count(n) => ser.serialize_u64(*n as u64),
+            Names::List(v) => v.serialize(ser),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for Names {
+    fn deserialize<D: Deserializer<'de>>(de: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Names;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a count (an integer >= 0) or a list of names (strings)")
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> std::result::Result<Names, E> {
+                usize::try_from(v)
+                    .map(Names::Count)
+                    .map_err(|_| E::invalid_value(de::Unexpected::Unsigned(v), &self))
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> std::result::Result<Names, E> {
+                if v < 0 {
+                    return Err(E::invalid_value(de::Unexpected::Signed(v), &self));
+                }
+                self.visit_u64(v as u64)
+            }
+            fn visit_seq<A: SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Names, A::Error> {
+                let mut v = Vec::new();
+                while let Some(name) = seq.next_element::<String>()? {
+                    v.push(name);
+                }
+                Ok(Names::List(v))
+            }
+        }
+        de.deserialize_any(V)
+    }
+}
+
+/// One successor of a transition: `[s', p]`, `[s', p, r]` or `{ to = s', p = .., r = .. }`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Successor {
+    /// The next state s'.
+    pub to: Ref,
+    /// P(s' | s, a).
+    pub p: f64,
+    /// r(s, a, s') (0 when omitted).
+    pub r: f64,
+}
+
+impl Serialize for Successor {
+    fn serialize<S: Serializer>(&self, ser: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeTuple;
+        // `[s', p]` when the reward is +0.0 exactly, so -0.0 still round-trips.
+        let short = self.r.to_bits() == 0f64.to_bits();
+        let mut t = ser.serialize_tuple(if short { 2 } else { 3 })?;
+        t.serialize_element(&self.to)?;
+        t.serialize_element(&self.p)?;
+        if !short {
+            t.serialize_element(&self.r)?;
+        }
+        t.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Successor {
+    fn deserialize<D: Deserializer<'de>>(de: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = Successor;
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(
+                    "a successor [s', p] or [s', p, r], or a table { to = s', p = .., r = .. }",
+                )
+            }
+            fn visit_seq<A: SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> std::result::Result<Successor, A::Error> {
+                let to: Ref = seq
+                    .next_element()?
+                    .ok_or_else(|| de::Error::invalid_length(0, &self))?;
+                let p: f64 = seq
+                    .next_element()?
+                    .ok_or_else(|| de::Error::invalid_length(1, &self))?;
+                let r: f64 = seq.next_element()?.unwrap_or(0.0);
+                if seq.next_element::<IgnoredAny>()?.is_some() {
+                    return Err(de::Error::invalid_length(4, &self));
+                }
+                Ok(Successor { to, p, r })
+            }
+            fn visit_map<A: MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> std::result::Result<Successor, A::Error> {
+                let (mut to, mut p, mut r) = (None, None, None);
+                while let Some(key) = map.next_key::<String>()? {
+                    match key.as_str() {
+                        "to" if to.is_none() => to = Some(map.next_value::<Ref>()?),
+                        "p" if p.is_none() => p = Some(map.next_value::<f64>()?),
+                        "r" if r.is_none() => r = Some(map.next_value::<f64>()?),
+                        "to" | "p" | "r" => return Err(de::Error::duplicate_field("to/p/r")),
+                        other => return Err(de::Error::unknown_field(other, &["to", "p", "r"])),
+                    }
+                }
+                Ok(Successor {
+                    to: to.ok_or_else(|| de::Error::missing_field("to"))?,
+                    p: p.ok_or_else(|| de::Error::missing_field("p"))?,
+                    r: r.unwrap_or(0.0),
+                })
+            }
+        }
+        de.deserialize_any(V)
+    }
+}
+
+/// The successors of one (state, action) pair: a `[[transition]]` table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TransitionSpec {
+    /// The state s.
+    pub s: Ref,
+    /// The action a.
+    pub a: Ref,
+    /// The successors with their probabilities (and rewards). Exactly one of `next` and `to`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub next: Option<Vec<Successor>>,
+    /// Shorthand for a deterministic transition: `to = s'` means `next = [[s', 1.0]]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to: Option<Ref>,
+    /// r(s, a), added to the reward of every successor.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward: Option<f64>,
+}
+
+/// The whole file: the `rlforge-mdp/1` schema (see the module docs and `docs/mdp-format.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MdpFile {
+    /// Must be [`FORMAT_TAG`].
+    pub format: String,
+    /// Free text for the reader of the file; not part of the model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// The discount γ, in [0, 1].
+    pub gamma: f64,
+    /// The number of states, or their names.
+    pub states: Names,
+    /// The number of actions, or their names.
+    pub actions: Names,
+    /// Terminal states: entering one ends the episode; they have no transitions.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub terminal: Vec<Ref>,
+    /// The start distribution, one probability per state. At most one of `start` and
+    /// `start_state`; with neither, episodes start uniformly over the non-terminal states.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<Vec<f64>>,
+    /// The single start state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_state: Option<Ref>,
+    /// r(s), one per state, received on every step taken from s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_reward: Option<Vec<f64>>,
+    /// The transitions, one table per available (state, action) pair.
+    #[serde(
+        default,
+        rename = "transition",
+        alias = "transitions",
+        skip_serializing_if = "Vec::is_empty"
+    )]
+    pub transitions: Vec<TransitionSpec>,
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reading
+// ---------------------------------------------------------------------------------------------
+
+/// Byte offsets of the file's top-level fields and transitions, for line numbers in model
+/// errors (serde only locates syntax and type errors).
+#[derive(Debug, Default)]
+struct Spans {
+    fields: HashMap<&'static str, usize>,
+    transitions: Vec<usize>,
+}
+
+#[derive(Deserialize)]
+struct TomlSpans {
+    #[serde(default, alias = "transitions")]
+    transition: Vec<toml::Spanned<IgnoredAny>>,
+    gamma: Option<toml::Spanned<IgnoredAny>>,
+    states: Option<toml::Spanned<IgnoredAny>>,
+    actions: Option<toml::Spanned<IgnoredAny>>,
+    terminal: Option<toml::Spanned<IgnoredAny>>,
+    start: Option<toml::Spanned<IgnoredAny>>,
+    start_state: Option<toml::Spanned<IgnoredAny>>,
+    state_reward: Option<toml::Spanned<IgnoredAny>>,
+    format: Option<toml::Spanned<IgnoredAny>>,
+}
+
+#[derive(Deserialize)]
+struct JsonSpans<'a> {
+    #[serde(default, borrow, alias = "transitions")]
+    transition: Vec<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    gamma: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    states: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    actions: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    terminal: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    start: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    start_state: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    state_reward: Option<&'a serde_json::value::RawValue>,
+    #[serde(borrow)]
+    format: Option<&'a serde_json::value::RawValue>,
+}
+
+fn spans(text: &str, format: Format) -> Spans {
+    let mut out = Spans::default();
+    match format {
+        Format::Toml => {
+            let Ok(t) = toml::from_str::<TomlSpans>(text) else {
+                return out;
+            };
+            out.transitions = t.transition.iter().map(|s| s.span().start).collect();
+            let fields = [
+                ("gamma", &t.gamma),
+                ("states", &t.states),
+                ("actions", &t.actions),
+                ("terminal", &t.terminal),
+                ("start", &t.start),
+                ("start_state", &t.start_state),
+                ("state_reward", &t.state_reward),
+                ("format", &t.format),
+            ];
+            for (name, s) in fields {
+                if let Some(s) = s {
+                    out.fields.insert(name, s.span().start);
+                }
+            }
+        }
+        Format::Json => {
+            let Ok(j) = serde_json::from_str::<JsonSpans<'_>>(text) else {
+                return out;
+            };
+            // A borrowed RawValue is a slice of `text`, so its offset is a pointer difference.
+            let off = |r: &serde_json::value::RawValue| {
+                r.get().as_ptr() as usize - text.as_ptr() as usize
+            };
+            out.transitions = j.transition.iter().map(|r| off(r)).collect();
+            let fields = [
+                ("gamma", j.gamma),
+                ("states", j.states),
+                ("actions", j.actions),
+                ("terminal", j.terminal),
+                ("start", j.start),
+                ("start_state", j.start_state),
+                ("state_reward", j.state_reward),
+                ("format", j.format),
+            ];
+            for (name, r) in fields {
+                if let Some(r) = r {
+                    out.fields.insert(name, off(r));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// 1-based line of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Parses the schema, with the field path and the parser's position in the message.
+fn parse_file(text: &str, format: Format, path: &str) -> Result<MdpFile> {
+    let message = match format {
+        Format::Json => {
+            let mut de = serde_json::Deserializer::from_str(text);
+            match serde_path_to_error::deserialize::<_, MdpFile>(&mut de) {
+                Ok(f) => match de.end() {
+                    Ok(()) => return Ok(f),
+                    Err(e) => e.to_string(),
+                },
+                Err(e) => with_path(e.path().to_string(), e.into_inner().to_string()),
+            }
+        }
+        Format::Toml => match toml::Deserializer::parse(text) {
+            Err(e) => e.to_string(),
+            Ok(de) => match serde_path_to_error::deserialize::<_, MdpFile>(de) {
+                Ok(f) => return Ok(f),
+                Err(e) => with_path(e.path().to_string(), e.into_inner().to_string()),
+            },
+        },
+    };
+    Err(MdpError::Parse {
+        path: path.to_string(),
+        message: message.trim_end().to_string(),
+    })
+}
+
+fn with_path(field: String, message: String) -> String {
+    if field.is_empty() || field == "." {
+        message
+    } else {
+        format!("in `{field}`: {message}")
+    }
+}
+
+/// Collects the problems of one file, wrapped with their location, up to a limit.
+struct Problems<'t> {
+    path: String,
+    text: &'t str,
+    spans: Spans,
+    list: Vec<MdpError>,
+    dropped: usize,
+}
+
+impl Problems<'_> {
+    fn push(&mut self, location: String, error: MdpError) {
+        if self.list.len() < MAX_REPORTED_PROBLEMS {
+            self.list.push(MdpError::InFile {
+                path: self.path.clone(),
+                location,
+                error: Box::new(error),
+            });
+        } else {
+            self.dropped += 1;
+        }
+    }
+    fn field(&self, name: &'static str) -> String {
+        match self.spans.fields.get(name) {
+            Some(&o) => format!("`{name}` (line {})", line_of(self.text, o)),
+            None => format!("`{name}`"),
+        }
+    }
+    fn transition(&self, k: usize, sub: &str) -> String {
+        match self.spans.transitions.get(k) {
+            Some(&o) => format!("`transition[{k}]{sub}` (line {})", line_of(self.text, o)),
+            None => format!("`transition[{k}]{sub}`"),
+        }
+    }
+    fn finish(mut self) -> Vec<MdpError> {
+        if self.dropped > 0 {
+            self.list.push(MdpError::Parse {
+                path: self.path.clone(),
+                message: format!(
+                    "{} more problems not listed (only the first {MAX_REPORTED_PROBLEMS} are shown)",
+                    self.dropped
+                ),
+            });
+        }
+        self.list
+    }
+}
+
+/// Name → index for a `states` or `actions` list; reports duplicate names.
+fn name_table(
+    names: &Names,
+    what: &'static str,
+    problems: &mut Problems<'_>,
+) -> HashMap<String, usize> {
+    let mut map = HashMap::new();
+    if let Names::List(list) = names {
+        for (i, n) in list.iter().enumerate() {
+            if let Some(&first) = map.get(n) {
+                let location = problems.field(what);
+                problems.push(
+                    location,
+                    MdpError::BadParameter {
+                        name: what,
+                        value: format!("{n:?} at index {first} and {i}"),
+                        expected: "unique names".into(),
+                    },
+                );
+            } else {
+                map.insert(n.clone(), i);
+            }
+        }
+    }
+    map
+}
+
+fn resolve(
+    r: &Ref,
+    names: &HashMap<String, usize>,
+    n: usize,
+    what: &'static str,
+    kind: &'static str,
+) -> std::result::Result<usize, MdpError> {
+    match r {
+        Ref::Index(i) if *i < n => Ok(*i),
+        Ref::Index(i) => Err(if kind == "state" {
+            MdpError::StateOutOfRange {
+                what,
+                state: *i,
+                n_states: n,
+            }
+        } else {
+            MdpError::ActionOutOfRange {
+                what,
+                action: *i,
+                n_actions: n,
+            }
+        }),
+        Ref::Name(name) => names
+            .get(name)
+            .copied()
+            .ok_or_else(|| MdpError::BadParameter {
+                name: what,
+                value: format!("{name:?}"),
+                expected: if names.is_empty() {
+                    format!("an {kind} index in 0..{n} (the {kind}s have no names)")
+                } else {
+                    let mut known: Vec<(&String, &usize)> = names.iter().collect();
+                    known.sort_by_key(|(_, i)| **i);
+                    let shown: Vec<String> = known
+                        .iter()
+                        .take(20)
+                        .map(|(k, _)| format!("{k:?}"))
+                        .collect();
+                    let more = if known.len() > 20 { ", ..." } else { "" };
+                    format!(
+                        "an {kind} index in 0..{n} or one of the {kind} names [{}{more}]",
+                        shown.join(", ")
+                    )
+                },
+            }),
+    }
+}
+
+/// One `[[transition]]` table, resolved to indices.
+struct ResolvedRow {
+    s: usize,
+    a: usize,
+    /// r(s,a) + r(s), added to every successor.
+    extra: f64,
+    /// (s', p, r(s,a,s')).
+    entries: Vec<(usize, f64, f64)>,
+}
+
+/// What a checked file becomes: the builder input, in file order.
+struct Resolved {
+    ns: usize,
+    na: usize,
+    gamma: f64,
+    terminal: Vec<usize>,
+    start: Option<Vec<f64>>,
+    start_state: Option<usize>,
+    rows: Vec<ResolvedRow>,
+    state_names: Option<Vec<String>>,
+    action_names: Option<Vec<String>>,
+}
+
+/// Checks everything [`MdpBuilder::build`] checks (and the file-level rules), collecting
+/// every problem. Returns the resolved model when there is none.
+fn check_model(file: &MdpFile, problems: &mut Problems<'_>) -> Option<Resolved> {
+    let before = problems.list.len() + problems.dropped;
+    if file.format != FORMAT_TAG {
+        let location = problems.field("format");
+        problems.push(
+            location,
+            MdpError::BadParameter {
+                name: "format",
+                value: format!("{:?}", file.format),
+                expected: format!("{FORMAT_TAG:?}"),
+            },
+        );
+    }
+    let (ns, na) = (file.states.len(), file.actions.len());
+    if ns == 0 {
+        let location = problems.field("states");
+        problems.push(location, MdpError::NoStates);
+    }
+    if na == 0 {
+        let location = problems.field("actions");
+        problems.push(location, MdpError::NoActions);
+    }
+    if ns == 0 || na == 0 {
+        return None;
+    }
+    if ns.saturating_mul(na) > MAX_STATE_ACTION_PAIRS {
+        let location = problems.field("states");
+        problems.push(
+            location,
+            MdpError::BadParameter {
+                name: "states * actions",
+                value: format!("{ns} * {na}"),
+                expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
+            },
+        );
+        return None;
+    }
+    let state_names = name_table(&file.states, "states", problems);
+    let action_names = name_table(&file.actions, "actions", problems);
+    if let Err(e) = check_gamma(file.gamma) {
+        let location = problems.field("gamma");
+        problems.push(location, e);
+    }
+
+    // Terminal states.
+    let mut terminal = Vec::new();
+    let mut is_terminal = vec![false; ns];
+    for (i, t) in file.terminal.iter().enumerate() {
+        match resolve(t, &state_names, ns, "terminal", "state") {
+            Ok(s) => {
+                is_terminal[s] = true;
+                terminal.push(s);
+            }
+            Err(e) => {
+                let location = format!("{}[{i}]", problems.field("terminal"));
+                problems.push(location, e);
+            }
+        }
+    }
+
+    // Start distribution.
+    let mut start_state = None;
+    if file.start.is_some() && file.start_state.is_some() {
+        let location = problems.field("start_state");
+        problems.push(
+            location,
+            MdpError::BadParameter {
+                name: "start_state",
+                value: "given together with `start`".into(),
+                expected: "at most one of `start` (a distribution) and `start_state`".into(),
+            },
+        );
+    } else if let Some(r) = &file.start_state {
+        match resolve(r, &state_names, ns, "start state", "state") {
+            Ok(s) => start_state = Some(s),
+            Err(e) => {
+                let location = problems.field("start_state");
+                problems.push(location, e);
+            }
+        }
+    }
+    if let Some(d) = &file.start {
+        let location = problems.field("start");
+        if d.len() != ns {
+            problems.push(
+                location,
+                MdpError::ShapeMismatch {
+                    what: "start distribution".into(),
+                    expected: format!("{ns} probabilities (one per state)"),
+                    found: d.len().to_string(),
+                },
+            );
+        } else {
+            let mut entries_ok = true;
+            for (i, &p) in d.iter().enumerate() {
+                if !p.is_finite() {
+                    entries_ok = false;
+                    problems.push(
+                        location.clone(),
+                        MdpError::NonFinite {
+                            what: "start distribution",
+                            location: format!("index {i}"),
+                            value: p,
+                        },
+                    );
+                } else if p < 0.0 {
+                    entries_ok = false;
+                    problems.push(
+                        location.clone(),
+                        MdpError::BadDistribution {
+                            what: "start distribution",
+                            location: format!("index {i}"),
+                            problem: format!("probability {p} is negative"),
+                        },
+                    );
+                }
+            }
+            let sum: f64 = d.iter().sum();
+            if entries_ok && (sum - 1.0).abs() > PROB_TOLERANCE {
+                problems.push(
+                    location,
+                    MdpError::BadDistribution {
+                        what: "start distribution",
+                        location: "all entries".into(),
+                        problem: format!("sums to {sum} (expected 1 within {PROB_TOLERANCE:e})"),
+                    },
+                );
+            }
+        }
+    }
+
+    // State rewards r(s).
+    let mut state_reward = vec![0.0; ns];
+    if let Some(r) = &file.state_reward {
+        let location = problems.field("state_reward");
+        if r.len() != ns {
+            problems.push(
+                location,
+                MdpError::ShapeMismatch {
+                    what: "state_reward".into(),
+                    expected: format!("{ns} rewards (one per state)"),
+                    found: r.len().to_string(),
+                },
+            );
+        } else {
+            for (s, &v) in r.iter().enumerate() {
+                if !v.is_finite() {
+                    problems.push(
+                        location.clone(),
+                        MdpError::NonFinite {
+                            what: "state reward r(s)",
+                            location: format!("s={s}"),
+                            value: v,
+                        },
+                    );
+                } else if v != 0.0 && is_terminal[s] {
+                    problems.push(
+                        location.clone(),
+                        MdpError::BadParameter {
+                            name: "state_reward",
+                            value: format!("{v} for terminal state {s}"),
+                            expected:
+                                "0 for a terminal state (it is never left; put the reward on the \
+                                       transitions entering it)"
+                                    .into(),
+                        },
+                    );
+                } else {
+                    state_reward[s] = v;
+                }
+            }
+        }
+    }
+
+    // Transitions.
+    let mut first_decl: HashMap<(usize, usize), usize> = HashMap::new();
+    let mut has_row = vec![false; ns];
+    let mut rows = Vec::with_capacity(file.transitions.len());
+    for (k, t) in file.transitions.iter().enumerate() {
+        let s = resolve(&t.s, &state_names, ns, "transition state", "state");
+        let a = resolve(&t.a, &action_names, na, "transition action", "action");
+        if let Ok(s) = s {
+            // Even when the action is wrong, the state has a row: no cascade of "no actions".
+            has_row[s] = true;
+        }
+        let (s, a) = match (s, a) {
+            (Ok(s), Ok(a)) => (s, a),
+            (s, a) => {
+                for e in [s.err(), a.err()].into_iter().flatten() {
+                    let location = problems.transition(k, "");
+                    problems.push(location, e);
+                }
+                continue;
+            }
+        };
+        let here = |sub: &str, p: &Problems<'_>| p.transition(k, sub);
+        if is_terminal[s] {
+            let location = here(".s", problems);
+            problems.push(
+                location,
+                MdpError::BadParameter {
+                    name: "transition",
+                    value: format!("from terminal state {s} (action {a})"),
+                    expected: "no transitions out of a terminal state".into(),
+                },
+            );
+        }
+        if let Some(&first) = first_decl.get(&(s, a)) {
+            let location = format!(
+                "{} (first declared in transition[{first}])",
+                here("", problems)
+            );
+            problems.push(
+                location,
+                MdpError::DuplicateAction {
+                    state: s,
+                    action: a,
+                },
+            );
+            continue;
+        }
+        first_decl.insert((s, a), k);
+        has_row[s] = true;
+        let succ: Vec<Successor> = match (&t.next, &t.to) {
+            (Some(next), None) => next.clone(),
+            (None, Some(to)) => vec![Successor {
+                to: to.clone(),
+                p: 1.0,
+                r: 0.0,
+            }],
+            (n, _) => {
+                let location = here("", problems);
+                problems.push(
+                    location,
+                    MdpError::BadParameter {
+                        name: "transition",
+                        value: format!(
+                            "s={s}, a={a} with {}",
+                            if n.is_some() {
+                                "both `next` and `to`"
+                            } else {
+                                "neither `next` nor `to`"
+                            }
+                        ),
+                        expected:
+                            "exactly one of `next` (a list of successors) and `to` (one successor)"
+                                .into(),
+                    },
+                );
+                continue;
+            }
+        };
+        let extra = t.reward.unwrap_or(0.0) + state_reward[s];
+        if t.reward.is_some_and(|r| !r.is_finite()) {
+            let r = t.reward.unwrap_or_default();
+            let location = here(".reward", problems);
+            problems.push(
+                location,
+                MdpError::NonFinite {
+                    what: "reward r(s,a)",
+                    location: format!("s={s}, a={a}"),
+                    value: r,
+                },
+            );
+        }
+        let sub = if t.next.is_some() { ".next" } else { ".to" };
+        let mut entries = Vec::with_capacity(succ.len());
+        let mut entries_ok = true;
+        for (j, e) in succ.iter().enumerate() {
+            let jsub = if t.next.is_some() {
+                format!("{sub}[{j}]")
+            } else {
+                sub.to_string()
+            };
+            let s2 = match resolve(&e.to, &state_names, ns, "transition next state", "state") {
+                Ok(s2) => s2,
+                Err(err) => {
+                    entries_ok = false;
+                    let location = here(&jsub, problems);
+                    problems.push(location, err);
+                    continue;
+                }
+            };
+            let loc = format!("s={s}, a={a}, s'={s2}");
+            if !e.p.is_finite() {
+                entries_ok = false;
+                let location = here(&jsub, problems);
+                problems.push(
+                    location,
+                    MdpError::NonFinite {
+                        what: "probability",
+                        location: loc.clone(),
+                        value: e.p,
+                    },
+                );
+            } else if e.p < 0.0 {
+                entries_ok = false;
+                let location = here(&jsub, problems);
+                problems.push(
+                    location,
+                    MdpError::NegativeProbability {
+                        state: s,
+                        action: a,
+                        next: s2,
+                        value: e.p,
+                    },
+                );
+            }
+            if !e.r.is_finite() {
+                let location = here(&jsub, problems);
+                problems.push(
+                    location,
+                    MdpError::NonFinite {
+                        what: "reward",
+                        location: loc,
+                        value: e.r,
+                    },
+                );
+            }
+            entries.push((s2, e.p, e.r));
+        }
+        if entries_ok {
+            // The builder sums a row's probabilities after a stable sort by successor; sum in
+            // the same order so both agree on rows at the edge of the tolerance.
+            let mut by_next: Vec<(usize, f64)> =
+                entries.iter().map(|&(s2, p, _)| (s2, p)).collect();
+            by_next.sort_by_key(|t| t.0);
+            let sum: f64 = by_next.iter().fold(0.0, |acc, t| acc + t.1);
+            if (sum - 1.0).abs() > PROB_TOLERANCE {
+                let location = here(sub, problems);
+                problems.push(
+                    location,
+                    MdpError::RowSum {
+                        state: s,
+                        action: a,
+                        sum,
+                        tolerance: PROB_TOLERANCE,
+                    },
+                );
+            }
+        }
+        rows.push(ResolvedRow {
+            s,
+            a,
+            extra,
+            entries,
+        });
+    }
+    for s in 0..ns {
+        if !is_terminal[s] && !has_row[s] {
+            let location = problems.field("states");
+            problems.push(location, MdpError::EmptyActionSet { state: s });
+        }
+    }
+    if problems.list.len() + problems.dropped > before {
+        return None;
+    }
+    Some(Resolved {
+        ns,
+        na,
+        gamma: file.gamma,
+        terminal,
+        start: file.start.clone(),
+        start_state,
+        rows,
+        state_names: match &file.states {
+            Names::List(v) => Some(v.clone()),
+            Names::Count(_) => None,
+        },
+        action_names: match &file.actions {
+            Names::List(v) => Some(v.clone()),
+            Names::Count(_) => None,
+        },
+    })
+}
+
+fn build(r: Resolved, storage: Storage, path: &str) -> Result<Mdp> {
+    let mut b = MdpBuilder::new(r.ns, r.na);
+    b.gamma(r.gamma).storage(storage);
+    b.reserve(r.rows.iter().map(|row| row.entries.len()).sum());
+    for &t in &r.terminal {
+        b.terminal(t);
+    }
+    if let Some(d) = r.start {
+        b.start(d);
+    } else if let Some(s) = r.start_state {
+        b.start_state(s);
+    }
+    for row in &r.rows {
+        b.action(row.s, row.a);
+        for &(s2, p, rew) in &row.entries {
+            b.transition(row.s, row.a, s2, p, rew);
+        }
+        if row.extra != 0.0 {
+            b.reward_sa(row.s, row.a, row.extra);
+        }
+    }
+    let in_file = |e: MdpError| MdpError::InFile {
+        path: path.to_string(),
+        location: "model".into(),
+        error: Box::new(e),
+    };
+    let mut mdp = b.build().map_err(in_file)?;
+    if let Some(names) = r.state_names {
+        mdp = mdp.with_state_labels(names).map_err(in_file)?;
+    }
+    if let Some(names) = r.action_names {
+        mdp = mdp.with_action_labels(names).map_err(in_file)?;
+    }
+    Ok(mdp)
+}
+
+/// Every problem of a text: a parse error alone, or all model errors. Empty when valid.
+fn problems_of(
+    text: &str,
+    format: Format,
+    path: &str,
+    storage: Storage,
+) -> (Option<Mdp>, Vec<MdpError>) {
+    let file = match parse_file(text, format, path) {
+        Ok(f) => f,
+        Err(e) => return (None, vec![e]),
+    };
+    let mut problems = Problems {
+        path: path.to_string(),
+        text,
+        spans: spans(text, format),
+        list: Vec::new(),
+        dropped: 0,
+    };
+    match check_model(&file, &mut problems) {
+        Some(resolved) => match build(resolved, storage, path) {
+            Ok(mdp) => (Some(mdp), Vec::new()),
+            Err(e) => (None, vec![e]),
+        },
+        None => (None, problems.finish()),
+    }
+}
+
+/// Parses a model from text in the given format (storage chosen automatically).
+pub fn from_str(text: &str, format: Format) -> Result<Mdp> {
+    from_str_with(text, format, Storage::Auto)
+}
+
+/// Parses a model from text in the given format into the given storage.
+pub fn from_str_with(text: &str, format: Format, storage: Storage) -> Result<Mdp> {
+    parse_text(text, format, "<input>", storage)
+}
+
+fn parse_text(text: &str, format: Format, path: &str, storage: Storage) -> Result<Mdp> {
+    match problems_of(text, format, path, storage) {
+        (Some(mdp), _) => Ok(mdp),
+        (None, mut errors) if !errors.is_empty() => Err(errors.swap_remove(0)),
+        (None, _) => Err(MdpError::Parse {
+            path: path.to_string(),
+            message: "invalid model".into(),
+        }),
+    }
+}
+
+fn read_text(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| MdpError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Reads a model file (`.json` or `.toml`), storage chosen automatically. Returns the first
+/// problem; [`check_file`] lists them all.
+pub fn read_mdp(path: impl AsRef<Path>) -> Result<Mdp> {
+    read_mdp_with(path, Storage::Auto)
+}
+
+/// Reads a model file into the given storage.
+pub fn read_mdp_with(path: impl AsRef<Path>, storage: Storage) -> Result<Mdp> {
+    let path = path.as_ref();
+    let format = Format::from_path(path)?;
+    let text = read_text(path)?;
+    parse_text(&text, format, &path.display().to_string(), storage)
+}
+
+/// Every problem of a model file, in file order (at most [`MAX_REPORTED_PROBLEMS`] of them,
+/// then one counting the rest): an I/O or syntax error alone, or all model errors, each an
+/// [`MdpError::InFile`]. Empty when the file is a valid model.
+pub fn check_file(path: impl AsRef<Path>) -> Vec<MdpError> {
+    let path = path.as_ref();
+    let format = match Format::from_path(path) {
+        Ok(f) => f,
+        Err(e) => return vec![e],
+    };
+    match read_text(path) {
+        Ok(text) => check_str(&text, format, &path.display().to_string()),
+        Err(e) => vec![e],
+    }
+}
+
+/// Every problem of a model text; `origin` names it in messages (a path, or "<input>").
+pub fn check_str(text: &str, format: Format, origin: &str) -> Vec<MdpError> {
+    problems_of(text, format, origin, Storage::Auto).1
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writing
+// ---------------------------------------------------------------------------------------------
+
+fn unique(labels: &[String], what: &'static str) -> Result<()> {
+    let mut seen = HashMap::new();
+    for (i, l) in labels.iter().enumerate() {
+        if let Some(first) = seen.insert(l.as_str(), i) {
+            return Err(MdpError::BadParameter {
+                name: what,
+                value: format!("{l:?} at index {first} and {i}"),
+                expected: "unique names (a file refers to states and actions by name)".into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The file form of a model: names where the model has labels, one `[[transition]]` per row
+/// with its successors and their full rewards r(s,a,s'), the start distribution only when it
+/// is not the default.
+pub fn to_file(mdp: &Mdp) -> Result<MdpFile> {
+    let ns = mdp.n_states();
+    let state_labels = mdp.state_labels();
+    if let Some(l) = state_labels {
+        unique(l, "state_labels")?;
+    }
+    let actions = mdp.action_labels();
+    let default_actions = actions.iter().enumerate().all(|(i, l)| *l == i.to_string());
+    if !default_actions {
+        unique(actions, "action_labels")?;
+    }
+    let sref = |s: usize| match state_labels {
+        Some(l) => Ref::Name(l[s].clone()),
+        None => Ref::Index(s),
+    };
+    let aref = |a: usize| {
+        if default_actions {
+            Ref::Index(a)
+        } else {
+            Ref::Name(actions[a].clone())
+        }
+    };
+    let terminal: Vec<usize> = (0..ns).filter(|&s| mdp.is_terminal(s)).collect();
+    // The builder's default start: uniform over the non-terminal states.
+    let live = ns - terminal.len();
+    let default_start: Vec<f64> = if live == 0 {
+        vec![1.0 / ns as f64; ns]
+    } else {
+        (0..ns)
+            .map(|s| {
+                if mdp.is_terminal(s) {
+                    0.0
+                } else {
+                    1.0 / live as f64
+                }
+            })
+            .collect()
+    };
+    let start = mdp.start();
+    let bits_eq = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+    let one_hot = start.iter().position(|&p| p == 1.0).filter(|&i| {
+        start.iter().enumerate().all(|(j, &p)| {
+            if j == i {
+                p.to_bits() == 1f64.to_bits()
+            } else {
+                p.to_bits() == 0
+            }
+        })
+    });
+    let (start_dist, start_state) = if bits_eq(start, &default_start) {
+        (None, None)
+    } else if let Some(s0) = one_hot {
+        (None, Some(sref(s0)))
+    } else {
+        (Some(start.to_vec()), None)
+    };
+    let mut transitions = Vec::with_capacity(mdp.n_rows());
+    for s in 0..ns {
+        for row in mdp.rows(s) {
+            let next = mdp
+                .successors(row)
+                .into_iter()
+                .map(|(s2, p, r)| Successor { to: sref(s2), p, r })
+                .collect();
+            transitions.push(TransitionSpec {
+                s: sref(s),
+                a: aref(mdp.row_action(row)),
+                next: Some(next),
+                to: None,
+                reward: None,
+            });
+        }
+    }
+    Ok(MdpFile {
+        format: FORMAT_TAG.to_string(),
+        description: None,
+        gamma: mdp.gamma(),
+        states: match state_labels {
+            Some(l) => Names::List(l.to_vec()),
+            None => Names::Count(ns),
+        },
+        actions: if default_actions {
+            Names::Count(mdp.n_actions())
+        } else {
+            Names::List(actions.to_vec())
+        },
+        terminal: terminal.into_iter().map(sref).collect(),
+        start: start_dist,
+        start_state,
+        state_reward: None,
+        transitions,
+    })
+}
+
+/// The text of a model in the given format; reading it back gives the same model.
+pub fn to_string(mdp: &Mdp, format: Format) -> Result<String> {
+    let file = to_file(mdp)?;
+    file_to_string(&file, format)
+}
+
+/// The text of a file value in the given format.
+pub fn file_to_string(file: &MdpFile, format: Format) -> Result<String> {
+    let ser_err = |e: String| MdpError::Parse {
+        path: "<output>".into(),
+        message: e,
+    };
+    match format {
+        Format::Toml => toml_pretty(file).map_err(|e| ser_err(e.to_string())),
+        Format::Json => json_pretty(file).map_err(|e| ser_err(e.to_string())),
+    }
+}
+
+/// TOML with a blank line before each `[[transition]]` table: the head, then each table
+/// serialised on its own (so no text inside a string can be mistaken for a header).
+fn toml_pretty(file: &MdpFile) -> std::result::Result<String, toml::ser::Error> {
+    let head = MdpFile {
+        format: file.format.clone(),
+        description: file.description.clone(),
+        gamma: file.gamma,
+        states: file.states.clone(),
+        actions: file.actions.clone(),
+        terminal: file.terminal.clone(),
+        start: file.start.clone(),
+        start_state: file.start_state.clone(),
+        state_reward: file.state_reward.clone(),
+        transitions: Vec::new(),
+    };
+    let mut out = toml::to_string(&head)?;
+    for t in &file.transitions {
+        out.push_str("\n[[transition]]\n");
+        out.push_str(&toml::to_string(t)?);
+    }
+    Ok(out)
+}
+
+/// JSON with one top-level field per line and one transition per line: `serde_json`'s pretty
+/// printer puts every number of `next` on its own line, which no one can read.
+fn json_pretty(file: &MdpFile) -> serde_json::Result<String> {
+    use serde_json::to_string as j;
+    let mut fields: Vec<(&str, String)> = vec![("format", j(&file.format)?)];
+    if let Some(d) = &file.description {
+        fields.push(("description", j(d)?));
+    }
+    fields.push(("gamma", j(&file.gamma)?));
+    fields.push(("states", j(&file.states)?));
+    fields.push(("actions", j(&file.actions)?));
+    if !file.terminal.is_empty() {
+        fields.push(("terminal", j(&file.terminal)?));
+    }
+    if let Some(s) = &file.start {
+        fields.push(("start", j(s)?));
+    }
+    if let Some(s) = &file.start_state {
+        fields.push(("start_state", j(s)?));
+    }
+    if let Some(r) = &file.state_reward {
+        fields.push(("state_reward", j(r)?));
+    }
+    let mut t = String::from("[");
+    for (i, tr) in file.transitions.iter().enumerate() {
+        t.push_str(if i == 0 { "\n    " } else { ",\n    " });
+        t.push_str(&j(tr)?);
+    }
+    t.push_str(if file.transitions.is_empty() {
+        "]"
+    } else {
+        "\n  ]"
+    });
+    fields.push(("transition", t));
+    let mut out = String::from("{\n");
+    for (i, (k, v)) in fields.iter().enumerate() {
+        out.push_str(&format!(
+            "  \"{k}\": {v}{}\n",
+            if i + 1 < fields.len() { "," } else { "" }
+        ));
+    }
+    out.push_str("}\n");
+    Ok(out)
+}
+
+/// Writes a model to `path` (format from the extension) atomically.
+pub fn write_mdp(mdp: &Mdp, path: impl AsRef<Path>) -> Result<()> {
+    let path = path.as_ref();
+    let format = Format::from_path(path)?;
+    let text = to_string(mdp, format)?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same directory, fsync, rename,
+/// then fsync of the directory, so a reader sees the old file or the new one, never a part.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let err = |e: std::io::Error| MdpError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    };
+    let name = path.file_name().ok_or_else(|| MdpError::Io {
+        path: path.display().to_string(),
+        message: "not a file path (no file name)".into(),
+    })?;
+    let dir: PathBuf = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let tmp = dir.join(format!(
+        ".{}.{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    let result = (|| -> std::io::Result<()> {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)?;
+        // Make the rename itself durable; not every platform can open a directory.
+        if let Ok(d) = std::fs::File::open(&dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(err(e));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EXAMPLE: &str = r#"
+format = "rlforge-mdp/1"
+gamma = 0.9
+states = ["start", "middle", "goal"]
+actions = ["left", "right"]
+terminal = ["goal"]
+start_state = "start"
+state_reward = [-0.5, 0.0, 0.0]
+
+[[transition]]
+s = "start"
+a = "right"
+next = [["middle", 0.8], ["start", 0.2, 1.0]]
+reward = -0.04
+
+[[transition]]
+s = "start"
+a = 0
+to = "start"
+
+[[transition]]
+s = 1
+a = "right"
+next = [{ to = "goal", p = 1.0, r = 10.0 }]
+
+[[transition]]
+s = "middle"
+a = "left"
+to = 0
+"#;
+
+    #[test]
+    fn example_reads_with_all_three_reward_kinds() {
+        let m = from_str(EXAMPLE, Format::Toml).unwrap();
+        assert_eq!((m.n_states(), m.n_actions(), m.n_rows()), (3, 2, 4));
+        assert!(m.is_terminal(2));
+        assert_eq!(m.start(), &[1.0, 0.0, 0.0]);
+        let row = m.row(0, 1).unwrap();
+        // r(0,right,middle) = 0 - 0.04 - 0.5; r(0,right,start) = 1 - 0.04 - 0.5.
+        let mut succ = m.successors(row);
+        succ.sort_by_key(|t| t.0);
+        assert_eq!(succ.len(), 2);
+        assert!((succ[0].2 - (1.0 - 0.54)).abs() < 1e-15);
+        assert!((succ[1].2 - (-0.54)).abs() < 1e-15);
+        let expected_r = 0.8 * -0.54 + 0.2 * 0.46;
+        assert!((m.expected_reward(row) - expected_r).abs() < 1e-15);
+        assert_eq!(m.successors(m.row(0, 0).unwrap()), vec![(0, 1.0, -0.5)]);
+        assert_eq!(m.successors(m.row(1, 1).unwrap()), vec![(2, 1.0, 10.0)]);
+        assert_eq!(m.state_labels().unwrap()[1], "middle");
+        assert_eq!(
+            m.action_labels(),
+            &["left".to_string(), "right".to_string()]
+        );
+    }
+
+    #[test]
+    fn line_numbers_point_at_the_transition() {
+        let bad = EXAMPLE.replace("[\"start\", 0.2, 1.0]", "[\"start\", 0.3, 1.0]");
+        let errs = check_str(&bad, Format::Toml, "x.toml");
+        assert_eq!(errs.len(), 1, "{errs:?}");
+        let line = bad.lines().position(|l| l.contains("0.3, 1.0")).unwrap() + 1;
+        let msg = errs[0].to_string();
+        assert!(msg.starts_with("x.toml: `transition[0].next`"), "{msg}");
+        // The span of a [[transition]] table starts at its header or its first key: either way
+        // within the four lines of the table.
+        let reported: usize = msg
+            .split("(line ")
+            .nth(1)
+            .unwrap()
+            .split(')')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(
+            reported + 4 >= line && reported <= line,
+            "{msg} vs line {line}"
+        );
+    }
+
+    #[test]
+    fn format_from_extension() {
+        assert_eq!(
+            Format::from_path(Path::new("a/b.JSON")).unwrap(),
+            Format::Json
+        );
+        assert_eq!(
+            Format::from_path(Path::new("b.toml")).unwrap(),
+            Format::Toml
+        );
+        assert!(matches!(
+            Format::from_path(Path::new("b.yaml")),
+            Err(MdpError::Parse { .. })
+        ));
+    }
+}

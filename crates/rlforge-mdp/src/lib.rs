@@ -20,4 +20,6 @@ pub mod solve;
 
 pub use error::{MdpError, Result};
 pub use model::{Kernel, Mdp, MdpBuilder, Storage, Transitions};
+pub use error::GridMapProblem;
+pub use grid::GridWorld;
 pub use policy::{Policy, greedy_actions};

@@ -677,7 +677,8 @@ impl MdpBuilder {
                         reward[lo + j] = r2;
                     }
                 }
-                let sum: f64 = prob[lo..hi].iter().sum();
+                // fold from +0: `Sum` for f64 starts at -0.0, so a row with no entries read "sum to -0".
+                let sum: f64 = prob[lo..hi].iter().fold(0.0, |acc, p| acc + p);
                 if (sum - 1.0).abs() > self.tolerance {
                     return Err(MdpError::RowSum {
                         state: s,
@@ -725,7 +726,14 @@ impl MdpBuilder {
         let dense = match self.storage {
             Storage::Dense => true,
             Storage::Sparse => false,
-            Storage::Auto => dense_bytes <= DENSE_AUTO_LIMIT_BYTES && nnz * 4 >= nrows * ns,
+            // Dense storage merges duplicate (s, a, s') entries; automatic choice keeps sparse
+            // storage when duplicates carry different rewards, so sampling still returns each
+            // transition's own reward (e.g. CliffWalking's "stay" and "fall" entries).
+            Storage::Auto => {
+                dense_bytes <= DENSE_AUTO_LIMIT_BYTES
+                    && nnz * 4 >= nrows * ns
+                    && !has_conflicting_duplicates(&row_ptr, &next, &reward)
+            }
         };
         let trans = if dense {
             let mut dp = vec![0.0f64; nrows * ns];
@@ -737,7 +745,8 @@ impl MdpBuilder {
                     // probability-weighted mean so R(s,a) is unchanged.
                     let p0 = dp[i];
                     let p1 = p0 + prob[k];
-                    if p1 > 0.0 {
+                    // p0 == 0: the first entry keeps its reward exactly ((r p) / p may be off by an ulp).
+                    if p1 > 0.0 && p0 != 0.0 {
                         dr[i] = (dr[i] * p0 + reward[k] * prob[k]) / p1;
                     } else {
                         dr[i] = reward[k];
@@ -763,6 +772,14 @@ impl MdpBuilder {
             action_labels: (0..na).map(|a| a.to_string()).collect(),
         })
     }
+}
+
+/// Whether some row lists the same successor twice with different rewards (entries of a row
+/// are sorted by successor at this point).
+fn has_conflicting_duplicates(row_ptr: &[usize], next: &[u32], reward: &[f64]) -> bool {
+    row_ptr.windows(2).any(|w| {
+        (w[0] + 1..w[1]).any(|k| next[k] == next[k - 1] && reward[k] != reward[k - 1])
+    })
 }
 
 /// Checks that `d` is a probability vector: finite, non-negative, summing to 1 within `tol`.

@@ -143,10 +143,8 @@ impl Policy {
         let actions = greedy_actions(mdp, q_rows);
         let mut probs = vec![0.0; mdp.n_rows()];
         for (s, a) in actions.iter().enumerate() {
-            if let Some(a) = a {
-                if let Some(r) = mdp.row(s, *a) {
-                    probs[r] = 1.0;
-                }
+            if let Some(r) = a.and_then(|a| mdp.row(s, a)) {
+                probs[r] = 1.0;
             }
         }
         Self { probs }

@@ -1,0 +1,648 @@
+//! `rgb_array` frames for the classic-control envs, drawn with tiny-skia to look like
+//! Gymnasium's pygame pictures (same screen sizes, colours and geometry), and writing
+//! frames as PNG or episodes as animated GIF (atomically).
+//!
+//! Gymnasium draws in a y-up "pygame" frame and flips the surface vertically at the end;
+//! the private `Canvas` takes the same y-up coordinates, so the geometry below reads like
+//! the Python.
+//! A pygame pixel `(x, y)` has its centre at `(x + 0.5, height - y - 0.5)` in the final image.
+
+use std::f64::consts::PI;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rlforge_core::Render;
+use tiny_skia::{Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
+
+use crate::acrobot::AcrobotParams;
+use crate::cartpole::CartPoleParams;
+use crate::error::EnvsError;
+use crate::mountain_car::track_height;
+
+/// An RGB frame: `data` is row-major, 3 bytes per pixel (Gymnasium's `rgb_array`, HxWx3).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RgbFrame {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// `width * height * 3` bytes.
+    pub data: Vec<u8>,
+}
+
+impl RgbFrame {
+    /// The `(r, g, b)` pixel at column `x`, row `y` (row 0 at the top).
+    pub fn pixel(&self, x: u32, y: u32) -> Option<[u8; 3]> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let i = ((y * self.width + x) * 3) as usize;
+        Some([self.data[i], self.data[i + 1], self.data[i + 2]])
+    }
+}
+
+impl From<RgbFrame> for Render {
+    fn from(f: RgbFrame) -> Self {
+        Render::RgbArray {
+            width: f.width,
+            height: f.height,
+            data: f.data,
+        }
+    }
+}
+
+impl TryFrom<Render> for RgbFrame {
+    type Error = EnvsError;
+
+    fn try_from(r: Render) -> Result<Self, EnvsError> {
+        match r {
+            Render::RgbArray {
+                width,
+                height,
+                data,
+            } => {
+                let expected = width as usize * height as usize * 3;
+                if data.len() != expected {
+                    return Err(EnvsError::FrameSize {
+                        index: 0,
+                        expected,
+                        found: data.len(),
+                    });
+                }
+                Ok(RgbFrame {
+                    width,
+                    height,
+                    data,
+                })
+            }
+            Render::Ansi(_) => Err(EnvsError::NotAnImage { mode: "ansi" }),
+        }
+    }
+}
+
+/// A tiny-skia canvas addressed in Gymnasium's y-up pygame coordinates.
+struct Canvas {
+    pixmap: Pixmap,
+    height: f32,
+}
+
+type Rgb = (u8, u8, u8);
+
+fn paint(c: Rgb, anti_alias: bool) -> Paint<'static> {
+    let mut p = Paint::default();
+    p.set_color_rgba8(c.0, c.1, c.2, 255);
+    p.anti_alias = anti_alias;
+    p
+}
+
+impl Canvas {
+    fn new(width: u32, height: u32) -> Result<Self, EnvsError> {
+        let mut pixmap = Pixmap::new(width, height).ok_or(EnvsError::Canvas { width, height })?;
+        pixmap.fill(Color::WHITE);
+        Ok(Self {
+            pixmap,
+            height: height as f32,
+        })
+    }
+
+    /// Pygame point to image point (pixel centres, y flipped).
+    fn map(&self, x: f64, y: f64) -> (f32, f32) {
+        (x as f32 + 0.5, self.height - y as f32 - 0.5)
+    }
+
+    /// `gfxdraw.aapolygon` + `gfxdraw.filled_polygon`: an anti-aliased filled polygon.
+    fn polygon(&mut self, pts: &[(f64, f64)], c: Rgb) {
+        let mut pb = PathBuilder::new();
+        for (i, &(x, y)) in pts.iter().enumerate() {
+            let (px, py) = self.map(x, y);
+            if i == 0 {
+                pb.move_to(px, py);
+            } else {
+                pb.line_to(px, py);
+            }
+        }
+        pb.close();
+        if let Some(path) = pb.finish() {
+            self.pixmap.fill_path(
+                &path,
+                &paint(c, true),
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
+        }
+    }
+
+    /// `gfxdraw.aacircle` + `gfxdraw.filled_circle` at integer centre and radius.
+    fn circle(&mut self, x: i64, y: i64, r: i64, c: Rgb) {
+        let (px, py) = self.map(x as f64, y as f64);
+        // filled_circle covers the pixels within r of the centre pixel: r + 0.5 outer edge.
+        if let Some(path) = PathBuilder::from_circle(px, py, r as f32 + 0.5) {
+            self.pixmap.fill_path(
+                &path,
+                &paint(c, true),
+                FillRule::Winding,
+                Transform::identity(),
+                None,
+            );
+        }
+    }
+
+    /// A 1-pixel axis-aligned run of pixels from `(x1, y1)` to `(x2, y2)` inclusive
+    /// (`gfxdraw.hline`/`vline`, and pygame's 1-pixel `draw.line` when axis-aligned).
+    fn pixel_run(&mut self, x1: i64, y1: i64, x2: i64, y2: i64, c: Rgb) {
+        let (lo_x, hi_x) = (x1.min(x2), x1.max(x2));
+        let (lo_y, hi_y) = (y1.min(y2), y1.max(y2));
+        let top = self.height - (hi_y as f32 + 1.0);
+        if let Some(rect) = Rect::from_xywh(
+            lo_x as f32,
+            top,
+            (hi_x - lo_x + 1) as f32,
+            (hi_y - lo_y + 1) as f32,
+        ) {
+            self.pixmap
+                .fill_rect(rect, &paint(c, false), Transform::identity(), None);
+        }
+    }
+
+    /// `pygame.draw.aalines`: an anti-aliased 1-pixel polyline.
+    fn aalines(&mut self, pts: &[(f64, f64)], c: Rgb) {
+        let mut pb = PathBuilder::new();
+        for (i, &(x, y)) in pts.iter().enumerate() {
+            let (px, py) = self.map(x, y);
+            if i == 0 {
+                pb.move_to(px, py);
+            } else {
+                pb.line_to(px, py);
+            }
+        }
+        if let Some(path) = pb.finish() {
+            let stroke = Stroke {
+                width: 1.0,
+                ..Stroke::default()
+            };
+            self.pixmap
+                .stroke_path(&path, &paint(c, true), &stroke, Transform::identity(), None);
+        }
+    }
+
+    fn into_frame(self) -> RgbFrame {
+        let (width, height) = (self.pixmap.width(), self.pixmap.height());
+        // Every pixel is opaque (white background), so premultiplied RGBA is plain RGBA.
+        let data = self
+            .pixmap
+            .data()
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect();
+        RgbFrame {
+            width,
+            height,
+            data,
+        }
+    }
+}
+
+/// `pygame.math.Vector2(c).rotate_rad(a)`.
+fn rotate((x, y): (f64, f64), a: f64) -> (f64, f64) {
+    let (s, c) = a.sin_cos();
+    (x * c - y * s, x * s + y * c)
+}
+
+/// CartPole's picture: 600x400, black cart, brown pole, blue axle, track line.
+pub fn render_cartpole(state: &[f64; 4], params: &CartPoleParams) -> Result<RgbFrame, EnvsError> {
+    let (screen_width, screen_height) = (600u32, 400u32);
+    let mut cv = Canvas::new(screen_width, screen_height)?;
+    let world_width = params.x_threshold * 2.0;
+    let scale = screen_width as f64 / world_width;
+    let polewidth = 10.0;
+    let polelen = scale * (2.0 * params.length);
+    let (cartwidth, cartheight) = (50.0, 30.0);
+
+    let (l, r, t, b) = (
+        -cartwidth / 2.0,
+        cartwidth / 2.0,
+        cartheight / 2.0,
+        -cartheight / 2.0,
+    );
+    let axleoffset = cartheight / 4.0;
+    let cartx = state[0] * scale + screen_width as f64 / 2.0;
+    let carty = 100.0;
+    let cart: Vec<_> = [(l, b), (l, t), (r, t), (r, b)]
+        .iter()
+        .map(|&(x, y)| (x + cartx, y + carty))
+        .collect();
+    cv.polygon(&cart, (0, 0, 0));
+
+    let (l, r, t, b) = (
+        -polewidth / 2.0,
+        polewidth / 2.0,
+        polelen - polewidth / 2.0,
+        -polewidth / 2.0,
+    );
+    let pole: Vec<_> = [(l, b), (l, t), (r, t), (r, b)]
+        .iter()
+        .map(|&c| {
+            let (x, y) = rotate(c, -state[2]);
+            (x + cartx, y + carty + axleoffset)
+        })
+        .collect();
+    cv.polygon(&pole, (202, 152, 101));
+    cv.circle(
+        cartx as i64,
+        (carty + axleoffset) as i64,
+        (polewidth / 2.0) as i64,
+        (129, 132, 203),
+    );
+    cv.pixel_run(
+        0,
+        carty as i64,
+        screen_width as i64,
+        carty as i64,
+        (0, 0, 0),
+    );
+    Ok(cv.into_frame())
+}
+
+/// MountainCar's (and MountainCarContinuous's) picture: 600x400, track, car, flag.
+pub fn render_mountain_car(
+    position: f64,
+    min_position: f64,
+    max_position: f64,
+    goal_position: f64,
+) -> Result<RgbFrame, EnvsError> {
+    let (screen_width, screen_height) = (600u32, 400u32);
+    let mut cv = Canvas::new(screen_width, screen_height)?;
+    let world_width = max_position - min_position;
+    let scale = screen_width as f64 / world_width;
+    let (carwidth, carheight) = (40.0, 20.0);
+
+    // xs = np.linspace(min_position, max_position, 100)
+    let track: Vec<_> = (0..100)
+        .map(|i| {
+            let x = min_position + (max_position - min_position) * i as f64 / 99.0;
+            ((x - min_position) * scale, track_height(x) * scale)
+        })
+        .collect();
+    cv.aalines(&track, (0, 0, 0));
+
+    let clearance = 10.0;
+    let (l, r, t, b) = (-carwidth / 2.0, carwidth / 2.0, carheight, 0.0);
+    let angle = (3.0 * position).cos();
+    let base_x = (position - min_position) * scale;
+    let base_y = clearance + track_height(position) * scale;
+    let car: Vec<_> = [(l, b), (l, t), (r, t), (r, b)]
+        .iter()
+        .map(|&c| {
+            let (x, y) = rotate(c, angle);
+            (x + base_x, y + base_y)
+        })
+        .collect();
+    cv.polygon(&car, (0, 0, 0));
+    for c in [(carwidth / 4.0, 0.0), (-carwidth / 4.0, 0.0)] {
+        let (x, y) = rotate(c, angle);
+        cv.circle(
+            (x + base_x) as i64,
+            (y + base_y) as i64,
+            (carheight / 2.5) as i64,
+            (128, 128, 128),
+        );
+    }
+
+    let flagx = ((goal_position - min_position) * scale) as i64;
+    let flagy1 = (track_height(goal_position) * scale) as i64;
+    let flagy2 = flagy1 + 50;
+    cv.pixel_run(flagx, flagy1, flagx, flagy2, (0, 0, 0));
+    let flag = [
+        (flagx as f64, flagy2 as f64),
+        (flagx as f64, (flagy2 - 10) as f64),
+        ((flagx + 25) as f64, (flagy2 - 5) as f64),
+    ];
+    cv.polygon(&flag, (204, 204, 0));
+    Ok(cv.into_frame())
+}
+
+/// Acrobot's picture: 500x500, two cyan links, yellow joints, black target line.
+pub fn render_acrobot(state: &[f64; 4], params: &AcrobotParams) -> Result<RgbFrame, EnvsError> {
+    let dim = 500u32;
+    let mut cv = Canvas::new(dim, dim)?;
+    let bound = params.link_length_1 + params.link_length_2 + 0.2;
+    let scale = dim as f64 / (bound * 2.0);
+    let offset = dim as f64 / 2.0;
+    let s = state;
+    let p1 = (
+        -params.link_length_1 * s[0].cos() * scale,
+        params.link_length_1 * s[0].sin() * scale,
+    );
+    // xys = np.array([[0, 0], p1])[:, ::-1]
+    let xys = [(0.0, 0.0), (p1.1, p1.0)];
+    let thetas = [s[0] - PI / 2.0, s[0] + s[1] - PI / 2.0];
+    let link_lengths = [params.link_length_1 * scale, params.link_length_2 * scale];
+
+    let line_y = (1.0 * scale + offset) as i64;
+    cv.pixel_run(
+        (-2.2 * scale + offset) as i64,
+        line_y,
+        (2.2 * scale + offset) as i64,
+        line_y,
+        (0, 0, 0),
+    );
+    for ((&(x, y), &th), &llen) in xys.iter().zip(&thetas).zip(&link_lengths) {
+        let (x, y) = (x + offset, y + offset);
+        let (l, r, t, b) = (0.0, llen, 0.1 * scale, -0.1 * scale);
+        let link: Vec<_> = [(l, b), (l, t), (r, t), (r, b)]
+            .iter()
+            .map(|&c| {
+                let (cx, cy) = rotate(c, th);
+                (cx + x, cy + y)
+            })
+            .collect();
+        cv.polygon(&link, (0, 204, 204));
+        cv.circle(x as i64, y as i64, (0.1 * scale) as i64, (204, 204, 0));
+    }
+    Ok(cv.into_frame())
+}
+
+/// Pendulum's picture: 500x500, red rod, torque arrow scaled by `|u|`, black axle.
+pub fn render_pendulum(theta: f64, last_u: Option<f32>) -> Result<RgbFrame, EnvsError> {
+    let dim = 500u32;
+    let mut cv = Canvas::new(dim, dim)?;
+    let bound = 2.2;
+    let scale = dim as f64 / (bound * 2.0);
+    let offset = (dim / 2) as f64;
+    let rod_length = scale;
+    let rod_width = 0.2 * scale;
+    let (l, r, t, b) = (0.0, rod_length, rod_width / 2.0, -rod_width / 2.0);
+    let red = (204, 77, 77);
+    let rod: Vec<_> = [(l, b), (l, t), (r, t), (r, b)]
+        .iter()
+        .map(|&c| {
+            let (x, y) = rotate(c, theta + PI / 2.0);
+            (x + offset, y + offset)
+        })
+        .collect();
+    cv.polygon(&rod, red);
+    let o = offset as i64;
+    cv.circle(o, o, (rod_width / 2.0) as i64, red);
+    let (ex, ey) = rotate((rod_length, 0.0), theta + PI / 2.0);
+    cv.circle(
+        (ex + offset) as i64,
+        (ey + offset) as i64,
+        (rod_width / 2.0) as i64,
+        red,
+    );
+
+    if let Some(u) = last_u {
+        let size = (scale * (u as f64).abs() / 2.0) as f32;
+        draw_torque_arrow(&mut cv.pixmap, offset as f32, offset as f32, size, u > 0.0);
+    }
+    cv.circle(o, o, (0.05 * scale) as i64, (0, 0, 0));
+    Ok(cv.into_frame())
+}
+
+/// Gymnasium's `assets/clockwise.png` (a 3/4 circle with an arrow head, 329x312), drawn
+/// as vector paths in final-image coordinates, `size` pixels square, centred at `(cx, cy)`,
+/// mirrored left-right when `mirror` (Gymnasium flips it for positive torque).
+fn draw_torque_arrow(pixmap: &mut Pixmap, cx: f32, cy: f32, size: f32, mirror: bool) {
+    if size < 1.0 {
+        return;
+    }
+    // Asset geometry, in asset pixels (y down).
+    let (w, h) = (329.0f32, 312.0f32);
+    let (acx, acy, radius) = (172.0f32, 157.0f32, 150.0f32);
+    let sx = size / w;
+    let sy = size / h;
+    let map = |x: f32, y: f32| -> (f32, f32) {
+        let x = if mirror { w - x } else { x };
+        (cx + (x - w / 2.0) * sx, cy + (y - h / 2.0) * sy)
+    };
+    // The arc runs clockwise on screen from 12 o'clock to about 9 o'clock.
+    let mut pb = PathBuilder::new();
+    let steps = 48;
+    let (start, end) = (-PI as f32 / 2.0, PI as f32 * 0.98);
+    for i in 0..=steps {
+        let a = start + (end - start) * i as f32 / steps as f32;
+        let (x, y) = map(acx + radius * a.cos(), acy + radius * a.sin());
+        if i == 0 {
+            pb.move_to(x, y);
+        } else {
+            pb.line_to(x, y);
+        }
+    }
+    let black = paint((0, 0, 0), true);
+    if let Some(path) = pb.finish() {
+        let stroke = Stroke {
+            width: 9.0 * sx.max(sy),
+            line_cap: LineCap::Butt,
+            ..Stroke::default()
+        };
+        pixmap.stroke_path(&path, &black, &stroke, Transform::identity(), None);
+    }
+    // Arrow head pointing up at the left end of the arc.
+    let mut pb = PathBuilder::new();
+    let pts = [(22.0, 110.0), (45.0, 170.0), (22.0, 155.0), (0.0, 170.0)];
+    for (i, &(x, y)) in pts.iter().enumerate() {
+        let (x, y) = map(x, y);
+        if i == 0 {
+            pb.move_to(x, y);
+        } else {
+            pb.line_to(x, y);
+        }
+    }
+    pb.close();
+    if let Some(path) = pb.finish() {
+        pixmap.fill_path(
+            &path,
+            &black,
+            FillRule::Winding,
+            Transform::identity(),
+            None,
+        );
+    }
+}
+
+/// Encodes `frame` as an 8-bit RGB PNG.
+pub fn encode_png(frame: &RgbFrame) -> Result<Vec<u8>, EnvsError> {
+    check_frame(0, frame)?;
+    let mut out = Vec::new();
+    {
+        let mut enc = png::Encoder::new(&mut out, frame.width, frame.height);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut writer = enc.write_header().map_err(|e| EnvsError::Encode {
+            format: "PNG",
+            message: e.to_string(),
+        })?;
+        writer
+            .write_image_data(&frame.data)
+            .map_err(|e| EnvsError::Encode {
+                format: "PNG",
+                message: e.to_string(),
+            })?;
+    }
+    Ok(out)
+}
+
+/// Writes `frame` to `path` as PNG, atomically.
+pub fn write_png(path: &Path, frame: &RgbFrame) -> Result<(), EnvsError> {
+    let bytes = encode_png(frame)?;
+    write_atomic(path, &bytes)
+}
+
+/// Encodes `frames` as an endlessly looping animated GIF at `fps` frames per second.
+///
+/// Frames with at most 256 colours (most classic-control frames) keep their exact colours;
+/// others are quantised by NeuQuant. Every frame must have the first frame's size.
+pub fn encode_gif(frames: &[RgbFrame], fps: f64) -> Result<Vec<u8>, EnvsError> {
+    let first = frames.first().ok_or(EnvsError::NoFrames)?;
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(EnvsError::InvalidFps { fps });
+    }
+    let too_big = |d: u32| d == 0 || d > u16::MAX as u32;
+    if too_big(first.width) || too_big(first.height) {
+        return Err(EnvsError::Canvas {
+            width: first.width,
+            height: first.height,
+        });
+    }
+    let (w, h) = (first.width as u16, first.height as u16);
+    // GIF delays are in centiseconds; keep at least 2 (browsers slow down 0 and 1).
+    let delay = ((100.0 / fps).round() as u16).max(2);
+    let mut out = Vec::new();
+    {
+        let enc_err = |e: gif::EncodingError| EnvsError::Encode {
+            format: "GIF",
+            message: e.to_string(),
+        };
+        let mut enc = gif::Encoder::new(&mut out, w, h, &[]).map_err(enc_err)?;
+        enc.set_repeat(gif::Repeat::Infinite).map_err(enc_err)?;
+        for (index, f) in frames.iter().enumerate() {
+            check_frame(index, f)?;
+            if f.width != first.width || f.height != first.height {
+                return Err(EnvsError::FrameSize {
+                    index,
+                    expected: first.data.len(),
+                    found: f.data.len(),
+                });
+            }
+            let mut frame = gif::Frame::from_rgb_speed(w, h, &f.data, 10);
+            frame.delay = delay;
+            enc.write_frame(&frame).map_err(enc_err)?;
+        }
+    }
+    Ok(out)
+}
+
+/// Writes an animated GIF of `frames` to `path`, atomically.
+pub fn write_gif(path: &Path, frames: &[RgbFrame], fps: f64) -> Result<(), EnvsError> {
+    let bytes = encode_gif(frames, fps)?;
+    write_atomic(path, &bytes)
+}
+
+fn check_frame(index: usize, f: &RgbFrame) -> Result<(), EnvsError> {
+    let expected = f.width as usize * f.height as usize * 3;
+    if f.data.len() != expected || f.width == 0 || f.height == 0 {
+        return Err(EnvsError::FrameSize {
+            index,
+            expected,
+            found: f.data.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory, fsync and
+/// rename, so readers never see a partial file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EnvsError> {
+    let io = |source: std::io::Error| EnvsError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .ok_or_else(|| io(std::io::Error::other("path has no file name")))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    // Unique per process and call, so concurrent writers never share a temporary file.
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    tmp_name.push(format!(".tmp{}.{n}", std::process::id()));
+    let tmp = dir.join(tmp_name);
+    let result = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        // Persist the rename itself.
+        if let Ok(d) = std::fs::File::open(&dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.map_err(io)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cartpole_frame_has_cart_pole_and_track_where_gymnasium_puts_them() {
+        let f = render_cartpole(&[0.0; 4], &CartPoleParams::default()).unwrap();
+        assert_eq!((f.width, f.height), (600, 400));
+        // Track: pygame row 100 -> image row 299.
+        assert_eq!(f.pixel(10, 299), Some([0, 0, 0]));
+        assert_eq!(f.pixel(10, 10), Some([255, 255, 255]));
+        // Cart body centred at x = 300, rows 285..315.
+        assert_eq!(f.pixel(280, 310), Some([0, 0, 0]));
+        // Upright pole above the cart.
+        assert_eq!(f.pixel(300, 200), Some([202, 152, 101]));
+    }
+
+    #[test]
+    fn pendulum_arrow_only_with_torque() {
+        let none = render_pendulum(0.0, None).unwrap();
+        let some = render_pendulum(0.0, Some(2.0)).unwrap();
+        let black = |f: &RgbFrame| f.data.chunks(3).filter(|p| p == &[0, 0, 0]).count();
+        assert!(black(&some) > black(&none) + 100);
+    }
+
+    #[test]
+    fn png_and_gif_encode_and_write_atomically() {
+        let f = render_acrobot(&[0.5, 0.5, 0.0, 0.0], &AcrobotParams::default()).unwrap();
+        let png = encode_png(&f).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+        let gif = encode_gif(&[f.clone(), f.clone()], 15.0).unwrap();
+        assert_eq!(&gif[..6], b"GIF89a");
+        let dir = std::env::temp_dir().join(format!("rlforge-envs-render-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("a.gif");
+        write_gif(&path, std::slice::from_ref(&f), 15.0).unwrap();
+        assert_eq!(std::fs::read(&path).unwrap()[..6], *b"GIF89a");
+        let leftovers = std::fs::read_dir(&dir).unwrap().count();
+        assert_eq!(leftovers, 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn gif_rejects_bad_input() {
+        assert!(matches!(encode_gif(&[], 10.0), Err(EnvsError::NoFrames)));
+        let f = RgbFrame {
+            width: 2,
+            height: 2,
+            data: vec![0; 5],
+        };
+        assert!(matches!(
+            encode_gif(&[f], 10.0),
+            Err(EnvsError::FrameSize { .. })
+        ));
+    }
+}
