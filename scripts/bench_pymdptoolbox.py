@@ -12,8 +12,9 @@ Set up once: python3 -m venv /work/venv-solvers && /work/venv-solvers/bin/pip in
 
 Timings ("end to end" starts from the numpy arrays in memory, file loading excluded):
 * pymdptoolbox end to end: build one scipy CSR matrix per action + the solver's constructor
-  (which, for ValueIteration with gamma < 1, runs `_boundIter`, a loop over all S columns of
-  every P[a]) + run();
+  (input checks and, for ValueIteration with gamma < 1, `_boundIter`, a loop over all S
+  columns of every P[a]) + run(); with --patch, two quadratic steps are patched out (see
+  patch_pymdptoolbox) — needed above S ~ 10^4;
 * pymdptoolbox solve alone: `run()` (its own `time` attribute);
 * rlforge end to end: `MdpBuilder` from the same arrays (validation, CSR) + solve;
 * rlforge solve alone: the solve call.
@@ -62,37 +63,68 @@ def build_p(nxt, prob, fmt):
     return mats
 
 
+def patch_pymdptoolbox():
+    """Two patches that only help pymdptoolbox, so large sparse models can be timed at all:
+    * ValueIteration._boundIter (a Python loop over all S columns of every P[a], quadratic in S
+      for sparse matrices: 9 s at S = 2000, 130 s at S = 10^4) becomes a no-op (max_iter stays
+      as passed);
+    * util.check's stochasticity test computes `P.sum(axis=1) - ones(S)`, which with a scipy
+      sparse P broadcasts an (S, 1) matrix against (S,) into a dense S x S array (75 GiB at
+      S = 10^5); it is replaced by the same checks done with 1-D row sums."""
+    mdp.ValueIteration._boundIter = lambda self, epsilon: None
+
+    def check(P, R):
+        assert len(P) == R.shape[1]
+        for m in P:
+            assert m.shape[0] == m.shape[1] == R.shape[0], "P[a] must be S x S"
+            rows = np.asarray(m.sum(axis=1)).ravel()
+            assert np.abs(rows - 1.0).max() <= 10 * np.spacing(np.float64(1)) * m.shape[0]
+            data = m.data if sp.issparse(m) else m
+            assert (data >= 0).all(), "probabilities must be non-negative"
+
+    mdp._util.check = check
+
+
+def clocks():
+    """(wall, CPU) seconds; on a loaded machine CPU time is the fairer measure."""
+    return time.perf_counter(), time.process_time()
+
+
 def time_vi(nxt, prob, reward, gamma, eps, fmt):
-    t0 = time.perf_counter()
+    w0, c0 = clocks()
     p = build_p(nxt, prob, fmt)
-    t1 = time.perf_counter()
+    w1, c1 = clocks()
     vi = mdp.ValueIteration(p, reward, gamma, epsilon=eps, max_iter=1_000_000)
-    t2 = time.perf_counter()
+    w2, c2 = clocks()
     vi.run()
-    t3 = time.perf_counter()
+    w3, c3 = clocks()
     return {
         "format": fmt,
-        "build_s": t1 - t0,
-        "constructor_s": t2 - t1,
-        "run_s": vi.time,
-        "end_to_end_s": t3 - t0,
+        "build_s": w1 - w0,
+        "constructor_s": w2 - w1,
+        "run_s": w3 - w2,
+        "run_cpu_s": c3 - c2,
+        "end_to_end_s": w3 - w0,
+        "end_to_end_cpu_s": c3 - c0,
         "iterations": vi.iter,
         "v0": vi.V[0],
     }
 
 
 def time_pi(nxt, prob, reward, gamma, fmt):
-    t0 = time.perf_counter()
+    w0, c0 = clocks()
     p = build_p(nxt, prob, fmt)
     pi = mdp.PolicyIteration(p, reward, gamma, max_iter=1000)
-    t1 = time.perf_counter()
+    w1, c1 = clocks()
     pi.run()
-    t2 = time.perf_counter()
+    w2, c2 = clocks()
     return {
         "format": fmt,
-        "setup_s": t1 - t0,
-        "run_s": pi.time,
-        "end_to_end_s": t2 - t0,
+        "setup_s": w1 - w0,
+        "run_s": w2 - w1,
+        "run_cpu_s": c2 - c1,
+        "end_to_end_s": w2 - w0,
+        "end_to_end_cpu_s": c2 - c0,
         "iterations": pi.iter,
         "v0": pi.V[0],
     }
@@ -116,6 +148,11 @@ def main():
     ap.add_argument("--format", default="csr", choices=["csr", "csc"], help="scipy format of P[a]")
     ap.add_argument("--pi-max-states", type=int, default=5000, help="skip pymdptoolbox PI above this S")
     ap.add_argument("--rust-bin", help="path of the solve_random_mdp example binary")
+    ap.add_argument("--rust-methods", default="vi-span,vi,pi",
+                    help="rlforge methods (vi-span uses pymdptoolbox's span stopping rule)")
+    ap.add_argument("--rust-epsilon", type=float, help="epsilon of rlforge (default --epsilon)")
+    ap.add_argument("--patch", action="store_true",
+                    help="patch pymdptoolbox so large sparse models run (see patch_pymdptoolbox)")
     args = ap.parse_args()
 
     nxt, prob, reward, meta = load(args.dir)
@@ -123,7 +160,9 @@ def main():
     gamma = meta["gamma"]
     methods = args.methods.split(",")
     print(f"model: S={s} A={a} K={k} gamma={gamma} seed={meta['seed']} epsilon={args.epsilon}")
-    report = {"model": meta, "epsilon": args.epsilon}
+    report = {"model": meta, "epsilon": args.epsilon, "patched": args.patch}
+    if args.patch:
+        patch_pymdptoolbox()
     if "vi" in methods:
         report["pymdptoolbox_vi"] = time_vi(nxt, prob, reward, gamma, args.epsilon, args.format)
         print("pymdptoolbox VI:", json.dumps(report["pymdptoolbox_vi"]))
@@ -134,23 +173,29 @@ def main():
         else:
             print(f"pymdptoolbox PI skipped: S={s} > --pi-max-states (a dense S x S matrix per evaluation)")
     if args.rust_bin:
-        r = rust(args.rust_bin, args.dir, args.epsilon, args.methods)
+        eps = args.rust_epsilon if args.rust_epsilon is not None else args.epsilon
+        r = rust(args.rust_bin, args.dir, eps, args.rust_methods)
         report["rlforge"] = r
         print("rlforge:", json.dumps(r))
         print()
-        print(f"{'':>6} {'tool':>13} {'iters':>6} {'solve s':>10} {'per iter ms':>12} {'end-to-end s':>13} {'speed-up e2e':>13}")
-        for m in methods:
-            py = report.get(f"pymdptoolbox_{m}")
-            if py is None or m not in r:
-                continue
-            rs = r[m]
-            rs_e2e = r["build_s"] + rs["solve_s"]
-            print(f"{m:>6} {'pymdptoolbox':>13} {py['iterations']:>6} {py['run_s']:>10.4f} "
-                  f"{1e3 * py['run_s'] / py['iterations']:>12.3f} {py['end_to_end_s']:>13.4f}")
-            print(f"{m:>6} {'rlforge':>13} {rs['iterations']:>6} {rs['solve_s']:>10.4f} "
-                  f"{1e3 * rs['solve_s'] / rs['iterations']:>12.3f} {rs_e2e:>13.4f} "
-                  f"{py['end_to_end_s'] / rs_e2e:>12.1f}x")
-            print(f"{m:>6} v0: pymdptoolbox {py['v0']:.6f}, rlforge {rs['v0']:.6f}")
+        for clock, suffix in (("wall", "s"), ("CPU", "cpu_s")):
+            print(f"[{clock} time, seconds]")
+            print(f"{'py':>3} {'rlforge':>8} {'iters py/rl':>12} {'solve py':>10} {'solve rl':>10} "
+                  f"{'solve x':>8} {'e2e py':>9} {'e2e rl':>9} {'e2e x':>7} {'v0 py':>10} {'v0 rl':>10}")
+            for rm in args.rust_methods.split(","):
+                pm = rm.split("-")[0]
+                py = report.get(f"pymdptoolbox_{pm}")
+                if py is None or rm not in r:
+                    continue
+                rs = r[rm]
+                rs_solve = rs[f"solve_{suffix}"]
+                rs_e2e = r[f"build_{suffix}"] + rs_solve
+                py_run = py[f"run_{suffix}"]
+                py_e2e = py[f"end_to_end_{suffix}"]
+                print(f"{pm:>3} {rm:>8} {py['iterations']:>5}/{rs['iterations']:<6} {py_run:>10.4f} "
+                      f"{rs_solve:>10.4f} {py_run / rs_solve:>7.1f}x "
+                      f"{py_e2e:>9.3f} {rs_e2e:>9.4f} {py_e2e / rs_e2e:>6.1f}x "
+                      f"{py['v0']:>10.5f} {rs['v0']:>10.5f}")
     json.dump(report, sys.stderr)
     sys.stderr.write("\n")
 

@@ -10,10 +10,14 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench_env;
 mod chain;
+mod check_env;
+mod envs;
 mod load;
 mod mdp_cmd;
 mod output;
+mod render;
 mod solve;
 
 /// rlforge: reinforcement learning from exact tabular MDPs to policy-gradient agents.
@@ -33,6 +37,14 @@ enum Command {
     Mdp(mdp_cmd::MdpCommand),
     /// Propagate a state distribution through the Markov chain a policy induces.
     Chain(chain::Args),
+    /// List the registered environments.
+    Envs(envs::Args),
+    /// Check a registered environment against the Env contract.
+    CheckEnv(check_env::Args),
+    /// Roll out a policy in an environment and show its frames (text or GIF).
+    Render(render::Args),
+    /// Measure vector-env throughput with random actions and autoreset.
+    BenchEnv(bench_env::Args),
 }
 
 fn run() -> anyhow::Result<ExitCode> {
@@ -41,6 +53,10 @@ fn run() -> anyhow::Result<ExitCode> {
         Command::Solve(args) => solve::run(args),
         Command::Mdp(cmd) => mdp_cmd::run(cmd),
         Command::Chain(args) => chain::run(args),
+        Command::Envs(args) => envs::run(args),
+        Command::CheckEnv(args) => check_env::run(args),
+        Command::Render(args) => render::run(args),
+        Command::BenchEnv(args) => bench_env::run(args),
     }
 }
 

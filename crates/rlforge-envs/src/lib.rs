@@ -9,6 +9,10 @@
 //! | `Acrobot-v1` | [`Acrobot`] | `Discrete(3)` | 500 | -100 |
 //! | `Pendulum-v1` | [`Pendulum`] | `Box(-2, 2, (1,))` | 200 | none |
 //! | `CartPoleNoVel-v1` | [`MaskVelocity`]`<CartPole>` | `Discrete(2)` | 500 | 475 |
+//! | `FrozenLake-v1` (`map_name`, `is_slippery`) | [`MdpEnv`] | `Discrete(4)` | 100 | 0.70 |
+//! | `FrozenLake8x8-v1` | [`MdpEnv`] | `Discrete(4)` | 200 | 0.85 |
+//! | `CliffWalking-v1` (`is_slippery`), `CliffWalkingSlippery-v1` | [`MdpEnv`] | `Discrete(4)` | none | none |
+//! | `Taxi-v3`, `Taxi-v4` | [`MdpEnv`] | `Discrete(6)` | 200 | 8 |
 //!
 //! # Numerical identity
 //! Each env is a plain dynamics struct with a public float64 `state` (e.g.
@@ -29,6 +33,8 @@
 //!   envs); `CartPole::new()` etc. give the bare env.
 //! * [`render`] draws Gymnasium-like `rgb_array` frames with tiny-skia and writes PNG and
 //!   animated GIF files atomically.
+//! * [`toy_text`] turns any tabular `rlforge_mdp::Mdp` into an env ([`MdpEnv`]) and builds
+//!   Gymnasium's toy-text suite on it, with Gymnasium's transition tables and ansi frames.
 //! * [`partial`] has [`MaskVelocity`] and the seeded Gaussian [`ObservationNoise`].
 #![warn(missing_docs)]
 
@@ -43,6 +49,7 @@ pub mod partial;
 pub mod pendulum;
 pub mod registry;
 pub mod render;
+pub mod toy_text;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
@@ -53,3 +60,4 @@ pub use partial::{MaskVelocity, ObservationNoise};
 pub use pendulum::Pendulum;
 pub use registry::{EnvSpec, MakeOptions, list, make, make_typed, spec};
 pub use render::RgbFrame;
+pub use toy_text::{MdpEnv, ObsEncoding};

@@ -20,6 +20,7 @@ use crate::mountain_car::{MountainCar, MountainCarParams};
 use crate::mountain_car_continuous::{MountainCarContinuous, MountainCarContinuousParams};
 use crate::partial::MaskVelocity;
 use crate::pendulum::{Pendulum, PendulumParams};
+use crate::toy_text::MdpEnv;
 
 /// Which constructor an id uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -36,6 +37,12 @@ pub enum EnvKind {
     Pendulum,
     /// [`MaskVelocity`]`<`[`CartPole`]`>`: CartPole with the velocities zeroed.
     CartPoleNoVel,
+    /// [`MdpEnv::frozen_lake`].
+    FrozenLake,
+    /// [`MdpEnv::cliff_walking`].
+    CliffWalking,
+    /// [`MdpEnv::taxi`].
+    Taxi,
 }
 
 /// A registered environment (Gymnasium's `EnvSpec`).
@@ -152,6 +159,72 @@ const REGISTRY: &[EnvSpec] = &[
         nondeterministic: false,
         kwargs: &["sutton_barto_reward"],
         description: "CartPole-v1 with the velocities (obs 1 and 3) zeroed: partially observed",
+    },
+    EnvSpec {
+        id: "FrozenLake-v1",
+        name: "FrozenLake",
+        version: 1,
+        kind: EnvKind::FrozenLake,
+        max_episode_steps: Some(100),
+        reward_threshold: Some(0.70),
+        nondeterministic: false,
+        kwargs: &["map_name", "is_slippery"],
+        description: "cross a frozen lake to the goal without falling into a hole (4x4)",
+    },
+    EnvSpec {
+        id: "FrozenLake8x8-v1",
+        name: "FrozenLake8x8",
+        version: 1,
+        kind: EnvKind::FrozenLake,
+        max_episode_steps: Some(200),
+        reward_threshold: Some(0.85),
+        nondeterministic: false,
+        kwargs: &["map_name", "is_slippery"],
+        description: "cross a frozen lake to the goal without falling into a hole (8x8)",
+    },
+    EnvSpec {
+        id: "CliffWalking-v1",
+        name: "CliffWalking",
+        version: 1,
+        kind: EnvKind::CliffWalking,
+        max_episode_steps: None,
+        reward_threshold: None,
+        nondeterministic: false,
+        kwargs: &["is_slippery"],
+        description: "walk along a cliff to the goal; the cliff costs -100 and sends you back",
+    },
+    EnvSpec {
+        id: "CliffWalkingSlippery-v1",
+        name: "CliffWalkingSlippery",
+        version: 1,
+        kind: EnvKind::CliffWalking,
+        max_episode_steps: None,
+        reward_threshold: None,
+        nondeterministic: false,
+        kwargs: &["is_slippery"],
+        description: "CliffWalking-v1 with slippery moves (is_slippery=True)",
+    },
+    EnvSpec {
+        id: "Taxi-v3",
+        name: "Taxi",
+        version: 3,
+        kind: EnvKind::Taxi,
+        max_episode_steps: Some(200),
+        reward_threshold: Some(8.0),
+        nondeterministic: false,
+        kwargs: &[],
+        description: "pick up a passenger and drop them at their destination (500 states)",
+    },
+    EnvSpec {
+        id: "Taxi-v4",
+        name: "Taxi",
+        version: 4,
+        kind: EnvKind::Taxi,
+        max_episode_steps: Some(200),
+        reward_threshold: Some(8.0),
+        nondeterministic: false,
+        kwargs: &[],
+        description: "Taxi-v3 (v4 changed only the rainy/fickle options, not supported here)",
     },
 ];
 
@@ -321,6 +394,11 @@ pub trait RegisteredEnv: Env + Sized + 'static {
     /// The constructor kind this type implements.
     const KIND: EnvKind;
 
+    /// Whether specs of `kind` build this type (`kind == KIND` unless a type serves several).
+    fn builds_kind(kind: EnvKind) -> bool {
+        kind == Self::KIND
+    }
+
     /// Builds the env for `spec` from its keywords (already checked to be accepted ones).
     fn from_kwargs(
         spec: &EnvSpec,
@@ -457,6 +535,46 @@ impl RegisteredEnv for MaskVelocity<CartPole> {
     }
 }
 
+impl RegisteredEnv for MdpEnv {
+    const KIND: EnvKind = EnvKind::FrozenLake;
+
+    fn builds_kind(kind: EnvKind) -> bool {
+        matches!(
+            kind,
+            EnvKind::FrozenLake | EnvKind::CliffWalking | EnvKind::Taxi
+        )
+    }
+
+    fn from_kwargs(
+        spec: &EnvSpec,
+        kwargs: &BTreeMap<String, KwargValue>,
+    ) -> Result<Self, EnvsError> {
+        match spec.kind {
+            EnvKind::FrozenLake => {
+                let default_map = if spec.name == "FrozenLake8x8" { "8x8" } else { "4x4" };
+                let map = match kwargs.get("map_name") {
+                    None => default_map.to_owned(),
+                    Some(KwargValue::Text(t)) if t == "4x4" || t == "8x8" => t.clone(),
+                    Some(other) => {
+                        return Err(invalid_kwarg(spec, "map_name", other, "\"4x4\" or \"8x8\""));
+                    }
+                };
+                MdpEnv::frozen_lake(&map, bool_kwarg(spec, kwargs, "is_slippery", true)?)
+            }
+            EnvKind::CliffWalking => {
+                let default = spec.name == "CliffWalkingSlippery";
+                MdpEnv::cliff_walking(bool_kwarg(spec, kwargs, "is_slippery", default)?)
+            }
+            EnvKind::Taxi => MdpEnv::taxi(),
+            other => Err(EnvsError::WrongType {
+                id: spec.id.to_owned(),
+                expected: std::any::type_name::<MdpEnv>(),
+                found: kind_name(other),
+            }),
+        }
+    }
+}
+
 fn check_kwargs(spec: &EnvSpec, options: &MakeOptions) -> Result<(), EnvsError> {
     for key in options.kwargs.keys() {
         if !spec.kwargs.contains(&key.as_str()) {
@@ -497,7 +615,7 @@ pub fn make_typed<E: RegisteredEnv>(
     options: &MakeOptions,
 ) -> Result<TimeLimit<E>, EnvsError> {
     let spec = spec(id)?;
-    if spec.kind != E::KIND {
+    if !E::builds_kind(spec.kind) {
         return Err(EnvsError::WrongType {
             id: id.to_owned(),
             expected: std::any::type_name::<E>(),
@@ -523,6 +641,9 @@ fn kind_name(kind: EnvKind) -> &'static str {
         EnvKind::Acrobot => std::any::type_name::<Acrobot>(),
         EnvKind::Pendulum => std::any::type_name::<Pendulum>(),
         EnvKind::CartPoleNoVel => std::any::type_name::<MaskVelocity<CartPole>>(),
+        EnvKind::FrozenLake | EnvKind::CliffWalking | EnvKind::Taxi => {
+            std::any::type_name::<MdpEnv>()
+        }
     }
 }
 
@@ -573,6 +694,9 @@ pub fn make(id: &str, options: &MakeOptions) -> Result<Box<dyn Env>, EnvsError> 
         EnvKind::Acrobot => build::<Acrobot>(spec, options),
         EnvKind::Pendulum => build::<Pendulum>(spec, options),
         EnvKind::CartPoleNoVel => build::<MaskVelocity<CartPole>>(spec, options),
+        EnvKind::FrozenLake | EnvKind::CliffWalking | EnvKind::Taxi => {
+            build::<MdpEnv>(spec, options)
+        }
     }
 }
 
@@ -602,6 +726,12 @@ mod tests {
             ("MountainCarContinuous-v0", Some(999), Some(90.0)),
             ("Acrobot-v1", Some(500), Some(-100.0)),
             ("Pendulum-v1", Some(200), None),
+            ("FrozenLake-v1", Some(100), Some(0.70)),
+            ("FrozenLake8x8-v1", Some(200), Some(0.85)),
+            ("CliffWalking-v1", None, None),
+            ("CliffWalkingSlippery-v1", None, None),
+            ("Taxi-v3", Some(200), Some(8.0)),
+            ("Taxi-v4", Some(200), Some(8.0)),
         ];
         for (id, steps, thr) in want {
             let s = spec(id).unwrap();

@@ -23,7 +23,11 @@ fn write_npy(path: &Path, descr: &str, shape: &[usize], data: &[u8]) -> std::io:
         [n] => format!("({n},)"),
         _ => format!(
             "({})",
-            shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")
+            shape
+                .iter()
+                .map(|d| d.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     };
     let mut header =
@@ -56,8 +60,18 @@ fn export(mdp: &Mdp, k: usize, seed: u64, dir: &Path) -> Result<(), Box<dyn std:
     std::fs::create_dir_all(dir)?;
     let next: Vec<u8> = t.next().iter().flat_map(|x| x.to_le_bytes()).collect();
     write_npy(&dir.join("next.npy"), "<u4", &[s, a, k], &next)?;
-    write_npy(&dir.join("prob.npy"), "<f8", &[s, a, k], &f64_bytes(t.prob()))?;
-    write_npy(&dir.join("reward.npy"), "<f8", &[s, a], &f64_bytes(mdp.row_rewards()))?;
+    write_npy(
+        &dir.join("prob.npy"),
+        "<f8",
+        &[s, a, k],
+        &f64_bytes(t.prob()),
+    )?;
+    write_npy(
+        &dir.join("reward.npy"),
+        "<f8",
+        &[s, a],
+        &f64_bytes(mdp.row_rewards()),
+    )?;
     let meta = format!(
         "{{\"n_states\": {s}, \"n_actions\": {a}, \"n_succ\": {k}, \"gamma\": {}, \"seed\": {seed}}}\n",
         mdp.gamma()
@@ -71,7 +85,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let Some(dir) = args.first().map(PathBuf::from) else {
         return Err("usage: export_random_mdp DIR [S A K GAMMA SEED]".into());
     };
-    let num = |i: usize, default: &str| -> String { args.get(i).cloned().unwrap_or(default.into()) };
+    let num =
+        |i: usize, default: &str| -> String { args.get(i).cloned().unwrap_or(default.into()) };
     let s: usize = num(1, "100000").parse()?;
     let a: usize = num(2, "4").parse()?;
     let k: usize = num(3, "8").parse()?;
@@ -79,7 +94,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let seed: u64 = num(5, "42").parse()?;
     let t0 = std::time::Instant::now();
     let mdp = random_sparse(s, a, k, gamma, seed, Storage::Sparse)?;
-    eprintln!("generated {s}x{a}x{k} in {:.3} s", t0.elapsed().as_secs_f64());
+    eprintln!(
+        "generated {s}x{a}x{k} in {:.3} s",
+        t0.elapsed().as_secs_f64()
+    );
     export(&mdp, k, seed, &dir)?;
     eprintln!("wrote {}", dir.display());
     Ok(())

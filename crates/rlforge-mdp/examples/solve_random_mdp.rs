@@ -12,7 +12,7 @@
 
 use rlforge_mdp::random::random_sparse;
 use rlforge_mdp::solve::{
-    EvalMethod, SolveOptions, Solution, Stopping, gauss_seidel, modified_policy_iteration,
+    EvalMethod, Solution, SolveOptions, Stopping, gauss_seidel, modified_policy_iteration,
     policy_iteration, value_iteration,
 };
 use rlforge_mdp::{Mdp, MdpBuilder, Storage};
@@ -28,7 +28,11 @@ fn read_npy(path: &Path, descr: &str) -> Result<(Vec<usize>, Vec<u8>), Box<dyn s
     let hlen = u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     let header = std::str::from_utf8(&bytes[10..10 + hlen])?;
     if !header.contains(&format!("'descr': '{descr}'")) {
-        return Err(format!("{}: expected dtype {descr}, header {header}", path.display()).into());
+        return Err(format!(
+            "{}: expected dtype {descr}, header {header}",
+            path.display()
+        )
+        .into());
     }
     let open = header.find("'shape': (").ok_or("no shape")? + 10;
     let close = open + header[open..].find(')').ok_or("bad shape")?;
@@ -60,6 +64,25 @@ fn build(
         }
     }
     b.build()
+}
+
+/// CPU time of this process in seconds (all threads, from `/proc/self/task/*/schedstat`):
+/// on a loaded machine wall time mostly measures the other processes.
+fn cpu_s() -> f64 {
+    let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
+        return f64::NAN;
+    };
+    let mut ns = 0u64;
+    for t in tasks.flatten() {
+        if let Ok(s) = std::fs::read_to_string(t.path().join("schedstat")) {
+            ns += s
+                .split_whitespace()
+                .next()
+                .and_then(|x| x.parse().ok())
+                .unwrap_or(0);
+        }
+    }
+    ns as f64 * 1e-9
 }
 
 fn peak_rss_mib() -> f64 {
@@ -98,18 +121,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             };
             let (prob, reward) = (f64s(&pb), f64s(&rb));
             let dims = (shape[0], shape[1], shape[2]);
-            let t0 = Instant::now();
+            let (t0, c0) = (Instant::now(), cpu_s());
             let mdp = build(&next, &prob, &reward, dims, gamma)?;
-            out.push(format!("\"build_s\": {:.6}", t0.elapsed().as_secs_f64()));
+            out.push(format!(
+                "\"build_s\": {:.6}, \"build_cpu_s\": {:.6}",
+                t0.elapsed().as_secs_f64(),
+                cpu_s() - c0
+            ));
             (mdp, &args[2..])
         }
         "gen" => {
             let p = |i: usize| args.get(i).ok_or("gen needs S A K GAMMA SEED");
             let (s, a, k): (usize, usize, usize) = (p(1)?.parse()?, p(2)?.parse()?, p(3)?.parse()?);
             let (gamma, seed): (f64, u64) = (p(4)?.parse()?, p(5)?.parse()?);
-            let t0 = Instant::now();
+            let (t0, c0) = (Instant::now(), cpu_s());
             let mdp = random_sparse(s, a, k, gamma, seed, Storage::Sparse)?;
-            out.push(format!("\"generate_s\": {:.6}", t0.elapsed().as_secs_f64()));
+            out.push(format!(
+                "\"generate_s\": {:.6}, \"generate_cpu_s\": {:.6}",
+                t0.elapsed().as_secs_f64(),
+                cpu_s() - c0
+            ));
             out.push(format!("\"rss_after_generate_mib\": {:.1}", peak_rss_mib()));
             (mdp, &args[6..])
         }
@@ -147,12 +178,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "mpi" => modified_policy_iteration,
             other => return Err(format!("unknown method {other}").into()),
         };
-        let t0 = Instant::now();
+        let (t0, c0) = (Instant::now(), cpu_s());
         let sol = solve(&mdp, &o)?;
-        let secs = t0.elapsed().as_secs_f64();
+        let (secs, cpu) = (t0.elapsed().as_secs_f64(), cpu_s() - c0);
         let v0 = sol.v[0];
         out.push(format!(
-            "\"{m}\": {{\"solve_s\": {secs:.6}, \"iterations\": {}, \"sweeps\": {}, \"residual\": {:e}, \"v0\": {v0}}}",
+            "\"{m}\": {{\"solve_s\": {secs:.6}, \"solve_cpu_s\": {cpu:.6}, \"iterations\": {}, \"sweeps\": {}, \"residual\": {:e}, \"v0\": {v0}}}",
             sol.iterations, sol.sweeps, sol.residual
         ));
     }

@@ -510,8 +510,10 @@ mod tests {
     fn policy_chain_makes_terminals_absorbing() {
         let mut b = MdpBuilder::new(3, 2);
         b.gamma(0.9).terminal(2);
-        b.transition(0, 0, 1, 1.0, 0.0).transition(0, 1, 2, 1.0, 0.0);
-        b.transition(1, 0, 0, 0.5, 0.0).transition(1, 0, 2, 0.5, 0.0);
+        b.transition(0, 0, 1, 1.0, 0.0)
+            .transition(0, 1, 2, 1.0, 0.0);
+        b.transition(1, 0, 0, 0.5, 0.0)
+            .transition(1, 0, 2, 0.5, 0.0);
         let m = b.build().unwrap();
         let c = MarkovChain::from_policy(&m, &Policy::uniform(&m)).unwrap();
         assert_eq!(c.transition(1, 0), 0.5);

@@ -52,7 +52,7 @@ pub const FORMAT_TAG: &str = "rlforge-mdp/1";
 
 /// At most this many (state, action) pairs: [`MdpBuilder`] keeps an index table of S x A
 /// entries, so a file declaring more is refused before anything that large is allocated.
-pub const MAX_STATE_ACTION_PAIRS: usize = 1 << 28;
+pub use crate::model::MAX_STATE_ACTION_PAIRS;
 
 /// [`check_file`] lists at most this many problems, then one line counting the rest.
 pub const MAX_REPORTED_PROBLEMS: usize = 200;
@@ -360,6 +360,8 @@ pub struct MdpFile {
 struct Spans {
     fields: HashMap<&'static str, usize>,
     transitions: Vec<usize>,
+    /// Byte offsets of the newlines.
+    newlines: Vec<usize>,
 }
 
 #[derive(Deserialize)]
@@ -399,7 +401,15 @@ struct JsonSpans<'a> {
 }
 
 fn spans(text: &str, format: Format) -> Spans {
-    let mut out = Spans::default();
+    let mut out = Spans {
+        newlines: text
+            .bytes()
+            .enumerate()
+            .filter(|(_, b)| *b == b'\n')
+            .map(|(i, _)| i)
+            .collect(),
+        ..Spans::default()
+    };
     match format {
         Format::Toml => {
             let Ok(t) = toml::from_str::<TomlSpans>(text) else {
@@ -451,13 +461,11 @@ fn spans(text: &str, format: Format) -> Spans {
     out
 }
 
-/// 1-based line of a byte offset.
-fn line_of(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+impl Spans {
+    /// 1-based line of a byte offset.
+    fn line_of(&self, offset: usize) -> usize {
+        self.newlines.partition_point(|&n| n < offset) + 1
+    }
 }
 
 /// Parses the schema, with the field path and the parser's position in the message.
@@ -499,7 +507,9 @@ fn with_path(field: String, message: String) -> String {
 struct Problems<'t> {
     path: String,
     text: &'t str,
-    spans: Spans,
+    format: Format,
+    /// Computed at the first problem: a valid file is parsed once.
+    spans: std::cell::OnceCell<Spans>,
     list: Vec<MdpError>,
     dropped: usize,
 }
@@ -516,15 +526,20 @@ impl Problems<'_> {
             self.dropped += 1;
         }
     }
+    fn spans(&self) -> &Spans {
+        self.spans.get_or_init(|| spans(self.text, self.format))
+    }
     fn field(&self, name: &'static str) -> String {
-        match self.spans.fields.get(name) {
-            Some(&o) => format!("`{name}` (line {})", line_of(self.text, o)),
+        let spans = self.spans();
+        match spans.fields.get(name) {
+            Some(&o) => format!("`{name}` (line {})", spans.line_of(o)),
             None => format!("`{name}`"),
         }
     }
     fn transition(&self, k: usize, sub: &str) -> String {
-        match self.spans.transitions.get(k) {
-            Some(&o) => format!("`transition[{k}]{sub}` (line {})", line_of(self.text, o)),
+        let spans = self.spans();
+        match spans.transitions.get(k) {
+            Some(&o) => format!("`transition[{k}]{sub}` (line {})", spans.line_of(o)),
             None => format!("`transition[{k}]{sub}`"),
         }
     }
@@ -1068,7 +1083,8 @@ fn problems_of(
     let mut problems = Problems {
         path: path.to_string(),
         text,
-        spans: spans(text, format),
+        format,
+        spans: std::cell::OnceCell::new(),
         list: Vec::new(),
         dropped: 0,
     };

@@ -18,8 +18,9 @@ pub mod pomdp;
 pub mod random;
 pub mod solve;
 
-pub use error::{MdpError, Result};
-pub use model::{Kernel, Mdp, MdpBuilder, Storage, Transitions};
-pub use error::GridMapProblem;
+pub use error::{GridMapProblem, MdpError, Result};
 pub use grid::GridWorld;
+pub use io::{Format, check_file, read_mdp, write_mdp};
+pub use model::{Kernel, Mdp, MdpBuilder, Storage, Transitions};
 pub use policy::{Policy, greedy_actions};
+pub use pomdp::{Pomdp, tiger};

@@ -168,7 +168,11 @@ pub fn mc_evaluate(mdp: &Mdp, policy: &Policy, opts: &McOptions) -> Result<McEst
             1
         } else {
             let t = (opts.bias_tolerance.ln() / gamma.ln()).ceil();
-            if t.is_finite() { (t as usize).max(1) } else { 1 }
+            if t.is_finite() {
+                (t as usize).max(1)
+            } else {
+                1
+            }
         };
         (t, 2 * t)
     } else {
@@ -309,7 +313,8 @@ mod tests {
     fn flips(p: f64, gamma: f64) -> Mdp {
         let mut b = MdpBuilder::new(2, 1);
         b.gamma(gamma).terminal(1);
-        b.transition(0, 0, 0, p, 1.0).transition(0, 0, 1, 1.0 - p, 1.0);
+        b.transition(0, 0, 0, p, 1.0)
+            .transition(0, 0, 1, 1.0 - p, 1.0);
         b.build().unwrap()
     }
 
@@ -329,7 +334,11 @@ mod tests {
         assert!((est.v[0] - truth).abs() < 4.0 * est.std_err[0], "{est:?}");
         // The standard error estimates sd/√E.
         let se = sd / (opts.episodes as f64).sqrt();
-        assert!((est.std_err[0] / se - 1.0).abs() < 0.1, "{} vs {se}", est.std_err[0]);
+        assert!(
+            (est.std_err[0] / se - 1.0).abs() < 0.1,
+            "{} vs {se}",
+            est.std_err[0]
+        );
         assert_eq!(est.visits[0], 40_000);
         assert_eq!((est.v[1], est.std_err[1]), (0.0, 0.0));
         // Every-visit averages more (correlated) returns; the estimate is still close.
@@ -343,7 +352,10 @@ mod tests {
         )
         .unwrap();
         assert!(every.visits[0] > 3 * 40_000);
-        assert!((every.v[0] - truth).abs() < 4.0 * every.std_err[0], "{every:?}");
+        assert!(
+            (every.v[0] - truth).abs() < 4.0 * every.std_err[0],
+            "{every:?}"
+        );
     }
 
     #[test]

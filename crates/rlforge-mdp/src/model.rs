@@ -19,6 +19,9 @@ use rlforge_core::Rng;
 /// Tolerance on |Σ_s' P(s'|s,a) − 1| accepted at construction.
 pub const PROB_TOLERANCE: f64 = 1e-9;
 
+/// The largest S·A a builder accepts (it keeps two index tables of that size while building).
+pub const MAX_STATE_ACTION_PAIRS: usize = 1 << 28;
+
 /// Above this many bytes a dense matrix is never chosen automatically.
 pub const DENSE_AUTO_LIMIT_BYTES: usize = 64 << 20;
 
@@ -523,6 +526,13 @@ impl MdpBuilder {
                 expected: format!("at most {}", u32::MAX),
             });
         }
+        if ns.saturating_mul(na) > MAX_STATE_ACTION_PAIRS {
+            return Err(MdpError::BadParameter {
+                name: "n_states * n_actions",
+                value: format!("{ns} * {na}"),
+                expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
+            });
+        }
         check_gamma(self.gamma)?;
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
             return Err(MdpError::BadParameter {
@@ -577,6 +587,13 @@ impl MdpBuilder {
             }
             if a >= na {
                 return Err(MdpError::ActionOutOfRange { what: "action declaration", action: a, n_actions: na });
+            }
+            if terminal[s] {
+                return Err(MdpError::BadParameter {
+                    name: "action declaration",
+                    value: format!("action {a} in terminal state {s}"),
+                    expected: "no actions in a terminal state".into(),
+                });
             }
         }
         for &(s, a, r) in &self.sa_reward {
@@ -702,6 +719,13 @@ impl MdpBuilder {
                 if *s0 >= ns {
                     return Err(MdpError::StateOutOfRange { what: "start state", state: *s0, n_states: ns });
                 }
+                if terminal[*s0] && terminal.iter().any(|t| !t) {
+                    return Err(MdpError::BadDistribution {
+                        what: "start state",
+                        location: format!("state {s0}"),
+                        problem: "the start state is terminal".into(),
+                    });
+                }
                 let mut d = vec![0.0; ns];
                 d[*s0] = 1.0;
                 d
@@ -711,6 +735,15 @@ impl MdpBuilder {
                     return Err(shape("start distribution", ns, d.len()));
                 }
                 check_distribution("start distribution", d, self.tolerance.max(PROB_TOLERANCE))?;
+                // (A model whose states are all terminal has nowhere else to start.)
+                let any_live = terminal.iter().any(|t| !t);
+                if let Some(t) = (0..ns).find(|&s| any_live && terminal[s] && d[s] > 0.0) {
+                    return Err(MdpError::BadDistribution {
+                        what: "start distribution",
+                        location: format!("state {t}"),
+                        problem: format!("probability {} on a terminal state (expected 0)", d[t]),
+                    });
+                }
                 d.clone()
             }
             None => {

@@ -1,8 +1,8 @@
 //! Seeded random MDP generators for tests and benchmarks (all randomness from
 //! [`rlforge_core::Rng`], so a model is a function of its arguments).
 //!
-//! Each (state, action) row draws its successors without replacement (a partial
-//! Fisher–Yates shuffle), its probabilities from a flat Dirichlet(1, …, 1) distribution
+//! Each (state, action) row draws its successors without replacement (rejection sampling
+//! when they are few, a partial Fisher–Yates shuffle otherwise), its probabilities from a flat Dirichlet(1, …, 1) distribution
 //! (normalised exponential draws, i.e. uniform on the simplex) and a reward
 //! r(s, a, s') ~ U[−1, 1) per transition. Models are built through [`MdpBuilder`], so they
 //! are validated like any other.
@@ -64,7 +64,9 @@ pub fn random_episodic(
             expected: "at least 1 terminal state".into(),
         });
     }
-    generate(n_states, n_actions, n_succ, n_terminal, gamma, seed, storage)
+    generate(
+        n_states, n_actions, n_succ, n_terminal, gamma, seed, storage,
+    )
 }
 
 fn generate(
@@ -112,24 +114,39 @@ fn generate(
     for t in n_live..n_states {
         b.terminal(t);
     }
-    // perm is the identity between rows: each row's partial shuffle is undone afterwards,
-    // so a row costs O(n_succ) whatever n_states is.
-    let mut perm: Vec<u32> = (0..n_states as u32).collect();
+    // Few successors out of many states: rejection sampling against the (short) list drawn
+    // so far touches no big array. Otherwise a partial Fisher–Yates shuffle of `perm`, the
+    // identity between rows (each row's swaps are undone), so a row costs O(n_succ).
+    let rejection = n_succ <= 64 && n_succ * 4 <= n_states;
+    let mut perm: Vec<u32> = if rejection {
+        Vec::new()
+    } else {
+        (0..n_states as u32).collect()
+    };
     let mut swaps: Vec<usize> = Vec::with_capacity(n_succ);
     let mut succ: Vec<u32> = Vec::with_capacity(n_succ);
     let mut weight: Vec<f64> = Vec::with_capacity(n_succ);
     for s in 0..n_live {
         for a in 0..n_actions {
             succ.clear();
-            swaps.clear();
-            for i in 0..n_succ {
-                let j = i + rng.index(n_states - i);
-                perm.swap(i, j);
-                swaps.push(j);
-                succ.push(perm[i]);
-            }
-            for (i, &j) in swaps.iter().enumerate().rev() {
-                perm.swap(i, j);
+            if rejection {
+                while succ.len() < n_succ {
+                    let x = rng.index(n_states) as u32;
+                    if !succ.contains(&x) {
+                        succ.push(x);
+                    }
+                }
+            } else {
+                swaps.clear();
+                for i in 0..n_succ {
+                    let j = i + rng.index(n_states - i);
+                    perm.swap(i, j);
+                    swaps.push(j);
+                    succ.push(perm[i]);
+                }
+                for (i, &j) in swaps.iter().enumerate().rev() {
+                    perm.swap(i, j);
+                }
             }
             if n_terminal > 0 && succ.iter().all(|&x| (x as usize) < n_live) {
                 // No terminal successor drawn: the last one becomes a random terminal state
@@ -146,7 +163,7 @@ fn generate(
                 weight.push(e);
                 total += e;
             }
-            if !(total > 0.0) {
+            if total.is_nan() || total <= 0.0 {
                 // Every draw was exactly 0 (probability ~2^-53 per draw): fall back to uniform.
                 weight.fill(1.0);
                 total = n_succ as f64;

@@ -1371,13 +1371,17 @@ fn random_mdp(ns: usize, na: usize, seed: u64) -> Mdp {
             }
         }
     }
-    match rng.index(3) {
+    // Episodes cannot start in a terminal state (the builder rejects that), so the start
+    // state or distribution is drawn over the live states only.
+    let live: Vec<usize> = (0..ns).filter(|&s| !terminal[s]).collect();
+    match if live.is_empty() { 0 } else { rng.index(3) } {
         0 => {}
         1 => {
-            b.start_state(rng.index(ns));
+            b.start_state(live[rng.index(live.len())]);
         }
         _ => {
-            let w: Vec<f64> = (0..ns).map(|_| rng.uniform()).collect();
+            let w: Vec<f64> =
+                (0..ns).map(|s| if terminal[s] { 0.0 } else { rng.uniform() + 1e-3 }).collect();
             let t: f64 = w.iter().sum();
             b.start(w.iter().map(|x| x / t).collect());
         }

@@ -4,7 +4,7 @@
 use rlforge_mdp::chain::MarkovChain;
 use rlforge_mdp::random::{random_episodic, random_sparse};
 use rlforge_mdp::solve::{
-    EvalMethod, SolveOptions, Solution, advantages, evaluate_exact, evaluate_iterative,
+    EvalMethod, Solution, SolveOptions, advantages, evaluate_exact, evaluate_iterative,
     finite_horizon, gauss_seidel, modified_policy_iteration, policy_iteration, q_values,
     value_iteration,
 };
@@ -33,7 +33,8 @@ fn two_state() -> Mdp {
     let mut b = MdpBuilder::new(2, 2);
     b.gamma(0.9);
     b.transition(0, 0, 0, 1.0, 0.0);
-    b.transition(0, 1, 1, 0.8, 1.0).transition(0, 1, 0, 0.2, 1.0);
+    b.transition(0, 1, 1, 0.8, 1.0)
+        .transition(0, 1, 0, 0.2, 1.0);
     b.transition(1, 0, 1, 1.0, 2.0);
     b.transition(1, 1, 0, 1.0, 0.0);
     b.build().unwrap()
@@ -77,7 +78,8 @@ fn undiscounted_shortest_path_matches_hand_derivation() {
     let mut b = MdpBuilder::new(3, 2);
     b.gamma(1.0).terminal(2);
     b.transition(0, 0, 1, 1.0, -1.0);
-    b.transition(0, 1, 2, 0.5, -2.0).transition(0, 1, 0, 0.5, -2.0);
+    b.transition(0, 1, 2, 0.5, -2.0)
+        .transition(0, 1, 0, 0.5, -2.0);
     b.transition(1, 0, 2, 1.0, -1.0);
     let m = b.build().unwrap();
     for (name, solve) in SOLVERS {
@@ -100,7 +102,8 @@ fn trap() -> Mdp {
     let mut b = MdpBuilder::new(3, 2);
     b.gamma(1.0).terminal(2);
     b.transition(0, 0, 0, 1.0, 1.0);
-    b.transition(1, 0, 2, 1.0, -1.0).transition(1, 1, 0, 1.0, 0.0);
+    b.transition(1, 0, 2, 1.0, -1.0)
+        .transition(1, 1, 0, 1.0, 0.0);
     b.build().unwrap()
 }
 
@@ -127,7 +130,8 @@ fn non_terminating_policies_are_detected_quickly() {
     // A proper policy in a model where another one loops: state 1 going to 1 forever.
     let mut b = MdpBuilder::new(2, 2);
     b.gamma(1.0).terminal(1);
-    b.transition(0, 0, 0, 1.0, -1.0).transition(0, 1, 1, 1.0, -5.0);
+    b.transition(0, 0, 0, 1.0, -1.0)
+        .transition(0, 1, 1, 1.0, -5.0);
     let m = b.build().unwrap();
     let looping = Policy::deterministic(&m, &[0, 0]).unwrap();
     assert_eq!(
@@ -147,7 +151,8 @@ fn positive_reward_cycle_with_gamma_one_stops_at_the_iteration_limit() {
     // State 0 may loop with reward +1 forever (V* = +∞) or exit.
     let mut b = MdpBuilder::new(2, 2);
     b.gamma(1.0).terminal(1);
-    b.transition(0, 0, 0, 1.0, 1.0).transition(0, 1, 1, 1.0, 0.0);
+    b.transition(0, 0, 0, 1.0, 1.0)
+        .transition(0, 1, 1, 1.0, 0.0);
     let m = b.build().unwrap();
     let opts = SolveOptions {
         max_iterations: 1000,
@@ -309,7 +314,9 @@ fn doubly_stochastic_chain_has_uniform_stationary_distribution() {
         assert!((p - 1.0 / n as f64).abs() < 1e-14);
     }
     // Propagation preserves the uniform distribution and mixes toward it.
-    let mu = c.propagate(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 200).unwrap();
+    let mu = c
+        .propagate(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], 200)
+        .unwrap();
     for p in mu {
         assert!((p - 1.0 / n as f64).abs() < 1e-10);
     }
@@ -324,7 +331,12 @@ fn discounted_visitation_solves_its_linear_system_and_matches_the_series() {
     let gamma = 0.8;
     let d = c.discounted_visitation(&mu0, gamma).unwrap();
     // (I − γT) d = (1 − γ) μ0.
-    let td = c.propagate(&d.iter().map(|x| x / d.iter().sum::<f64>()).collect::<Vec<_>>(), 1);
+    let td = c.propagate(
+        &d.iter()
+            .map(|x| x / d.iter().sum::<f64>())
+            .collect::<Vec<_>>(),
+        1,
+    );
     let td = td.unwrap();
     let total: f64 = d.iter().sum();
     for i in 0..25 {
@@ -349,7 +361,11 @@ fn discounted_visitation_solves_its_linear_system_and_matches_the_series() {
     let mg = m.clone().with_gamma(gamma).unwrap();
     let v = evaluate_exact(&mg, &pi).unwrap();
     let r_pi: Vec<f64> = (0..25)
-        .map(|s| mg.rows(s).map(|r| pi.row_probs()[r] * mg.expected_reward(r)).sum())
+        .map(|s| {
+            mg.rows(s)
+                .map(|r| pi.row_probs()[r] * mg.expected_reward(r))
+                .sum()
+        })
         .collect();
     let lhs: f64 = mu0.iter().zip(&v).map(|(m, v)| m * v).sum();
     let rhs: f64 = d.iter().zip(&r_pi).map(|(d, r)| d * r).sum::<f64>() / (1.0 - gamma);

@@ -12,7 +12,7 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::measurement::{Measurement, ValueFormatter};
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 use rlforge_core::Rng;
 use rlforge_nn::optim::{Adam, AdamConfig, Optimizer, clip_grad_norm};
 use rlforge_nn::{
@@ -257,4 +257,77 @@ criterion_group! {
         .sample_size(30);
     targets = bench_mlp, bench_ppo
 }
-criterion_main!(benches);
+/// `RLFORGE_BENCH_MIN=1`: instead of criterion, print the minimum per-call thread CPU time
+/// over 200 batches of calls for the headline cases — on a shared, loaded box the minimum is
+/// the most reproducible figure.
+fn min_report() {
+    let clock = ThreadCpuTime { wall: false };
+    let min_us = |mut f: Box<dyn FnMut() + '_>, reps: usize| {
+        for _ in 0..reps {
+            f();
+        }
+        let mut best = u64::MAX;
+        for _ in 0..200 {
+            let t = clock.now_ns();
+            for _ in 0..reps {
+                f();
+            }
+            best = best.min(clock.now_ns() - t);
+        }
+        best as f64 / reps as f64 / 1e3
+    };
+    let mut rng = Rng::seed_from_u64(1);
+    for b in [64usize, 2048] {
+        let mut s = PpoStep::new(b, &mut rng);
+        let reps = if b == 64 { 20 } else { 2 };
+        println!(
+            "ppo_update/{b}: {:.1} us",
+            min_us(Box::new(|| s.step()), reps)
+        );
+    }
+    let mut ac = ActorCritic::new(ActorCriticSpec::default(), &mut rng).unwrap();
+    let cat = Categorical::new(2).unwrap();
+    let obs = randn(8 * 4, &mut rng);
+    let mut actions = vec![0usize; 8];
+    let mut r2 = Rng::seed_from_u64(2);
+    let t = min_us(
+        Box::new(|| {
+            let (logits, values) = ac.forward(black_box(&obs), 8).unwrap();
+            cat.sample(logits, &mut r2, &mut actions).unwrap();
+            black_box(values);
+        }),
+        50,
+    );
+    println!("inference/8: {t:.2} us");
+    let spec = MlpSpec::new(&[4, 64, 64, 2], Activation::Tanh, Activation::Identity);
+    let mut net = Mlp::new_orthogonal(spec, 0.01, &mut rng).unwrap();
+    for b in [1usize, 8, 64, 256, 2048] {
+        let x = randn(b * 4, &mut rng);
+        let gy = randn(b * 2, &mut rng);
+        let reps = (4096 / b).max(2);
+        let f = min_us(
+            Box::new(|| {
+                black_box(net.forward(&x, b).unwrap());
+            }),
+            reps,
+        );
+        let fb = min_us(
+            Box::new(|| {
+                net.zero_grad();
+                net.forward(&x, b).unwrap();
+                net.backward(&gy, None).unwrap();
+            }),
+            reps,
+        );
+        println!("mlp 4-64-64-2 batch {b}: forward {f:.2} us, forward+backward {fb:.2} us");
+    }
+}
+
+fn main() {
+    if std::env::var_os("RLFORGE_BENCH_MIN").is_some() {
+        min_report();
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

@@ -9,7 +9,7 @@
 //! squares in f64, then a few-ulp search over the f32-rounded coefficients against the f32
 //! evaluation below); `scripts/fit_tanh.py` reproduces them. The fit itself is good to
 //! 1.9e-8; the f32 evaluation (Horner, one division) brings the measured maximum absolute
-//! error against `f64::tanh` to **3.87e-7** (about 6.5 ulp of 1.0, at x = 7.2057), measured
+//! error against `f64::tanh` to **3.63e-7** (about 6 ulp of 1.0, at x = 5.9301), measured
 //! over every f32 in `[0, 12]` (the ignored test `tanh_error_exhaustive`; the function is
 //! exactly odd); the always-run test `tanh_error_bound_on_dense_grid` checks a dense grid.
 //! NaN propagates (the clamps are comparisons, not `min`/`max`).
@@ -102,7 +102,7 @@ const TANH_CLAMP: f32 = 9.0;
 const TANH_P: [f32; 5] = [
     0.999_999_9,
     0.133_731_92,
-    0.003_486_575,
+    0.003_486_574_9,
     2.047_170_9e-5,
     1.318_405_2e-8,
 ];
@@ -115,7 +115,7 @@ const TANH_Q: [f32; 5] = [
     7.702_593_6e-7,
 ];
 
-/// Branch-free rational approximation of `tanh` (max abs error 3.9e-7, see the module docs).
+/// Branch-free rational approximation of `tanh` (max abs error 3.63e-7, see the module docs).
 #[inline(always)]
 pub fn tanh(x: f32) -> f32 {
     // Comparisons rather than min/max so that NaN propagates; both compile to blends.
@@ -244,9 +244,9 @@ fn relu_backward_impl(g: &[f32], y: &[f32], dz: &mut [f32], bias_grad: &mut [f32
 fn identity_backward_impl(g: &[f32], dz: &mut [f32], bias_grad: &mut [f32]) {
     let n = bias_grad.len();
     for (gr, dr) in g.chunks_exact(n).zip(dz.chunks_exact_mut(n)) {
-        for j in 0..n {
-            dr[j] = gr[j];
-            bias_grad[j] += gr[j];
+        dr.copy_from_slice(gr);
+        for (b, &g) in bias_grad.iter_mut().zip(gr) {
+            *b += g;
         }
     }
 }
@@ -256,7 +256,7 @@ mod tests {
     use super::*;
 
     /// Every f32 step of 2^-12 over [-12, 12] (196,609 points) plus every f32 in [5.5, 6.5]:
-    /// the maximum absolute error against f64 tanh stays under the documented 3.9e-7.
+    /// the maximum absolute error against f64 tanh stays under the documented 3.63e-7 (+ margin).
     #[test]
     fn tanh_error_bound_on_dense_grid() {
         let mut max_err = 0.0f64;
@@ -284,7 +284,7 @@ mod tests {
             }
             assert!((-1.0..=1.0).contains(&y));
         }
-        assert!(max_err < 3.9e-7, "max abs error {max_err:e} at x = {worst}");
+        assert!(max_err < 3.7e-7, "max abs error {max_err:e} at x = {worst}");
         // Also within the same bound of the standard library's f32 tanh.
         for &x in xs.iter().step_by(7) {
             assert!((tanh(x) - x.tanh()).abs() < 4.0e-7, "{x}");
@@ -318,7 +318,7 @@ mod tests {
             bits += n as u32;
         }
         println!("tanh: max abs error over all f32 in [0, 12]: {max_err:e} at {worst}");
-        assert!(max_err < 3.9e-7);
+        assert!(max_err < 3.7e-7);
     }
 
     #[test]

@@ -103,6 +103,8 @@ impl ActorCriticSpec {
     }
 }
 
+// One value per ActorCritic, never moved in a hot path: boxing would only add indirection.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone)]
 enum Nets {
     Separate {
@@ -118,6 +120,21 @@ enum Nets {
         /// Trunk-output gradient from the value head.
         g_value: Vec<f32>,
     },
+}
+
+impl Nets {
+    /// The kernels in flat-buffer order.
+    fn kernels(&self) -> Vec<&MlpKernel> {
+        match self {
+            Nets::Separate { actor, critic } => vec![actor, critic],
+            Nets::Shared {
+                trunk,
+                policy,
+                value,
+                ..
+            } => vec![trunk, policy, value],
+        }
+    }
 }
 
 /// An actor-critic network pair (or trunk with two heads) over one flat buffer.
@@ -152,13 +169,14 @@ impl ActorCritic {
             s.push(out);
             MlpSpec::new(&s, act, Activation::Identity)
         };
-        let kernels: Vec<(MlpKernel, Vec<f64>)> = match spec.architecture {
+        // Build the nets with their per-layer gains (in flat-buffer order).
+        let (nets, gains): (Nets, Vec<Vec<f64>>) = match spec.architecture {
             Architecture::Separate => {
                 let actor = MlpKernel::new(widths(spec.policy_dim))?;
                 let critic = MlpKernel::new(widths(1))?;
                 let ga = rl_gains_with(actor.layers().len(), spec.hidden_gain, spec.policy_gain);
                 let gc = rl_gains_with(critic.layers().len(), spec.hidden_gain, spec.value_gain);
-                vec![(actor, ga), (critic, gc)]
+                (Nets::Separate { actor, critic }, vec![ga, gc])
             }
             Architecture::Shared => {
                 let mut t = vec![spec.obs_dim];
@@ -172,52 +190,33 @@ impl ActorCritic {
                 ))?;
                 let value = MlpKernel::new(MlpSpec::new(&[feat, 1], act, Activation::Identity))?;
                 let gt = vec![spec.hidden_gain; trunk.layers().len()];
-                vec![
-                    (trunk, gt),
-                    (policy, vec![spec.policy_gain]),
-                    (value, vec![spec.value_gain]),
-                ]
+                let nets = Nets::Shared {
+                    trunk,
+                    policy,
+                    value,
+                    g_trunk: Vec::new(),
+                    g_value: Vec::new(),
+                };
+                (
+                    nets,
+                    vec![gt, vec![spec.policy_gain], vec![spec.value_gain]],
+                )
             }
         };
+        let kernels = nets.kernels();
         let mut offsets = Vec::with_capacity(kernels.len() + 1);
         let mut off = 0;
-        for (k, _) in &kernels {
+        for k in &kernels {
             offsets.push(off);
             off += k.num_params();
         }
         offsets.push(off);
         let total = off + spec.log_std_dim;
         let mut params = vec![0.0f32; total];
-        for (i, (k, gains)) in kernels.iter().enumerate() {
-            k.init_orthogonal(
-                &mut params[offsets[i]..offsets[i] + k.num_params()],
-                gains,
-                rng,
-            )?;
+        for (i, (k, g)) in kernels.iter().zip(&gains).enumerate() {
+            k.init_orthogonal(&mut params[offsets[i]..offsets[i] + k.num_params()], g, rng)?;
         }
         params[off..].fill(spec.log_std_init);
-        let mut it = kernels.into_iter().map(|(k, _)| k);
-        let nets = match spec.architecture {
-            Architecture::Separate => {
-                let (Some(actor), Some(critic)) = (it.next(), it.next()) else {
-                    unreachable!("two kernels were built for separate networks")
-                };
-                Nets::Separate { actor, critic }
-            }
-            Architecture::Shared => {
-                let (Some(trunk), Some(policy), Some(value)) = (it.next(), it.next(), it.next())
-                else {
-                    unreachable!("three kernels were built for a shared trunk")
-                };
-                Nets::Shared {
-                    trunk,
-                    policy,
-                    value,
-                    g_trunk: Vec::new(),
-                    g_value: Vec::new(),
-                }
-            }
-        };
         Ok(Self {
             spec,
             nets,

@@ -41,26 +41,31 @@ pub struct Categorical {
     n: usize,
 }
 
-/// Log-softmax of one row into `out`; returns the row's probabilities' normaliser pieces.
+/// Log-softmax of one row into `logp` and the probabilities into `p` (one `exp` per entry
+/// and one `ln` per row).
 #[inline]
-fn log_softmax_row(z: &[f32], out: &mut [f32]) {
+fn log_softmax_row(z: &[f32], logp: &mut [f32], p: &mut [f32]) {
     let m = z.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let s: f32 = z.iter().map(|&v| (v - m).exp()).sum();
+    let mut s = 0.0f32;
+    for (e, &v) in p.iter_mut().zip(z) {
+        *e = (v - m).exp();
+        s += *e;
+    }
     let lse = m + s.ln();
-    for (o, &v) in out.iter_mut().zip(z) {
-        *o = v - lse;
+    let inv = 1.0 / s;
+    for ((l, e), &v) in logp.iter_mut().zip(p.iter_mut()).zip(z) {
+        *l = v - lse;
+        *e *= inv;
     }
 }
 
-/// `-Σ p log p` of a log-probability row, treating `p = 0` terms as 0.
+/// `-Σ p log p` of a row, treating `p = 0` terms as 0.
 #[inline]
-fn entropy_row(logp: &[f32]) -> f32 {
+fn entropy_row(logp: &[f32], p: &[f32]) -> f32 {
     -logp
         .iter()
-        .map(|&l| {
-            let p = l.exp();
-            if p > 0.0 { p * l } else { 0.0 }
-        })
+        .zip(p)
+        .map(|(&l, &p)| if p > 0.0 { p * l } else { 0.0 })
         .sum::<f32>()
 }
 
@@ -102,19 +107,20 @@ impl Categorical {
         Ok(())
     }
 
-    /// Runs `f(row, log_softmax(row))` for every row.
-    fn for_rows(&self, logits: &[f32], mut f: impl FnMut(usize, &[f32])) {
-        let mut stack = [0.0f32; Self::STACK];
+    /// Runs `f(row, log_softmax(row), softmax(row))` for every row.
+    fn for_rows(&self, logits: &[f32], mut f: impl FnMut(usize, &[f32], &[f32])) {
+        let mut stack = [0.0f32; 2 * Self::STACK];
         let mut heap = Vec::new();
         let buf: &mut [f32] = if self.n <= Self::STACK {
-            &mut stack[..self.n]
+            &mut stack[..2 * self.n]
         } else {
-            heap.resize(self.n, 0.0);
+            heap.resize(2 * self.n, 0.0);
             &mut heap
         };
+        let (lp, p) = buf.split_at_mut(self.n);
         for (r, z) in logits.chunks_exact(self.n).enumerate() {
-            log_softmax_row(z, buf);
-            f(r, buf);
+            log_softmax_row(z, lp, p);
+            f(r, lp, p);
         }
     }
 
@@ -122,12 +128,10 @@ impl Categorical {
     pub fn log_softmax(&self, logits: &[f32], out: &mut [f32]) -> Result<()> {
         self.batch(logits)?;
         check_len("Categorical::log_softmax out", logits.len(), out.len())?;
-        for (z, o) in logits
-            .chunks_exact(self.n)
-            .zip(out.chunks_exact_mut(self.n))
-        {
-            log_softmax_row(z, o);
-        }
+        let n = self.n;
+        self.for_rows(logits, |r, lp, _| {
+            out[r * n..(r + 1) * n].copy_from_slice(lp)
+        });
         Ok(())
     }
 
@@ -137,7 +141,7 @@ impl Categorical {
         check_len("Categorical actions", batch, actions.len())?;
         check_len("Categorical log_prob out", batch, log_prob.len())?;
         self.check_actions(actions)?;
-        self.for_rows(logits, |r, lp| log_prob[r] = lp[actions[r]]);
+        self.for_rows(logits, |r, lp, _| log_prob[r] = lp[actions[r]]);
         Ok(())
     }
 
@@ -145,7 +149,7 @@ impl Categorical {
     pub fn entropy(&self, logits: &[f32], entropy: &mut [f32]) -> Result<()> {
         let batch = self.batch(logits)?;
         check_len("Categorical entropy out", batch, entropy.len())?;
-        self.for_rows(logits, |r, lp| entropy[r] = entropy_row(lp));
+        self.for_rows(logits, |r, lp, p| entropy[r] = entropy_row(lp, p));
         Ok(())
     }
 
@@ -162,9 +166,9 @@ impl Categorical {
         check_len("Categorical log_prob out", batch, log_prob.len())?;
         check_len("Categorical entropy out", batch, entropy.len())?;
         self.check_actions(actions)?;
-        self.for_rows(logits, |r, lp| {
+        self.for_rows(logits, |r, lp, p| {
             log_prob[r] = lp[actions[r]];
-            entropy[r] = entropy_row(lp);
+            entropy[r] = entropy_row(lp, p);
         });
         Ok(())
     }
@@ -173,13 +177,13 @@ impl Categorical {
     pub fn sample(&self, logits: &[f32], rng: &mut Rng, actions: &mut [usize]) -> Result<()> {
         let batch = self.batch(logits)?;
         check_len("Categorical::sample actions", batch, actions.len())?;
-        self.for_rows(logits, |r, lp| {
+        self.for_rows(logits, |r, _, ps| {
             let u = rng.uniform();
             let mut acc = 0.0f64;
             let mut pick = None;
             let mut last = 0;
-            for (j, &l) in lp.iter().enumerate() {
-                let p = (l as f64).exp();
+            for (j, &p) in ps.iter().enumerate() {
+                let p = p as f64;
                 if p > 0.0 {
                     acc += p;
                     last = j;
@@ -236,13 +240,12 @@ impl Categorical {
         )?;
         self.check_actions(actions)?;
         let n = self.n;
-        self.for_rows(logits, |r, lp| {
+        self.for_rows(logits, |r, lp, ps| {
             let wl = d_logp.map_or(0.0, |d| d[r]);
             let we = d_entropy.map_or(0.0, |d| d[r]);
-            let h = if we != 0.0 { entropy_row(lp) } else { 0.0 };
+            let h = if we != 0.0 { entropy_row(lp, ps) } else { 0.0 };
             let out = &mut d_logits[r * n..(r + 1) * n];
-            for (j, (o, &l)) in out.iter_mut().zip(lp).enumerate() {
-                let p = l.exp();
+            for (j, ((o, &l), &p)) in out.iter_mut().zip(lp).zip(ps).enumerate() {
                 let onehot = if j == actions[r] { 1.0 } else { 0.0 };
                 let de = if p > 0.0 { -p * (l + h) } else { 0.0 };
                 *o = wl * (onehot - p) + we * de;
@@ -733,7 +736,7 @@ mod tests {
     #[test]
     fn categorical_sampling_frequencies_mode_and_extremes() {
         let cat = Categorical::new(3).unwrap();
-        let logits: Vec<f32> = [0.0f32, (2.0f32).ln(), (5.0f32).ln()].repeat(1);
+        let logits: Vec<f32> = [0.0f32, (2.0f32).ln(), (5.0f32).ln()].to_vec();
         let mut rng = Rng::seed_from_u64(4);
         let mut counts = [0usize; 3];
         let mut a = [0usize; 1];

@@ -402,6 +402,7 @@ mod tests {
             tv_sec: 0,
             tv_nsec: 0,
         };
+        // SAFETY: `ts` is a valid, writable timespec and the clock id is valid on Linux.
         unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
         ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
     }
@@ -422,8 +423,11 @@ mod tests {
         best
     }
 
+    /// Measurement tool behind the kernel choice in `mlp.rs` (not a check): per-shape thread
+    /// CPU time of sgemm against the unpacked kernels at the CartPole sizes.
+    /// `cargo test --release -p rlforge-nn --lib shapes_timing -- --ignored --nocapture`
     #[test]
-    #[ignore]
+    #[ignore = "timing report, not a check"]
     fn shapes_timing() {
         for &bsz in &[1usize, 8, 64, 256, 2048] {
             for &(i, o) in &[(4usize, 64usize), (64, 64), (64, 2), (64, 1)] {

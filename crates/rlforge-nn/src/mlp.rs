@@ -419,6 +419,20 @@ fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
         let r1 = (r0 + T).min(rows);
         for c0 in (0..cols).step_by(T) {
             let c1 = (c0 + T).min(cols);
+            if r1 - r0 == T && c1 - c0 == T {
+                // Full tile through a fixed-size buffer: no bounds checks in the shuffle.
+                let mut tile = [[0.0f32; T]; T];
+                for (r, row) in tile.iter_mut().enumerate() {
+                    row.copy_from_slice(&src[(r0 + r) * cols + c0..(r0 + r) * cols + c0 + T]);
+                }
+                for c in 0..T {
+                    let d = &mut dst[(c0 + c) * rows + r0..(c0 + c) * rows + r0 + T];
+                    for (r, x) in d.iter_mut().enumerate() {
+                        *x = tile[r][c];
+                    }
+                }
+                continue;
+            }
             for c in c0..c1 {
                 let drow = &mut dst[c * rows + r0..c * rows + r1];
                 for (d, r) in drow.iter_mut().zip(r0..r1) {

@@ -395,7 +395,7 @@ impl Optimizer for RmsProp {
                     RmsPropStyle::TfLike => self.grad_avg[i] * alpha + w * g,
                 };
                 self.grad_avg[i] = ga;
-                sq + -1.0 * ga * ga
+                sq - ga * ga // torch: square_avg.addcmul(grad_avg, grad_avg, value=-1)
             } else {
                 sq
             };
@@ -682,7 +682,10 @@ impl LrSchedule {
     }
 }
 
+// The PyTorch reference values are printed with 9 significant digits, f32's round-trip
+// precision.
 #[cfg(test)]
+#[allow(clippy::excessive_precision)]
 mod tests {
     use super::*;
 

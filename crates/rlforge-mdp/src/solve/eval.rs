@@ -3,7 +3,7 @@
 
 use super::termination::check_proper_weights;
 use super::{
-    SolveOptions, Sweeper, check_policy_shape, check_values_shape, linalg, policy_backup, q_rows,
+    PolicyRef, SolveOptions, Sweeper, check_policy_shape, check_values_shape, linalg, q_rows,
 };
 use crate::error::{MdpError, Result};
 use crate::model::{Kernel, Mdp};
@@ -117,10 +117,10 @@ pub fn evaluate_iterative_with(
     check_policy_shape(mdp, policy)?;
     let sw = Sweeper::new(opts.threads)?;
     let mut v = vec![0.0; mdp.n_states()];
-    let (iterations, residual, error_bound) = iterate_weights(
+    let (iterations, residual, error_bound) = iterate_policy(
         mdp,
         &sw,
-        policy.row_probs(),
+        PolicyRef::Weights(policy.row_probs()),
         &mut v,
         opts.epsilon,
         opts.max_iterations,
@@ -133,13 +133,13 @@ pub fn evaluate_iterative_with(
     })
 }
 
-/// Jacobi policy evaluation on row weights from the given `v` (warm start) to accuracy
+/// Jacobi policy evaluation from the given `v` (warm start) to accuracy
 /// `target`; returns (sweeps, last ‖ΔV‖∞, certified error bound). See
 /// [`evaluate_iterative_with`].
-pub(crate) fn iterate_weights(
+pub(crate) fn iterate_policy(
     mdp: &Mdp,
     sw: &Sweeper,
-    weights: &[f64],
+    pol: PolicyRef<'_>,
     v: &mut Vec<f64>,
     target: f64,
     max_iterations: usize,
@@ -150,8 +150,8 @@ pub(crate) fn iterate_weights(
         let factor = if gamma < 1.0 {
             gamma / (1.0 - gamma)
         } else {
-            check_proper_weights(mdp, weights)?;
-            termination_steps_bound(mdp, k, sw, weights, max_iterations)? - 1.0
+            check_proper_weights(mdp, &pol.weights(mdp))?;
+            termination_steps_bound(mdp, k, sw, pol, max_iterations)? - 1.0
         };
         let rewards = mdp.row_rewards();
         let mut next = vec![0.0; v.len()];
@@ -159,7 +159,7 @@ pub(crate) fn iterate_weights(
         loop {
             let cur: &[f64] = v;
             let delta = sw.map_max_diff(cur, &mut next, |s| {
-                policy_backup(k, mdp.rows(s), rewards, weights, gamma, cur)
+                pol.backup(k, mdp, rewards, gamma, s, cur)
             });
             sweeps += 1;
             std::mem::swap(v, &mut next);
@@ -172,7 +172,11 @@ pub(crate) fn iterate_weights(
                     method: "iterative policy evaluation",
                     iterations: sweeps,
                     residual: delta,
-                    target: if factor > 0.0 { target / factor } else { target },
+                    target: if factor > 0.0 {
+                        target / factor
+                    } else {
+                        target
+                    },
                 });
             }
         }
@@ -185,7 +189,7 @@ fn termination_steps_bound<K: super::SweepKernel>(
     mdp: &Mdp,
     k: &K,
     sw: &Sweeper,
-    weights: &[f64],
+    pol: PolicyRef<'_>,
     max_iterations: usize,
 ) -> Result<f64> {
     let mut u: Vec<f64> = mdp
@@ -204,9 +208,7 @@ fn termination_steps_bound<K: super::SweepKernel>(
         sum += norm;
         let cur: &[f64] = &u;
         // u ← P_π u: the policy backup with zero rewards and γ = 1.
-        sw.map_max_diff(cur, &mut next, |s| {
-            policy_backup(k, mdp.rows(s), &zero, weights, 1.0, cur)
-        });
+        sw.map_max_diff(cur, &mut next, |s| pol.backup(k, mdp, &zero, 1.0, s, cur));
         std::mem::swap(&mut u, &mut next);
     }
     Err(MdpError::NotConverged {
@@ -294,7 +296,8 @@ mod tests {
     fn leaky(p: f64, gamma: f64) -> Mdp {
         let mut b = MdpBuilder::new(2, 1);
         b.gamma(gamma).terminal(1);
-        b.transition(0, 0, 0, p, 1.0).transition(0, 0, 1, 1.0 - p, 1.0);
+        b.transition(0, 0, 0, p, 1.0)
+            .transition(0, 0, 1, 1.0 - p, 1.0);
         b.build().unwrap()
     }
 
@@ -320,10 +323,14 @@ mod tests {
             let m = leaky(p, 1.0);
             let w = vec![1.0];
             let sw = Sweeper { pool: None };
-            let nbar = with_kernel!(&m, |k| termination_steps_bound(&m, k, &sw, &w, 100_000))
-                .unwrap();
+            let pol = PolicyRef::Weights(&w);
+            let nbar =
+                with_kernel!(&m, |k| termination_steps_bound(&m, k, &sw, pol, 100_000)).unwrap();
             let steps = 1.0 / (1.0 - p);
-            assert!(nbar >= steps - 1e-9 && nbar <= 4.0 * steps + 1.0, "{p}: {nbar}");
+            assert!(
+                nbar >= steps - 1e-9 && nbar <= 4.0 * steps + 1.0,
+                "{p}: {nbar}"
+            );
         }
     }
 
@@ -332,7 +339,8 @@ mod tests {
         let m = leaky(0.5, 0.9);
         let other = {
             let mut b = MdpBuilder::new(1, 2);
-            b.transition(0, 0, 0, 1.0, 0.0).transition(0, 1, 0, 1.0, 0.0);
+            b.transition(0, 0, 0, 1.0, 0.0)
+                .transition(0, 1, 0, 1.0, 0.0);
             b.gamma(0.5).build().unwrap()
         };
         let pi = Policy::uniform(&other);
@@ -359,7 +367,8 @@ mod tests {
     #[test]
     fn views_list_available_actions() {
         let mut b = MdpBuilder::new(2, 3);
-        b.transition(0, 0, 0, 1.0, 1.0).transition(0, 2, 1, 1.0, 2.0);
+        b.transition(0, 0, 0, 1.0, 1.0)
+            .transition(0, 2, 1, 1.0, 2.0);
         b.transition(1, 1, 1, 1.0, 3.0);
         let m = b.gamma(0.5).build().unwrap();
         let q = q_values(&m, &[0.0, 0.0]).unwrap();

@@ -1,7 +1,7 @@
 //! Finite-horizon backward induction: optimal time-dependent values and policies.
 
-use crate::error::{MdpError, Result};
 use super::SweepKernel;
+use crate::error::{MdpError, Result};
 use crate::model::Mdp;
 use crate::with_kernel;
 use std::time::{Duration, Instant};
@@ -87,7 +87,8 @@ mod tests {
         // 0.6·(t − 1), so cash out when fewer than 3 steps (0.6·1 < 1, 0.6·2 > 1) remain.
         let mut b = MdpBuilder::new(3, 2);
         b.gamma(1.0).terminal(2);
-        b.transition(0, 0, 2, 1.0, 1.0).transition(0, 1, 1, 1.0, 0.0);
+        b.transition(0, 0, 2, 1.0, 1.0)
+            .transition(0, 1, 1, 1.0, 0.0);
         b.transition(1, 0, 1, 1.0, 0.6);
         let m = b.build().unwrap();
         let h = 5;

@@ -24,7 +24,7 @@ pub(crate) fn solve_dense(a: &mut [f64], n: usize, b: &mut [f64]) -> Result<()> 
                 p = i;
             }
         }
-        if !(best > tiny) {
+        if best.is_nan() || best <= tiny {
             return Err(MdpError::Singular { pivot: k });
         }
         if p != k {

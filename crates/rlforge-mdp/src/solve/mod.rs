@@ -240,53 +240,45 @@ impl Sweeper {
         F: Fn(usize) -> f64 + Sync,
     {
         let (lo, hi) = self.map_diff_range(old, out, f);
-        // max |d| = max(hi, −lo); NaN (from ∞ − ∞) is reported as +∞.
-        let m = hi.max(-lo);
-        if lo.is_nan() || hi.is_nan() { f64::INFINITY } else { m }
+        hi.max(-lo).max(0.0)
     }
 
     /// Sets `out[i] = f(i)` for every index and returns (min, max) of `out[i] − old[i]`
-    /// (NaN if a difference is NaN). Both are 0 or beyond (the range always contains 0,
-    /// which keeps the reduction's identity exact).
+    /// ((+∞, −∞) for no index). NaN differences (∞ − ∞) are skipped: a value can only become
+    /// NaN after it became ±∞, which already showed as an infinite difference.
     pub(crate) fn map_diff_range<F>(&self, old: &[f64], out: &mut [f64], f: F) -> (f64, f64)
     where
         F: Fn(usize) -> f64 + Sync,
     {
         let chunk = |(ci, c): (usize, &mut [f64])| -> (f64, f64) {
             let base = ci * CHUNK_STATES;
-            let (mut lo, mut hi) = (0.0f64, 0.0f64);
-            let mut nan = false;
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
             for (j, o) in c.iter_mut().enumerate() {
                 let i = base + j;
                 let x = f(i);
                 let d = x - old[i];
-                lo = lo.min(d);
-                hi = hi.max(d);
-                nan |= d.is_nan();
+                // Plain comparisons (not f64::min/max, whose NaN rules cost extra
+                // instructions) compile to branch-free minsd/maxsd.
+                lo = if d < lo { d } else { lo };
+                hi = if d > hi { d } else { hi };
                 *o = x;
             }
-            if nan { (f64::NAN, f64::NAN) } else { (lo, hi) }
+            (lo, hi)
         };
-        // min/max are exact and order independent, so any reduction tree gives the same
-        // result; NaN propagates through `join`.
-        let join = |a: (f64, f64), b: (f64, f64)| {
-            if a.0.is_nan() || b.0.is_nan() {
-                (f64::NAN, f64::NAN)
-            } else {
-                (a.0.min(b.0), a.1.max(b.1))
-            }
-        };
+        // min and max are exact and order independent, so any reduction tree gives the
+        // same result.
+        let join = |a: (f64, f64), b: (f64, f64)| (a.0.min(b.0), a.1.max(b.1));
         match &self.pool {
             None => out
                 .chunks_mut(CHUNK_STATES)
                 .enumerate()
                 .map(chunk)
-                .fold((0.0, 0.0), join),
+                .fold((f64::INFINITY, f64::NEG_INFINITY), join),
             Some(p) => p.install(|| {
                 out.par_chunks_mut(CHUNK_STATES)
                     .enumerate()
                     .map(chunk)
-                    .reduce(|| (0.0, 0.0), join)
+                    .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), join)
             }),
         }
     }
@@ -304,11 +296,7 @@ impl Sweeper {
         };
         match &self.pool {
             None => out.chunks_mut(CHUNK_STATES).enumerate().for_each(chunk),
-            Some(p) => p.install(|| {
-                out.par_chunks_mut(CHUNK_STATES)
-                    .enumerate()
-                    .for_each(chunk)
-            }),
+            Some(p) => p.install(|| out.par_chunks_mut(CHUNK_STATES).enumerate().for_each(chunk)),
         }
     }
 }
@@ -350,16 +338,16 @@ pub(crate) fn bellman_max<K: SweepKernel>(
     gamma: f64,
     v: &[f64],
 ) -> f64 {
+    if rows.is_empty() {
+        return 0.0;
+    }
     let mut best = f64::NEG_INFINITY;
-    let mut any = false;
     for row in rows {
         let q = rewards[row] + gamma * k.dot(row, v);
-        if !any || q > best {
-            best = q;
-            any = true;
-        }
+        // A select, not a branch: which action wins is data dependent and would mispredict.
+        best = if q > best { q } else { best };
     }
-    if any { best } else { 0.0 }
+    best
 }
 
 /// The policy backup of one state: Σ_rows π(row) (R + γ P v), rows with π = 0 skipped.
@@ -380,6 +368,46 @@ pub(crate) fn policy_backup<K: SweepKernel>(
         }
     }
     acc
+}
+
+/// A policy as the sweeps see it: stochastic weights per row, or one row per state (the
+/// faster path for deterministic policies; the same bits, since 1.0·x = x).
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum PolicyRef<'a> {
+    /// π(row) for every row.
+    Weights(&'a [f64]),
+    /// The chosen row of every state (`usize::MAX` for terminal states).
+    Rows(&'a [usize]),
+}
+
+impl<'a> PolicyRef<'a> {
+    /// Σ_rows π(row) (R + γ P v) at state `s`.
+    #[inline]
+    pub(crate) fn backup<K: SweepKernel>(
+        self,
+        k: &K,
+        mdp: &Mdp,
+        rewards: &[f64],
+        gamma: f64,
+        s: usize,
+        v: &[f64],
+    ) -> f64 {
+        match self {
+            PolicyRef::Weights(w) => policy_backup(k, mdp.rows(s), rewards, w, gamma, v),
+            PolicyRef::Rows(r) => match r[s] {
+                usize::MAX => 0.0,
+                row => rewards[row] + gamma * k.dot(row, v),
+            },
+        }
+    }
+
+    /// Row weights (allocated for [`PolicyRef::Rows`]).
+    pub(crate) fn weights(self, mdp: &Mdp) -> std::borrow::Cow<'a, [f64]> {
+        match self {
+            PolicyRef::Weights(w) => std::borrow::Cow::Borrowed(w),
+            PolicyRef::Rows(r) => std::borrow::Cow::Owned(one_hot(mdp, r)),
+        }
+    }
 }
 
 /// Q = R + γ P v for every row, on the sweeper's threads.
@@ -412,12 +440,21 @@ pub(crate) fn bellman_residual(mdp: &Mdp, q: &[f64], v: &[f64]) -> f64 {
             continue;
         }
         let best = q[rows].iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let d = (best - v[s]).abs();
-        if !(d <= m) {
-            m = if d.is_nan() { f64::INFINITY } else { d };
-        }
+        m = max_change(m, (best - v[s]).abs());
     }
     m
+}
+
+/// The running max of |changes|, with NaN (from ∞ − ∞) counted as +∞.
+#[inline]
+pub(crate) fn max_change(m: f64, d: f64) -> f64 {
+    if d.is_nan() {
+        f64::INFINITY
+    } else if d > m {
+        d
+    } else {
+        m
+    }
 }
 
 /// Per state the row of the lowest-index action whose value is within `tol` of the best

@@ -1,11 +1,11 @@
 //! Policy iteration (Howard 1960) and modified policy iteration (Puterman & Shin 1978).
 
-use super::eval::{exact_from_weights, iterate_weights};
+use super::eval::{exact_from_weights, iterate_policy};
 use super::termination::{check_proper_weights, proper_rows};
 use super::vi::finish;
 use super::{
-    EvalMethod, Solution, SolveOptions, Sweeper, bellman_residual, greedy_rows, one_hot,
-    policy_backup, q_rows, rows_to_actions, vi_threshold,
+    EvalMethod, PolicyRef, Solution, SolveOptions, Sweeper, bellman_residual, greedy_rows,
+    max_change, one_hot, q_rows, rows_to_actions, vi_threshold,
 };
 use crate::error::{MdpError, Result};
 use crate::model::Mdp;
@@ -14,7 +14,7 @@ use std::time::Instant;
 
 /// [`EvalMethod::Auto`] evaluates exactly up to this many states, iteratively above: a
 /// dense LU costs (2/3)·S³ flops against O(entries) per Jacobi sweep.
-pub const EXACT_EVAL_AUTO_MAX_STATES: usize = 1024;
+pub const EXACT_EVAL_AUTO_MAX_STATES: usize = 512;
 
 /// Relative tolerance under which two Q-values count as tied after an exact evaluation
 /// (round-off of the LU solve), times (1 + ‖V‖∞).
@@ -74,11 +74,12 @@ pub fn policy_iteration(mdp: &Mdp, opts: &SolveOptions) -> Result<Solution> {
     let mut sweeps = 0;
     loop {
         iterations += 1;
-        let w = one_hot(mdp, &rows);
         if exact {
+            let w = one_hot(mdp, &rows);
             v = exact_from_weights(mdp, &w, "policy iteration (exact evaluation)")?;
         } else {
-            let (k, _, _) = iterate_weights(mdp, &sw, &w, &mut v, delta, opts.max_iterations)?;
+            let pol = PolicyRef::Rows(&rows);
+            let (k, _, _) = iterate_policy(mdp, &sw, pol, &mut v, delta, opts.max_iterations)?;
             sweeps += k;
         }
         let q = with_kernel!(mdp, |k| q_rows(&sw, mdp, k, &v));
@@ -143,10 +144,17 @@ pub fn modified_policy_iteration(mdp: &Mdp, opts: &SolveOptions) -> Result<Solut
             .map(|&t| if t { 0.0 } else { c })
             .collect()
     } else {
-        let w = one_hot(mdp, &initial_rows(mdp)?);
+        let rows = initial_rows(mdp)?;
+        let pol = PolicyRef::Rows(&rows);
         let mut v = vec![0.0; n];
-        let (k, _, _) =
-            iterate_weights(mdp, &sw, &w, &mut v, opts.epsilon / 8.0, opts.max_iterations)?;
+        let (k, _, _) = iterate_policy(
+            mdp,
+            &sw,
+            pol,
+            &mut v,
+            opts.epsilon / 8.0,
+            opts.max_iterations,
+        )?;
         sweeps += k;
         v
     };
@@ -162,11 +170,12 @@ pub fn modified_policy_iteration(mdp: &Mdp, opts: &SolveOptions) -> Result<Solut
             // u⁰ = L vⁿ = Q at the greedy rows.
             let mut change = 0.0f64;
             for s in 0..n {
-                let u = if rows[s] == usize::MAX { 0.0 } else { q[rows[s]] };
-                let d = (u - v[s]).abs();
-                if !(d <= change) {
-                    change = if d.is_nan() { f64::INFINITY } else { d };
-                }
+                let u = if rows[s] == usize::MAX {
+                    0.0
+                } else {
+                    q[rows[s]]
+                };
+                change = max_change(change, (u - v[s]).abs());
                 next[s] = u;
             }
             std::mem::swap(&mut v, &mut next);
@@ -181,11 +190,11 @@ pub fn modified_policy_iteration(mdp: &Mdp, opts: &SolveOptions) -> Result<Solut
                     target: threshold,
                 });
             }
-            let w = one_hot(mdp, &rows);
+            let pol = PolicyRef::Rows(&rows);
             for _ in 0..opts.mpi_sweeps {
                 let cur: &[f64] = &v;
                 sw.map_max_diff(cur, &mut next, |s| {
-                    policy_backup(k, mdp.rows(s), rewards, &w, gamma, cur)
+                    pol.backup(k, mdp, rewards, gamma, s, cur)
                 });
                 std::mem::swap(&mut v, &mut next);
                 sweeps += 1;

@@ -199,7 +199,8 @@ mod tests {
         let mut b = MdpBuilder::new(4, 2);
         b.gamma(1.0).terminal(2);
         b.transition(0, 0, 1, 1.0, -1.0);
-        b.transition(0, 1, 0, 0.5, -1.0).transition(0, 1, 2, 0.5, -1.0);
+        b.transition(0, 1, 0, 0.5, -1.0)
+            .transition(0, 1, 2, 0.5, -1.0);
         b.transition(1, 0, 2, 1.0, -1.0);
         b.transition(1, 1, 1, 1.0, 0.0);
         if with_trap {
@@ -256,10 +257,14 @@ mod tests {
         // loops. Terminating with positive probability is not enough: no proper policy.
         let mut b = MdpBuilder::new(3, 2);
         b.gamma(1.0).terminal(2);
-        b.transition(0, 0, 2, 0.5, 0.0).transition(0, 0, 1, 0.5, 0.0);
+        b.transition(0, 0, 2, 0.5, 0.0)
+            .transition(0, 0, 1, 0.5, 0.0);
         b.transition(0, 1, 0, 1.0, 0.0);
         b.transition(1, 0, 1, 1.0, 0.0);
         let m = b.build().unwrap();
-        assert_eq!(proper_policy(&m), Err(MdpError::NonTerminating { state: 0 }));
+        assert_eq!(
+            proper_policy(&m),
+            Err(MdpError::NonTerminating { state: 0 })
+        );
     }
 }

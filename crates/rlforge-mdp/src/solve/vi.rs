@@ -3,8 +3,8 @@
 
 use super::termination::{check_proper_weights, proper_rows};
 use super::{
-    Solution, SolveOptions, Stopping, Sweeper, bellman_max, bellman_residual, greedy_rows, one_hot, q_rows,
-    rows_to_actions, vi_threshold,
+    Solution, SolveOptions, Stopping, Sweeper, bellman_max, bellman_residual, greedy_rows,
+    max_change, one_hot, q_rows, rows_to_actions, vi_threshold,
 };
 use crate::error::{MdpError, Result};
 use crate::model::Mdp;
@@ -78,7 +78,16 @@ pub fn value_iteration(mdp: &Mdp, opts: &SolveOptions) -> Result<Solution> {
             }
         }
     }
-    finish(mdp, &sw, v, opts.epsilon, iterations, iterations, t0, "value iteration")
+    finish(
+        mdp,
+        &sw,
+        v,
+        opts.epsilon,
+        iterations,
+        iterations,
+        t0,
+        "value iteration",
+    )
 }
 
 /// Gauss–Seidel value iteration: in-place sweeps in state order, each backup using the
@@ -110,10 +119,7 @@ pub fn gauss_seidel(mdp: &Mdp, opts: &SolveOptions) -> Result<Solution> {
             let mut delta = 0.0f64;
             for s in 0..n {
                 let x = bellman_max(k, mdp.rows(s), rewards, gamma, &v);
-                let d = (x - v[s]).abs();
-                if !(d <= delta) {
-                    delta = if d.is_nan() { f64::INFINITY } else { d };
-                }
+                delta = max_change(delta, (x - v[s]).abs());
                 v[s] = x;
             }
             iterations += 1;
@@ -139,10 +145,19 @@ pub fn gauss_seidel(mdp: &Mdp, opts: &SolveOptions) -> Result<Solution> {
             }
         }
     });
-    finish(mdp, &sw, v, opts.epsilon, iterations, iterations, t0, "Gauss-Seidel value iteration")
+    finish(
+        mdp,
+        &sw,
+        v,
+        opts.epsilon,
+        iterations,
+        iterations,
+        t0,
+        "Gauss-Seidel value iteration",
+    )
 }
 
-/// One Jacobi Bellman sweep `out = L v` (out[s] = max_a R(s,a) + γ Σ_s' P(s'|s,a) v[s'],
+/// One Jacobi Bellman sweep `out = L v` (`out[s] = max_a R(s,a) + γ Σ_s' P(s'|s,a) v[s']`,
 /// 0 at terminal states) on the sweeper's threads; returns ‖out − v‖∞. This is one
 /// iteration of [`value_iteration`], bit-identical for any thread count.
 pub fn bellman_sweep(mdp: &Mdp, sweeper: &Sweeper, v: &[f64], out: &mut [f64]) -> Result<f64> {
@@ -209,8 +224,10 @@ mod tests {
     fn gamma_zero_is_one_exact_sweep() {
         let mut b = MdpBuilder::new(2, 2);
         b.gamma(0.0);
-        b.transition(0, 0, 1, 1.0, 3.0).transition(0, 1, 0, 1.0, 5.0);
-        b.transition(1, 0, 0, 1.0, -1.0).transition(1, 1, 1, 1.0, -2.0);
+        b.transition(0, 0, 1, 1.0, 3.0)
+            .transition(0, 1, 0, 1.0, 5.0);
+        b.transition(1, 0, 0, 1.0, -1.0)
+            .transition(1, 1, 1, 1.0, -2.0);
         let m = b.build().unwrap();
         for sol in [
             value_iteration(&m, &SolveOptions::default()).unwrap(),
@@ -223,13 +240,19 @@ mod tests {
 
     #[test]
     fn span_rule_stops_early_with_values_within_half_epsilon() {
-        // Every row has the same successor distribution: V_{k+1} − V_k is nearly constant
-        // across states after one sweep, so the span rule stops after a few sweeps while the
-        // sup-norm rule needs ~log(ε)/log(γ).
+        // Dense random rows overlap a lot, so V_{k+1} − V_k becomes nearly constant across
+        // states quickly: its span contracts much faster than γ while its sup norm does not,
+        // so the span rule stops after far fewer sweeps than the sup-norm rule.
         let m = crate::random::random_dense(30, 3, 0.95, 5, crate::model::Storage::Dense).unwrap();
         let eps = 1e-6;
-        let sup = value_iteration(&m, &SolveOptions { epsilon: 1e-10, ..Default::default() })
-            .unwrap();
+        let sup = value_iteration(
+            &m,
+            &SolveOptions {
+                epsilon: 1e-12,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let span = value_iteration(
             &m,
             &SolveOptions {
@@ -239,9 +262,19 @@ mod tests {
             },
         )
         .unwrap();
-        let err = sup.v.iter().zip(&span.v).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = sup
+            .v
+            .iter()
+            .zip(&span.v)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < eps / 2.0, "{err}");
-        assert!(span.iterations * 3 < sup.iterations, "{} vs {}", span.iterations, sup.iterations);
+        assert!(
+            span.iterations * 3 < sup.iterations,
+            "{} vs {}",
+            span.iterations,
+            sup.iterations
+        );
     }
 
     #[test]
@@ -269,7 +302,8 @@ mod tests {
         // both actions are greedy; the lowest index loops forever, so the exit is chosen.
         let mut b = MdpBuilder::new(2, 2);
         b.gamma(1.0).terminal(1);
-        b.transition(0, 0, 0, 1.0, 0.0).transition(0, 1, 1, 1.0, 0.0);
+        b.transition(0, 0, 0, 1.0, 0.0)
+            .transition(0, 1, 1, 1.0, 0.0);
         let m = b.build().unwrap();
         let sol = value_iteration(&m, &SolveOptions::default()).unwrap();
         assert_eq!(sol.v, vec![0.0, 0.0]);

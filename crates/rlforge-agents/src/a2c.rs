@@ -1,0 +1,403 @@
+//! Advantage Actor-Critic (Mnih et al. 2016, synchronous) as stable-baselines3's `A2C`:
+//! `n_steps` steps of every env, advantages by GAE (`gae_lambda = 1`: n-step returns minus
+//! values), one gradient step on the whole rollout with
+//! `L = -mean(A log π) - c_e mean(H) + c_v mean((R - V)²)` (SB3's `F.mse_loss`, no ½),
+//! global-norm clipping, and `torch.optim.RMSprop(alpha = 0.99, eps = 1e-5)` (SB3's
+//! `use_rms_prop = True` default; its TF-like RMSprop is only an option). Truncations
+//! bootstrap from `V(final obs)` (SB3 issue #633).
+//!
+//! Reads top to bottom: config, presets, `train()` with its phases, tests.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use rlforge_core::Rng;
+use rlforge_nn::Parameters;
+use rlforge_nn::optim::{
+    AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_grad_norm,
+};
+
+use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
+use crate::config::{
+    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
+};
+use crate::error::{AgentsError, Result, invalid};
+use crate::gae::explained_variance;
+use crate::policy::{Policy, PolicyConfig};
+use crate::rollout::{Collector, Normalizer};
+use crate::train::{
+    Control, RunOptions, TrainResult, UpdateMetrics, boundary_seed, make_vector_env,
+};
+
+// ---------------------------------------------------------------------------------------
+// Config
+// ---------------------------------------------------------------------------------------
+
+/// A2C hyperparameters. Defaults are SB3's `A2C` defaults, with rl-zoo's 8 envs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct A2cConfig {
+    /// Registry id of the env.
+    pub env_id: String,
+    /// Total env steps (all envs).
+    pub total_timesteps: u64,
+    /// Parallel envs.
+    pub num_envs: usize,
+    /// Steps per env per update.
+    pub n_steps: usize,
+    /// RMSprop learning rate.
+    pub learning_rate: f64,
+    /// Anneal the learning rate linearly towards 0.
+    pub anneal_lr: bool,
+    /// Discount factor.
+    pub gamma: f64,
+    /// GAE λ (1: n-step returns).
+    pub gae_lambda: f64,
+    /// Entropy bonus coefficient.
+    pub ent_coef: f64,
+    /// Value loss coefficient.
+    pub vf_coef: f64,
+    /// Global gradient-norm limit.
+    pub max_grad_norm: f64,
+    /// RMSprop smoothing constant.
+    pub rms_prop_alpha: f64,
+    /// RMSprop epsilon.
+    pub rms_prop_eps: f64,
+    /// `"torch"` (SB3 default) or `"tf_like"` (SB3's `RMSpropTFLike`).
+    pub rms_prop_style: RmsPropStyle,
+    /// Normalise advantages over the rollout (SB3 default: false).
+    pub normalize_advantage: bool,
+    /// Normalise observations with running statistics.
+    pub normalize_observation: bool,
+    /// Normalise rewards by the running std of the discounted return.
+    pub normalize_reward: bool,
+    /// Bootstrap truncated episodes from `V(final obs)`.
+    pub handle_timeout_termination: bool,
+    /// Threads stepping the envs (results do not depend on it).
+    pub env_threads: usize,
+    /// Checkpoint boundary every this many updates (0: never); envs are reset there.
+    pub checkpoint_every: u64,
+    /// Where checkpoints are written at each boundary, if anywhere.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint_path: Option<PathBuf>,
+    /// Network shape.
+    pub policy: PolicyConfig,
+}
+
+impl Default for A2cConfig {
+    fn default() -> Self {
+        Self {
+            env_id: "CartPole-v1".into(),
+            total_timesteps: 500_000,
+            num_envs: 8,
+            n_steps: 5,
+            learning_rate: 7e-4,
+            anneal_lr: false,
+            gamma: 0.99,
+            gae_lambda: 1.0,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            rms_prop_alpha: 0.99,
+            rms_prop_eps: 1e-5,
+            rms_prop_style: RmsPropStyle::Torch,
+            normalize_advantage: false,
+            normalize_observation: false,
+            normalize_reward: false,
+            handle_timeout_termination: true,
+            env_threads: 1,
+            checkpoint_every: 0,
+            checkpoint_path: None,
+            policy: PolicyConfig::default(),
+        }
+    }
+}
+
+impl A2cConfig {
+    /// rl-baselines3-zoo's `hyperparams/a2c.yml` entry for CartPole-v1: `n_envs 8,
+    /// n_timesteps 5e5, ent_coef 0.0` (SB3 defaults otherwise).
+    pub fn zoo_cartpole() -> Self {
+        Self::default()
+    }
+
+    /// Sets the dotted `key` to `value` (a `--set key=value` override).
+    pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
+        set_field(self, key, value)
+    }
+
+    /// Checks every field; returns `(batch_size, num_updates)`.
+    pub fn validate(&self) -> Result<(usize, u64)> {
+        if self.env_id.is_empty() {
+            return Err(invalid(
+                "env_id",
+                "\"\"",
+                "a registry id such as CartPole-v1",
+            ));
+        }
+        check_at_least_one("num_envs", self.num_envs as u64)?;
+        check_at_least_one("n_steps", self.n_steps as u64)?;
+        check_positive("learning_rate", self.learning_rate)?;
+        check_unit("gamma", self.gamma)?;
+        check_unit("gae_lambda", self.gae_lambda)?;
+        check_non_negative("ent_coef", self.ent_coef)?;
+        check_non_negative("vf_coef", self.vf_coef)?;
+        check_positive("max_grad_norm", self.max_grad_norm)?;
+        check_unit("rms_prop_alpha", self.rms_prop_alpha)?;
+        check_positive("rms_prop_eps", self.rms_prop_eps)?;
+        self.policy.validate()?;
+        let batch = self.num_envs * self.n_steps;
+        if batch == 1 && self.normalize_advantage {
+            return Err(invalid(
+                "n_steps",
+                self.n_steps,
+                "a rollout of at least 2 rows when normalize_advantage = true",
+            ));
+        }
+        let num_updates = self.total_timesteps / batch as u64;
+        if num_updates == 0 {
+            return Err(invalid(
+                "total_timesteps",
+                self.total_timesteps,
+                &format!("at least num_envs * n_steps = {batch}"),
+            ));
+        }
+        Ok((batch, num_updates))
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Training
+// ---------------------------------------------------------------------------------------
+
+/// Trains A2C from scratch: a pure function of `(config, seed)`.
+pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
+    train_with(config, seed, RunOptions::default())
+}
+
+/// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
+pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
+    let RunOptions {
+        mut callback,
+        env_factory,
+        resume_from,
+    } = opts;
+    let (batch, num_updates) = config.validate()?;
+    let mut venv = make_vector_env(
+        &config.env_id,
+        env_factory,
+        config.num_envs,
+        config.env_threads,
+    )?;
+    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+
+    // Networks and optimizer: init from stream 0, actions from stream 1.
+    let mut init_rng = Rng::child(seed, 0);
+    let mut rng = Rng::child(seed, 1);
+    let mut policy = Policy::new(
+        venv.single_observation_space(),
+        venv.single_action_space(),
+        &config.policy,
+        &mut init_rng,
+    )?;
+    let rms = RmsPropConfig {
+        lr: config.learning_rate,
+        alpha: config.rms_prop_alpha,
+        eps: config.rms_prop_eps,
+        style: config.rms_prop_style,
+        ..RmsPropConfig::default()
+    };
+    let mut optimizer = AnyOptimizer::RmsProp(RmsProp::new(rms, policy.net().num_params())?);
+    let normalizer = Normalizer::new(
+        obs_dim,
+        n,
+        config.normalize_observation,
+        config.normalize_reward,
+        config.gamma,
+    );
+    let mut collector = Collector::new(
+        venv.as_ref(),
+        config.n_steps,
+        policy.action_dim(),
+        normalizer,
+    )?;
+    collector.bootstrap_truncation = config.handle_timeout_termination;
+    let (mut update, mut global_step) = (0u64, 0u64);
+    match &resume_from {
+        Some(path) => {
+            let ck = checkpoint::load::<A2cConfig>(path)?;
+            ck.check_compatible("a2c", &config.env_id, &policy, n, seed)?;
+            ck.load_weights(&mut policy)?;
+            let s = ck.state;
+            (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
+            (update, global_step) = (s.update, s.global_step);
+            collector.reset(venv.as_mut(), Some(boundary_seed(seed, update)))?;
+        }
+        None => collector.reset(venv.as_mut(), Some(seed))?,
+    }
+
+    let z = || vec![0.0f32; batch];
+    let (mut logp, mut ent, mut v, mut adv) = (z(), z(), z(), z());
+    let (mut d_logp, mut d_ent, mut d_v) = (z(), z(), z());
+    let mut history = Vec::new();
+    let mut stopped_early = false;
+    let started = Instant::now();
+    let first_step = global_step;
+
+    while update < num_updates {
+        update += 1;
+        let lr = if config.anneal_lr {
+            (1.0 - (update - 1) as f64 / num_updates as f64) * config.learning_rate
+        } else {
+            config.learning_rate
+        };
+        optimizer.set_lr(lr);
+
+        // Rollout.
+        collector.collect(venv.as_mut(), &mut policy, &mut rng)?;
+        global_step += batch as u64;
+
+        // Advantages (λ = 1: n-step returns minus values).
+        collector
+            .buffer
+            .compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
+
+        // Update: one gradient step on the whole rollout.
+        let b = &collector.buffer;
+        policy.net_mut().zero_grad();
+        policy.evaluate_actions(&b.obs, &b.actions, batch, &mut logp, &mut ent, &mut v)?;
+        adv.copy_from_slice(&b.advantages);
+        if config.normalize_advantage {
+            let mean = adv.iter().map(|&a| a as f64).sum::<f64>() / batch as f64;
+            let var =
+                adv.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (batch - 1) as f64;
+            let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
+            for a in &mut adv {
+                *a = (*a - mean) / denom;
+            }
+        }
+        let inv = 1.0 / batch as f32;
+        let (ent_coef, vf_coef) = (config.ent_coef as f32, config.vf_coef as f32);
+        let (mut pl, mut vl, mut el) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..batch {
+            pl -= (adv[i] * logp[i]) as f64;
+            let err = v[i] - b.returns[i];
+            vl += (err * err) as f64;
+            el += ent[i] as f64;
+            d_logp[i] = -adv[i] * inv;
+            d_ent[i] = -ent_coef * inv;
+            d_v[i] = vf_coef * 2.0 * err * inv;
+        }
+        policy.backward(&d_logp, &d_ent, &d_v)?;
+        let (params, grads) = policy.net_mut().params_and_grads_mut();
+        let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
+        if !norm.is_finite() {
+            return Err(AgentsError::Diverged {
+                update,
+                what: "gradient norm",
+                value: norm as f64,
+            });
+        }
+        optimizer.step(params, grads)?;
+
+        // Logging.
+        let b = &collector.buffer;
+        let m = UpdateMetrics {
+            update,
+            global_step,
+            episode_returns: collector.episode_returns.clone(),
+            episode_lengths: collector.episode_lengths.clone(),
+            policy_loss: pl / batch as f64,
+            value_loss: vl / batch as f64,
+            entropy: el / batch as f64,
+            approx_kl: 0.0,
+            clip_fraction: 0.0,
+            explained_variance: explained_variance(&b.values, &b.returns),
+            learning_rate: lr,
+            grad_norm: norm as f64,
+            fps: (global_step - first_step) as f64 / started.elapsed().as_secs_f64().max(1e-9),
+        };
+        if config.checkpoint_every > 0 && update % config.checkpoint_every == 0 {
+            if let Some(path) = &config.checkpoint_path {
+                let state = TrainState {
+                    format_version: FORMAT_VERSION,
+                    library_version: env!("CARGO_PKG_VERSION").to_owned(),
+                    algorithm: "a2c".to_owned(),
+                    env_id: config.env_id.clone(),
+                    observation_space: policy.observation_space().to_string(),
+                    action_space: policy.action_space().to_string(),
+                    network: policy.describe(),
+                    num_envs: n,
+                    config: config.clone(),
+                    seed,
+                    update,
+                    global_step,
+                    rng: rng.clone(),
+                    optimizer: optimizer.clone(),
+                    normalizer: collector.normalizer.clone(),
+                };
+                checkpoint::save(path, &policy, &state)?;
+            }
+            // Env state is not checkpointable: every boundary starts fresh episodes.
+            collector.reset(venv.as_mut(), Some(boundary_seed(seed, update)))?;
+        }
+        let control = match callback.as_deref_mut() {
+            Some(cb) => cb.on_update(&m),
+            None => Control::Continue,
+        };
+        history.push(m);
+        if control == Control::Stop {
+            stopped_early = update < num_updates;
+            break;
+        }
+    }
+    Ok(TrainResult {
+        policy,
+        normalizer: collector.normalizer,
+        history,
+        global_step,
+        updates: update,
+        stopped_early,
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// Tests
+// ---------------------------------------------------------------------------------------
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_sb3_and_validation_names_fields() {
+        let c = A2cConfig::default();
+        assert_eq!(c.validate().unwrap(), (40, 12_500));
+        for (k, v, needle) in [
+            ("learning_rate", "0", "learning_rate = 0"),
+            ("gamma", "-0.5", "gamma = -0.5"),
+            ("n_steps", "0", "n_steps = 0"),
+            ("total_timesteps", "3", "total_timesteps = 3"),
+        ] {
+            let mut c = A2cConfig::default();
+            c.set(k, v).unwrap();
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(needle), "{k}={v}: {e}");
+        }
+        let mut c = A2cConfig {
+            num_envs: 1,
+            n_steps: 1,
+            normalize_advantage: true,
+            ..A2cConfig::default()
+        };
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("normalize_advantage")
+        );
+        c.set("rms_prop_style", "tf_like").unwrap();
+        assert_eq!(c.rms_prop_style, RmsPropStyle::TfLike);
+    }
+}

@@ -1,0 +1,498 @@
+//! The policy object of the on-policy agents: an [`ActorCritic`] network (separate actor and
+//! critic, or a shared trunk) plus the action distribution its space calls for —
+//! [`Categorical`] for `Discrete`, state-independent [`DiagGaussian`] for `Box` (CleanRL's
+//! `ppo_continuous_action.py`, SB3's `MlpPolicy`).
+//!
+//! Actions are stored as `f32` rows (`action_dim` values: 1 for discrete, the index
+//! `0..n`). Gaussian samples are stored unclipped (their log-probability is what the update
+//! needs) and clipped to the space bounds only when passed to the env, as SB3 does.
+
+use serde::{Deserialize, Serialize};
+
+use rlforge_core::{Action, ActionsRef, Rng, Space};
+use rlforge_nn::{
+    Activation, ActorCritic, ActorCriticSpec, Architecture, Categorical, DiagGaussian, LogStdMode,
+    Parameters,
+};
+
+use crate::error::{AgentsError, Result, invalid};
+
+/// Network shape of a [`Policy`]. Defaults are CleanRL's / SB3's: 64-64 tanh, separate
+/// networks, orthogonal init (gains √2, 0.01 policy, 1 value), log-std 0.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Hidden widths of each network (separate) or of the trunk (shared).
+    pub hidden: Vec<usize>,
+    /// Activation after every hidden layer (`"tanh"` or `"relu"`).
+    pub activation: Activation,
+    /// `"separate"` actor and critic, or a `"shared"` trunk with two heads.
+    pub architecture: Architecture,
+    /// Initial log-std of Gaussian policies.
+    pub log_std_init: f32,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![64, 64],
+            activation: Activation::Tanh,
+            architecture: Architecture::Separate,
+            log_std_init: 0.0,
+        }
+    }
+}
+
+impl PolicyConfig {
+    /// Checks the widths (no zero width; a shared trunk needs a hidden layer).
+    pub fn validate(&self) -> Result<()> {
+        if self.hidden.contains(&0) {
+            return Err(invalid(
+                "policy.hidden",
+                format!("{:?}", self.hidden),
+                "widths >= 1",
+            ));
+        }
+        if self.architecture == Architecture::Shared && self.hidden.is_empty() {
+            return Err(invalid(
+                "policy.hidden",
+                "[]",
+                "at least one hidden layer for a shared trunk",
+            ));
+        }
+        if !self.log_std_init.is_finite() {
+            return Err(invalid(
+                "policy.log_std_init",
+                self.log_std_init,
+                "a finite value",
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Debug)]
+enum Dist {
+    Categorical {
+        cat: Categorical,
+        start: i64,
+    },
+    Gaussian {
+        g: DiagGaussian,
+        low: Vec<f32>,
+        high: Vec<f32>,
+    },
+}
+
+/// An actor-critic policy for one observation space and one action space.
+#[derive(Clone, Debug)]
+pub struct Policy {
+    net: ActorCritic,
+    dist: Dist,
+    obs_space: Space,
+    action_space: Space,
+    obs_dim: usize,
+    action_dim: usize,
+    /// Policy outputs of the latest `evaluate_actions` (kept for `backward`).
+    out: Vec<f32>,
+    /// Discrete actions of the latest `evaluate_actions`.
+    idx: Vec<usize>,
+    /// Continuous actions of the latest `evaluate_actions`.
+    acts: Vec<f32>,
+    d_out: Vec<f32>,
+    d_log_std: Vec<f32>,
+    env_i64: Vec<i64>,
+    env_f32: Vec<f32>,
+}
+
+impl Policy {
+    /// Builds the network for `obs_space` (flat observations of `buffer_len` values) and
+    /// `action_space` (`Discrete` or `Box`), initialised from `rng`.
+    pub fn new(
+        obs_space: &Space,
+        action_space: &Space,
+        config: &PolicyConfig,
+        rng: &mut Rng,
+    ) -> Result<Self> {
+        config.validate()?;
+        let obs_dim = obs_space.buffer_len();
+        let (dist, policy_dim, log_std_dim, action_dim) = match action_space {
+            Space::Discrete(d) => {
+                let n = d.n() as usize;
+                (
+                    Dist::Categorical {
+                        cat: Categorical::new(n)?,
+                        start: d.start(),
+                    },
+                    n,
+                    0,
+                    1,
+                )
+            }
+            Space::Box(b) => {
+                let dim = b.len();
+                (
+                    Dist::Gaussian {
+                        g: DiagGaussian::new(dim, LogStdMode::StateIndependent)?,
+                        low: b.low().iter().map(|&x| x as f32).collect(),
+                        high: b.high().iter().map(|&x| x as f32).collect(),
+                    },
+                    dim,
+                    dim,
+                    dim,
+                )
+            }
+            other => {
+                return Err(AgentsError::UnsupportedSpace {
+                    algo: "Policy",
+                    which: "action",
+                    space: other.to_string(),
+                    expected: "Discrete or Box",
+                });
+            }
+        };
+        let spec = ActorCriticSpec {
+            obs_dim,
+            policy_dim,
+            hidden: config.hidden.clone(),
+            activation: config.activation,
+            architecture: config.architecture,
+            log_std_dim,
+            log_std_init: config.log_std_init,
+            ..ActorCriticSpec::default()
+        };
+        let net = ActorCritic::new(spec, rng)?;
+        Ok(Self {
+            net,
+            dist,
+            obs_space: obs_space.clone(),
+            action_space: action_space.clone(),
+            obs_dim,
+            action_dim,
+            out: Vec::new(),
+            idx: Vec::new(),
+            acts: Vec::new(),
+            d_out: Vec::new(),
+            d_log_std: Vec::new(),
+            env_i64: Vec::new(),
+            env_f32: Vec::new(),
+        })
+    }
+
+    /// The network.
+    pub fn net(&self) -> &ActorCritic {
+        &self.net
+    }
+
+    /// The network, mutable (parameters, gradients, optimizer steps).
+    pub fn net_mut(&mut self) -> &mut ActorCritic {
+        &mut self.net
+    }
+
+    /// The observation space the policy was built for.
+    pub fn observation_space(&self) -> &Space {
+        &self.obs_space
+    }
+
+    /// The action space the policy was built for.
+    pub fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    /// Observation values per row.
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+
+    /// Stored action values per row (1 for discrete).
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+
+    /// Samples (or, `deterministic`, takes the mode of) an action for each of `batch`
+    /// observations, writing the actions `[batch * action_dim]`, their log-probabilities and
+    /// the values `[batch]`.
+    pub fn act(
+        &mut self,
+        obs: &[f32],
+        batch: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+        actions: &mut [f32],
+        log_probs: &mut [f32],
+        values: &mut [f32],
+    ) -> Result<()> {
+        let (out, v) = self.net.forward(obs, batch)?;
+        values[..batch].copy_from_slice(&v[..batch]);
+        self.out.clear();
+        self.out.extend_from_slice(out);
+        let out = &self.out;
+        match &self.dist {
+            Dist::Categorical { cat, .. } => {
+                self.idx.resize(batch, 0);
+                if deterministic {
+                    cat.mode(out, &mut self.idx)?;
+                } else {
+                    cat.sample(out, rng, &mut self.idx)?;
+                }
+                cat.log_prob(out, &self.idx, &mut log_probs[..batch])?;
+                for (a, &i) in actions.iter_mut().zip(&self.idx) {
+                    *a = i as f32;
+                }
+            }
+            Dist::Gaussian { g, .. } => {
+                let log_std = self.net.log_std();
+                let acts = &mut actions[..batch * self.action_dim];
+                if deterministic {
+                    g.mode(out, acts)?;
+                } else {
+                    g.sample(out, log_std, rng, acts)?;
+                }
+                g.log_prob(out, log_std, acts, &mut log_probs[..batch])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The actions to pass to the env for stored `actions` (`[batch * action_dim]`):
+    /// discrete indices shifted by the space's `start`, Gaussian samples clipped to the
+    /// `Box` bounds (SB3's `np.clip(actions, low, high)`).
+    pub fn env_actions(&mut self, actions: &[f32]) -> ActionsRef<'_> {
+        match &self.dist {
+            Dist::Categorical { start, .. } => {
+                self.env_i64.clear();
+                self.env_i64
+                    .extend(actions.iter().map(|&a| a as i64 + start));
+                ActionsRef::Discrete(&self.env_i64)
+            }
+            Dist::Gaussian { low, high, .. } => {
+                self.env_f32.clear();
+                let d = low.len();
+                self.env_f32.extend(
+                    actions
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &a)| a.clamp(low[i % d], high[i % d])),
+                );
+                ActionsRef::Continuous(&self.env_f32)
+            }
+        }
+    }
+
+    /// The values `V(obs)` of `batch` observations.
+    pub fn values(&mut self, obs: &[f32], batch: usize, out: &mut [f32]) -> Result<()> {
+        let (_, v) = self.net.forward(obs, batch)?;
+        out[..batch].copy_from_slice(&v[..batch]);
+        Ok(())
+    }
+
+    /// Log-probabilities, entropies and values for stored `actions` of `batch`
+    /// observations; call [`Policy::backward`] next to backpropagate a loss through them.
+    pub fn evaluate_actions(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        batch: usize,
+        log_prob: &mut [f32],
+        entropy: &mut [f32],
+        values: &mut [f32],
+    ) -> Result<()> {
+        let (out, v) = self.net.forward(obs, batch)?;
+        values[..batch].copy_from_slice(&v[..batch]);
+        self.out.clear();
+        self.out.extend_from_slice(out);
+        match &self.dist {
+            Dist::Categorical { cat, .. } => {
+                self.idx.clear();
+                self.idx
+                    .extend(actions[..batch].iter().map(|&a| a as usize));
+                cat.log_prob_entropy(
+                    &self.out,
+                    &self.idx,
+                    &mut log_prob[..batch],
+                    &mut entropy[..batch],
+                )?;
+            }
+            Dist::Gaussian { g, .. } => {
+                self.acts.clear();
+                self.acts
+                    .extend_from_slice(&actions[..batch * self.action_dim]);
+                let log_std = self.net.log_std();
+                g.log_prob(&self.out, log_std, &self.acts, &mut log_prob[..batch])?;
+                g.entropy(&self.out, log_std, &mut entropy[..batch])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Accumulates into the network's gradients the gradient of
+    /// `L = Σ_r d_logp[r] log π(a_r) + d_entropy[r] H_r + d_value[r] V_r` for the batch of the
+    /// latest [`Policy::evaluate_actions`].
+    pub fn backward(&mut self, d_logp: &[f32], d_entropy: &[f32], d_value: &[f32]) -> Result<()> {
+        self.d_out.resize(self.out.len(), 0.0);
+        match &self.dist {
+            Dist::Categorical { cat, .. } => {
+                cat.backward(
+                    &self.out,
+                    &self.idx,
+                    Some(d_logp),
+                    Some(d_entropy),
+                    &mut self.d_out,
+                )?;
+                self.net.backward(Some(&self.d_out), Some(d_value))?;
+            }
+            Dist::Gaussian { g, .. } => {
+                self.d_log_std.resize(g.dim(), 0.0);
+                g.backward(
+                    &self.out,
+                    self.net.log_std(),
+                    &self.acts,
+                    Some(d_logp),
+                    Some(d_entropy),
+                    &mut self.d_out,
+                    &mut self.d_log_std,
+                )?;
+                self.net.backward(Some(&self.d_out), Some(d_value))?;
+                for (g, d) in self.net.log_std_grad_mut().iter_mut().zip(&self.d_log_std) {
+                    *g += d;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The env action for one observation (clipped to the space for `Box`).
+    pub fn predict(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Result<Action> {
+        if obs.len() != self.obs_dim {
+            return Err(invalid(
+                "predict obs",
+                format!("{} values", obs.len()),
+                &format!("{} values ({})", self.obs_dim, self.obs_space),
+            ));
+        }
+        let mut a = vec![0.0f32; self.action_dim];
+        let (mut lp, mut v) = ([0.0f32], [0.0f32]);
+        self.act(obs, 1, deterministic, rng, &mut a, &mut lp, &mut v)?;
+        Ok(match self.env_actions(&a) {
+            ActionsRef::Discrete(x) => Action::Discrete(x[0]),
+            ActionsRef::Continuous(x) => Action::Continuous(x.to_vec()),
+            ActionsRef::MultiDiscrete(x) => Action::MultiDiscrete(x.to_vec()),
+        })
+    }
+
+    /// A short description of the architecture, compared when loading checkpoints.
+    pub fn describe(&self) -> String {
+        let s = self.net.spec();
+        format!(
+            "{:?} obs_dim={} policy_dim={} hidden={:?} {:?} log_std_dim={} ({} params)",
+            s.architecture,
+            s.obs_dim,
+            s.policy_dim,
+            s.hidden,
+            s.activation,
+            s.log_std_dim,
+            self.net.num_params()
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fd_check(policy: &mut Policy, obs: &[f32], actions: &[f32], batch: usize) {
+        // L = Σ w_l logp + w_e H + w_v V with fixed weights; compare dL/dθ to central
+        // finite differences (f32 network, so a loose tolerance).
+        let wl: Vec<f32> = (0..batch).map(|i| 0.3 + 0.1 * i as f32).collect();
+        let we: Vec<f32> = (0..batch).map(|i| -0.2 + 0.05 * i as f32).collect();
+        let wv: Vec<f32> = (0..batch).map(|i| 0.5 - 0.1 * i as f32).collect();
+        let loss = |p: &mut Policy| {
+            let (mut lp, mut h, mut v) = (vec![0.0; batch], vec![0.0; batch], vec![0.0; batch]);
+            p.evaluate_actions(obs, actions, batch, &mut lp, &mut h, &mut v)
+                .unwrap();
+            (0..batch)
+                .map(|i| (wl[i] * lp[i] + we[i] * h[i] + wv[i] * v[i]) as f64)
+                .sum::<f64>()
+        };
+        policy.net_mut().zero_grad();
+        loss(policy);
+        policy.backward(&wl, &we, &wv).unwrap();
+        let grads = policy.net().grads().to_vec();
+        let n = grads.len();
+        for k in (0..n).step_by((n / 25).max(1)).chain([n - 1]) {
+            let orig = policy.net().params()[k];
+            let h = 1e-2f32;
+            policy.net_mut().params_mut()[k] = orig + h;
+            let lp = loss(policy);
+            policy.net_mut().params_mut()[k] = orig - h;
+            let lm = loss(policy);
+            policy.net_mut().params_mut()[k] = orig;
+            let fd = (lp - lm) / (2.0 * h as f64);
+            assert!(
+                (fd - grads[k] as f64).abs() < 2e-2 * (1.0 + fd.abs()),
+                "param {k}: fd {fd} vs analytic {}",
+                grads[k]
+            );
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences_both_architectures_and_spaces() {
+        let obs_space = Space::box_f32(&[-1.0; 3], &[1.0; 3]).unwrap();
+        let obs: Vec<f32> = (0..12).map(|i| (i as f32 * 0.37).sin()).collect();
+        for arch in [Architecture::Separate, Architecture::Shared] {
+            let cfg = PolicyConfig {
+                hidden: vec![8, 8],
+                architecture: arch,
+                ..PolicyConfig::default()
+            };
+            let mut rng = Rng::seed_from_u64(3);
+            let disc = Space::discrete(3).unwrap();
+            let mut p = Policy::new(&obs_space, &disc, &cfg, &mut rng).unwrap();
+            // Larger output weights than the 0.01-gain init so the policy is not uniform.
+            for x in p.net_mut().params_mut() {
+                *x *= 1.5;
+            }
+            fd_check(&mut p, &obs, &[0.0, 2.0, 1.0, 2.0], 4);
+            let cont = Space::box_f32(&[-2.0, -1.0], &[2.0, 1.0]).unwrap();
+            let mut p = Policy::new(&obs_space, &cont, &cfg, &mut rng).unwrap();
+            p.net_mut().log_std_mut().copy_from_slice(&[0.2, -0.3]);
+            fd_check(&mut p, &obs, &[0.5, -0.2, 1.5, 0.1, -0.7, 0.9, 0.0, 2.5], 4);
+        }
+    }
+
+    #[test]
+    fn gaussian_env_actions_are_clipped_and_discrete_shifted() {
+        let obs_space = Space::box_f32(&[-1.0], &[1.0]).unwrap();
+        let mut rng = Rng::seed_from_u64(0);
+        let cont = Space::box_f32(&[-2.0], &[2.0]).unwrap();
+        let mut p = Policy::new(&obs_space, &cont, &PolicyConfig::default(), &mut rng).unwrap();
+        assert_eq!(
+            p.env_actions(&[-5.0, 1.0, 7.0]),
+            ActionsRef::Continuous(&[-2.0, 1.0, 2.0])
+        );
+        let disc = Space::discrete_from(3, -1).unwrap();
+        let mut p = Policy::new(&obs_space, &disc, &PolicyConfig::default(), &mut rng).unwrap();
+        assert_eq!(p.env_actions(&[0.0, 2.0]), ActionsRef::Discrete(&[-1, 1]));
+        let a = p.predict(&[0.3], true, &mut rng).unwrap();
+        assert!(disc.contains(a.as_ref()));
+        assert!(p.predict(&[0.3, 0.1], true, &mut rng).is_err());
+    }
+
+    #[test]
+    fn unsupported_action_space_is_named() {
+        let obs_space = Space::box_f32(&[-1.0], &[1.0]).unwrap();
+        let md = Space::multi_discrete(&[2, 3]).unwrap();
+        let e = Policy::new(
+            &obs_space,
+            &md,
+            &PolicyConfig::default(),
+            &mut Rng::seed_from_u64(0),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("MultiDiscrete") || e.to_string().contains("action"),
+            "{e}"
+        );
+    }
+}

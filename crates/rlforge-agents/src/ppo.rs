@@ -1,0 +1,669 @@
+//! Proximal Policy Optimization (Schulman et al. 2017) exactly as CleanRL's `ppo.py` /
+//! `ppo_continuous_action.py`: clipped surrogate, GAE(λ), optional value clipping, entropy
+//! bonus, several epochs of shuffled minibatches, per-minibatch advantage normalisation,
+//! target-KL early stop, linear LR annealing, global gradient-norm clipping, Adam eps 1e-5;
+//! observation / reward normalisation for continuous control. Truncations bootstrap from
+//! `V(final obs)` (SB3 issue #633), which CleanRL's script does not do.
+//!
+//! Reads top to bottom: config, presets, `train()` with its signposted phases, the loss
+//! helper, tests. `train` is a pure function of `(config, seed)`: every draw comes from
+//! `Rng` streams derived from the seed, and the vector env is bit-identical at any thread
+//! count, so results are bit-identical run to run.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use rlforge_core::Rng;
+use rlforge_nn::Parameters;
+use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm};
+
+use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
+use crate::config::{
+    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
+};
+use crate::error::{AgentsError, Result, invalid};
+use crate::gae::explained_variance;
+use crate::policy::{Policy, PolicyConfig};
+use crate::rollout::{Collector, Minibatch, Normalizer};
+use crate::train::{
+    Control, RunOptions, TrainResult, UpdateMetrics, boundary_seed, make_vector_env,
+};
+
+// ---------------------------------------------------------------------------------------
+// Config
+// ---------------------------------------------------------------------------------------
+
+/// PPO hyperparameters. Defaults are CleanRL `ppo.py`'s (CartPole-v1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Registry id of the env.
+    pub env_id: String,
+    /// Total env steps (all envs) of the run.
+    pub total_timesteps: u64,
+    /// Parallel envs.
+    pub num_envs: usize,
+    /// Steps per env per rollout.
+    pub num_steps: usize,
+    /// Adam learning rate (at the start, if annealed).
+    pub learning_rate: f64,
+    /// Anneal the learning rate linearly towards 0 over the run.
+    pub anneal_lr: bool,
+    /// Discount factor.
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// Minibatches per epoch (`minibatch_size = batch_size / num_minibatches`).
+    pub num_minibatches: usize,
+    /// Epochs over each rollout.
+    pub update_epochs: usize,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// Surrogate clipping coefficient ε.
+    pub clip_coef: f64,
+    /// Anneal `clip_coef` like the learning rate (rl-zoo's `clip_range: lin_0.2`).
+    pub anneal_clip: bool,
+    /// Clip the value loss around the old values with `clip_coef`.
+    pub clip_vloss: bool,
+    /// Entropy bonus coefficient.
+    pub ent_coef: f64,
+    /// Value loss coefficient.
+    pub vf_coef: f64,
+    /// Global gradient-norm limit.
+    pub max_grad_norm: f64,
+    /// Stop the epochs of an update once the approximate KL exceeds this.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_kl: Option<f64>,
+    /// Adam epsilon (CleanRL: 1e-5).
+    pub adam_eps: f64,
+    /// Normalise observations with running statistics (clipped to ±10).
+    pub normalize_observation: bool,
+    /// Normalise rewards by the running std of the discounted return (clipped to ±10).
+    pub normalize_reward: bool,
+    /// Bootstrap truncated episodes from `V(final obs)` (SB3 `handle_timeout_termination`).
+    pub handle_timeout_termination: bool,
+    /// Threads stepping the envs (results do not depend on it).
+    pub env_threads: usize,
+    /// Checkpoint boundary every this many updates (0: never); envs are reset there.
+    pub checkpoint_every: u64,
+    /// Where checkpoints are written at each boundary (overwritten), if anywhere.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint_path: Option<PathBuf>,
+    /// Network shape.
+    pub policy: PolicyConfig,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            env_id: "CartPole-v1".into(),
+            total_timesteps: 500_000,
+            num_envs: 4,
+            num_steps: 128,
+            learning_rate: 2.5e-4,
+            anneal_lr: true,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            num_minibatches: 4,
+            update_epochs: 4,
+            norm_adv: true,
+            clip_coef: 0.2,
+            anneal_clip: false,
+            clip_vloss: true,
+            ent_coef: 0.01,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            adam_eps: 1e-5,
+            normalize_observation: false,
+            normalize_reward: false,
+            handle_timeout_termination: true,
+            env_threads: 1,
+            checkpoint_every: 0,
+            checkpoint_path: None,
+            policy: PolicyConfig::default(),
+        }
+    }
+}
+
+/// Sizes derived from a valid [`PpoConfig`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PpoSizes {
+    /// `num_envs * num_steps`.
+    pub batch_size: usize,
+    /// `batch_size / num_minibatches`.
+    pub minibatch_size: usize,
+    /// `total_timesteps / batch_size`.
+    pub num_updates: u64,
+}
+
+impl PpoConfig {
+    /// rl-baselines3-zoo's `hyperparams/ppo.yml` entry for CartPole-v1: `n_envs 8,
+    /// n_timesteps 1e5, n_steps 32, batch_size 256, gae_lambda 0.8, gamma 0.98, n_epochs
+    /// 20, ent_coef 0.0, learning_rate lin_0.001, clip_range lin_0.2` (SB3 defaults
+    /// otherwise: no value clipping).
+    pub fn zoo_cartpole() -> Self {
+        Self {
+            total_timesteps: 100_000,
+            num_envs: 8,
+            num_steps: 32,
+            num_minibatches: 1,
+            gae_lambda: 0.8,
+            gamma: 0.98,
+            update_epochs: 20,
+            ent_coef: 0.0,
+            learning_rate: 1e-3,
+            anneal_lr: true,
+            clip_coef: 0.2,
+            anneal_clip: true,
+            clip_vloss: false,
+            ..Self::default()
+        }
+    }
+
+    /// CleanRL `ppo_continuous_action.py`'s defaults (MuJoCo settings) on `Pendulum-v1`:
+    /// 1 env, 2048 steps, lr 3e-4, 32 minibatches, 10 epochs, no entropy bonus,
+    /// observation and reward normalisation.
+    pub fn cleanrl_continuous() -> Self {
+        Self {
+            env_id: "Pendulum-v1".into(),
+            total_timesteps: 1_000_000,
+            num_envs: 1,
+            num_steps: 2048,
+            learning_rate: 3e-4,
+            num_minibatches: 32,
+            update_epochs: 10,
+            ent_coef: 0.0,
+            normalize_observation: true,
+            normalize_reward: true,
+            ..Self::default()
+        }
+    }
+
+    /// Sets the dotted `key` to `value` (a `--set key=value` override).
+    pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
+        set_field(self, key, value)
+    }
+
+    /// Checks every field and derives the batch sizes; run before any work.
+    pub fn validate(&self) -> Result<PpoSizes> {
+        if self.env_id.is_empty() {
+            return Err(invalid(
+                "env_id",
+                "\"\"",
+                "a registry id such as CartPole-v1",
+            ));
+        }
+        check_at_least_one("num_envs", self.num_envs as u64)?;
+        check_at_least_one("num_steps", self.num_steps as u64)?;
+        check_at_least_one("num_minibatches", self.num_minibatches as u64)?;
+        check_at_least_one("update_epochs", self.update_epochs as u64)?;
+        check_positive("learning_rate", self.learning_rate)?;
+        check_unit("gamma", self.gamma)?;
+        check_unit("gae_lambda", self.gae_lambda)?;
+        check_positive("clip_coef", self.clip_coef)?;
+        check_non_negative("ent_coef", self.ent_coef)?;
+        check_non_negative("vf_coef", self.vf_coef)?;
+        check_positive("max_grad_norm", self.max_grad_norm)?;
+        check_positive("adam_eps", self.adam_eps)?;
+        if let Some(kl) = self.target_kl {
+            check_positive("target_kl", kl)?;
+        }
+        self.policy.validate()?;
+        let batch_size = self.num_envs * self.num_steps;
+        if self.num_minibatches > batch_size {
+            return Err(invalid(
+                "num_minibatches",
+                self.num_minibatches,
+                &format!(
+                    "at most batch_size = num_envs * num_steps = {batch_size} (a minibatch cannot be larger than the batch)"
+                ),
+            ));
+        }
+        let minibatch_size = batch_size / self.num_minibatches;
+        if minibatch_size == 1 && self.norm_adv {
+            return Err(invalid(
+                "num_minibatches",
+                self.num_minibatches,
+                "a minibatch of at least 2 rows when norm_adv = true (the std of one advantage is undefined)",
+            ));
+        }
+        let num_updates = self.total_timesteps / batch_size as u64;
+        if num_updates == 0 {
+            return Err(invalid(
+                "total_timesteps",
+                self.total_timesteps,
+                &format!("at least batch_size = {batch_size}"),
+            ));
+        }
+        Ok(PpoSizes {
+            batch_size,
+            minibatch_size,
+            num_updates,
+        })
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Training
+// ---------------------------------------------------------------------------------------
+
+/// Trains PPO from scratch: a pure function of `(config, seed)`.
+pub fn train(config: &PpoConfig, seed: u64) -> Result<TrainResult> {
+    train_with(config, seed, RunOptions::default())
+}
+
+/// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
+pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
+    let RunOptions {
+        mut callback,
+        env_factory,
+        resume_from,
+    } = opts;
+    let sizes = config.validate()?;
+    let mut venv = make_vector_env(
+        &config.env_id,
+        env_factory,
+        config.num_envs,
+        config.env_threads,
+    )?;
+    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+
+    // Networks and optimizer: init from stream 0, actions and shuffles from stream 1.
+    let mut init_rng = Rng::child(seed, 0);
+    let mut rng = Rng::child(seed, 1);
+    let mut policy = Policy::new(
+        venv.single_observation_space(),
+        venv.single_action_space(),
+        &config.policy,
+        &mut init_rng,
+    )?;
+    let adam = AdamConfig {
+        eps: config.adam_eps,
+        ..AdamConfig::cleanrl(config.learning_rate)
+    };
+    let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
+    let normalizer = Normalizer::new(
+        obs_dim,
+        n,
+        config.normalize_observation,
+        config.normalize_reward,
+        config.gamma,
+    );
+    let mut collector = Collector::new(
+        venv.as_ref(),
+        config.num_steps,
+        policy.action_dim(),
+        normalizer,
+    )?;
+    collector.bootstrap_truncation = config.handle_timeout_termination;
+    let (mut update, mut global_step) = (0u64, 0u64);
+    match &resume_from {
+        Some(path) => {
+            let ck = checkpoint::load::<PpoConfig>(path)?;
+            ck.check_compatible("ppo", &config.env_id, &policy, n, seed)?;
+            ck.load_weights(&mut policy)?;
+            let s = ck.state;
+            (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
+            (update, global_step) = (s.update, s.global_step);
+            collector.reset(venv.as_mut(), Some(boundary_seed(seed, update)))?;
+        }
+        None => collector.reset(venv.as_mut(), Some(seed))?,
+    }
+
+    let PpoSizes {
+        batch_size,
+        minibatch_size,
+        num_updates,
+    } = sizes;
+    let mut inds: Vec<usize> = (0..batch_size).collect();
+    let mut mb = Minibatch::default();
+    let mut scratch = Scratch::new(minibatch_size);
+    let mut history = Vec::new();
+    let mut stopped_early = false;
+    let started = Instant::now();
+    let first_step = global_step;
+
+    while update < num_updates {
+        update += 1;
+        // Annealing (CleanRL: frac = 1 - (update - 1) / num_updates).
+        let frac = 1.0 - (update - 1) as f64 / num_updates as f64;
+        let lr = if config.anneal_lr {
+            frac * config.learning_rate
+        } else {
+            config.learning_rate
+        };
+        optimizer.set_lr(lr);
+        let clip = if config.anneal_clip {
+            frac * config.clip_coef
+        } else {
+            config.clip_coef
+        } as f32;
+
+        // Rollout.
+        collector.collect(venv.as_mut(), &mut policy, &mut rng)?;
+        global_step += batch_size as u64;
+
+        // Advantages.
+        collector
+            .buffer
+            .compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
+
+        // Update: epochs of shuffled minibatches.
+        let mut m = UpdateMetrics::default();
+        let (mut clipfracs, mut n_mb) = (0.0f64, 0usize);
+        // CleanRL: `b_inds = np.arange(batch_size)` each update, shuffled in place per epoch.
+        for (k, i) in inds.iter_mut().enumerate() {
+            *i = k;
+        }
+        for _epoch in 0..config.update_epochs {
+            rng.shuffle(&mut inds);
+            for chunk in inds.chunks_exact(minibatch_size) {
+                mb.gather(&collector.buffer, chunk);
+                let out = ppo_minibatch(&mut policy, &mb, &mut scratch, config, clip)?;
+                let (params, grads) = policy.net_mut().params_and_grads_mut();
+                let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
+                if !norm.is_finite() {
+                    return Err(AgentsError::Diverged {
+                        update,
+                        what: "gradient norm",
+                        value: norm as f64,
+                    });
+                }
+                optimizer.step(params, grads)?;
+                clipfracs += out.clip_fraction;
+                n_mb += 1;
+                (m.policy_loss, m.value_loss, m.entropy, m.approx_kl) =
+                    (out.policy_loss, out.value_loss, out.entropy, out.approx_kl);
+                m.grad_norm = norm as f64;
+            }
+            if config.target_kl.is_some_and(|kl| m.approx_kl > kl) {
+                break;
+            }
+        }
+
+        // Logging.
+        let b = &collector.buffer;
+        m.update = update;
+        m.global_step = global_step;
+        m.episode_returns = collector.episode_returns.clone();
+        m.episode_lengths = collector.episode_lengths.clone();
+        m.clip_fraction = clipfracs / n_mb.max(1) as f64;
+        m.explained_variance = explained_variance(&b.values, &b.returns);
+        m.learning_rate = lr;
+        m.fps = (global_step - first_step) as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        if config.checkpoint_every > 0 && update % config.checkpoint_every == 0 {
+            if let Some(path) = &config.checkpoint_path {
+                let state = TrainState {
+                    format_version: FORMAT_VERSION,
+                    library_version: env!("CARGO_PKG_VERSION").to_owned(),
+                    algorithm: "ppo".to_owned(),
+                    env_id: config.env_id.clone(),
+                    observation_space: policy.observation_space().to_string(),
+                    action_space: policy.action_space().to_string(),
+                    network: policy.describe(),
+                    num_envs: n,
+                    config: config.clone(),
+                    seed,
+                    update,
+                    global_step,
+                    rng: rng.clone(),
+                    optimizer: optimizer.clone(),
+                    normalizer: collector.normalizer.clone(),
+                };
+                checkpoint::save(path, &policy, &state)?;
+            }
+            // Env state is not checkpointable: every boundary starts fresh episodes.
+            collector.reset(venv.as_mut(), Some(boundary_seed(seed, update)))?;
+        }
+        let control = match callback.as_deref_mut() {
+            Some(cb) => cb.on_update(&m),
+            None => Control::Continue,
+        };
+        history.push(m);
+        if control == Control::Stop {
+            stopped_early = update < num_updates;
+            break;
+        }
+    }
+    Ok(TrainResult {
+        policy,
+        normalizer: collector.normalizer,
+        history,
+        global_step,
+        updates: update,
+        stopped_early,
+    })
+}
+
+/// Reused per-minibatch buffers.
+struct Scratch {
+    logp: Vec<f32>,
+    ent: Vec<f32>,
+    v: Vec<f32>,
+    adv: Vec<f32>,
+    d_logp: Vec<f32>,
+    d_ent: Vec<f32>,
+    d_v: Vec<f32>,
+}
+
+impl Scratch {
+    fn new(m: usize) -> Self {
+        let z = || vec![0.0f32; m];
+        Self {
+            logp: z(),
+            ent: z(),
+            v: z(),
+            adv: z(),
+            d_logp: z(),
+            d_ent: z(),
+            d_v: z(),
+        }
+    }
+}
+
+/// Losses and statistics of one minibatch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MinibatchLosses {
+    /// Clipped surrogate loss.
+    pub policy_loss: f64,
+    /// (Clipped) value loss, `0.5 mean(...)` as CleanRL.
+    pub value_loss: f64,
+    /// Mean entropy.
+    pub entropy: f64,
+    /// `mean((r - 1) - log r)`.
+    pub approx_kl: f64,
+    /// Fraction of `|r - 1| > clip`.
+    pub clip_fraction: f64,
+}
+
+/// Forward, loss and backward of CleanRL's PPO loss on one minibatch (gradients are zeroed
+/// first and left in the network):
+/// `L = mean(max(-A r, -A clip(r, 1±ε))) - c_e mean(H) + c_v · 0.5 mean(max((V - R)², (V_clip - R)²))`.
+fn ppo_minibatch(
+    policy: &mut Policy,
+    mb: &Minibatch,
+    s: &mut Scratch,
+    config: &PpoConfig,
+    clip: f32,
+) -> Result<MinibatchLosses> {
+    let m = mb.len;
+    policy.net_mut().zero_grad();
+    policy.evaluate_actions(&mb.obs, &mb.actions, m, &mut s.logp, &mut s.ent, &mut s.v)?;
+    // Advantage normalisation per minibatch (torch's unbiased std, + 1e-8).
+    s.adv.copy_from_slice(&mb.advantages);
+    if config.norm_adv {
+        let mean = s.adv.iter().map(|&a| a as f64).sum::<f64>() / m as f64;
+        let var = s
+            .adv
+            .iter()
+            .map(|&a| (a as f64 - mean).powi(2))
+            .sum::<f64>()
+            / (m - 1) as f64;
+        let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
+        for a in &mut s.adv {
+            *a = (*a - mean) / denom;
+        }
+    }
+    let inv_m = 1.0 / m as f32;
+    let (ent_coef, vf_coef) = (config.ent_coef as f32, config.vf_coef as f32);
+    let mut out = MinibatchLosses {
+        policy_loss: 0.0,
+        value_loss: 0.0,
+        entropy: 0.0,
+        approx_kl: 0.0,
+        clip_fraction: 0.0,
+    };
+    for i in 0..m {
+        let logratio = s.logp[i] - mb.log_probs[i];
+        let ratio = logratio.exp();
+        out.approx_kl += ((ratio - 1.0) - logratio) as f64;
+        out.clip_fraction += f64::from(u8::from((ratio - 1.0).abs() > clip));
+        let a = s.adv[i];
+        let pg1 = -a * ratio;
+        let pg2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
+        out.policy_loss += pg1.max(pg2) as f64;
+        // d max(pg1, pg2)/d log π: pg2 > pg1 only where the clamp is active (gradient 0).
+        s.d_logp[i] = if pg2 > pg1 { 0.0 } else { -a * ratio * inv_m };
+        out.entropy += s.ent[i] as f64;
+        s.d_ent[i] = -ent_coef * inv_m;
+        let (v, ret, old) = (s.v[i], mb.returns[i], mb.values[i]);
+        let vu = (v - ret) * (v - ret);
+        if config.clip_vloss {
+            let dv = v - old;
+            let vc = old + dv.clamp(-clip, clip);
+            let vcl = (vc - ret) * (vc - ret);
+            out.value_loss += 0.5 * vu.max(vcl) as f64;
+            s.d_v[i] = if vcl > vu {
+                if dv.abs() < clip {
+                    vf_coef * (vc - ret) * inv_m
+                } else {
+                    0.0
+                }
+            } else {
+                vf_coef * (v - ret) * inv_m
+            };
+        } else {
+            out.value_loss += 0.5 * vu as f64;
+            s.d_v[i] = vf_coef * (v - ret) * inv_m;
+        }
+    }
+    let mf = m as f64;
+    out.policy_loss /= mf;
+    out.value_loss /= mf;
+    out.entropy /= mf;
+    out.approx_kl /= mf;
+    out.clip_fraction /= mf;
+    policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
+    Ok(out)
+}
+
+// ---------------------------------------------------------------------------------------
+// Tests
+// ---------------------------------------------------------------------------------------
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_cleanrl_and_validate() {
+        let c = PpoConfig::default();
+        let s = c.validate().unwrap();
+        assert_eq!(
+            (s.batch_size, s.minibatch_size, s.num_updates),
+            (512, 128, 976)
+        );
+        let z = PpoConfig::zoo_cartpole().validate().unwrap();
+        assert_eq!((z.batch_size, z.minibatch_size), (256, 256));
+        PpoConfig::cleanrl_continuous().validate().unwrap();
+    }
+
+    #[test]
+    fn validation_names_field_and_value() {
+        let cases: Vec<(&str, &str, &str)> = vec![
+            ("learning_rate", "0.0", "learning_rate = 0"),
+            ("learning_rate", "-1e-3", "learning_rate = -0.001"),
+            ("gamma", "1.5", "gamma = 1.5"),
+            ("gae_lambda", "-0.1", "gae_lambda = -0.1"),
+            ("num_minibatches", "1000", "num_minibatches = 1000"),
+            ("num_minibatches", "512", "norm_adv"),
+            ("total_timesteps", "10", "total_timesteps = 10"),
+            ("num_envs", "0", "num_envs = 0"),
+        ];
+        for (k, v, needle) in cases {
+            let mut c = PpoConfig::default();
+            c.set(k, v).unwrap();
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(needle), "{k}={v}: {e}");
+        }
+        let mut c = PpoConfig::default();
+        assert!(c.set("learning_rat", "1").is_err());
+        c.set("target_kl", "0.015").unwrap();
+        assert_eq!(c.target_kl, Some(0.015));
+        assert!(toml::from_str::<PpoConfig>("bogus = 1").is_err());
+    }
+
+    #[test]
+    fn minibatch_gradient_matches_finite_differences_of_the_loss() {
+        use crate::rollout::RolloutBuffer;
+        let obs_space = rlforge_core::Space::box_f32(&[-1.0; 3], &[1.0; 3]).unwrap();
+        let act = rlforge_core::Space::discrete(3).unwrap();
+        let mut rng = Rng::seed_from_u64(4);
+        let cfg = PolicyConfig {
+            hidden: vec![6],
+            ..PolicyConfig::default()
+        };
+        let mut p = Policy::new(&obs_space, &act, &cfg, &mut rng).unwrap();
+        for x in p.net_mut().params_mut() {
+            *x *= 3.0;
+        }
+        let m = 6;
+        let mut buf = RolloutBuffer::new(m, 1, 3, 1);
+        for i in 0..m {
+            for j in 0..3 {
+                buf.obs[i * 3 + j] = ((i * 3 + j) as f32 * 0.7).sin();
+            }
+            buf.actions[i] = (i % 3) as f32;
+            buf.advantages[i] = (i as f32 - 2.5) * 0.4;
+            buf.returns[i] = (i as f32 * 0.3).cos();
+        }
+        // Old log-probs/values slightly off the current ones so both clips are exercised.
+        let (mut lp, mut h, mut v) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        p.evaluate_actions(&buf.obs, &buf.actions, m, &mut lp, &mut h, &mut v)
+            .unwrap();
+        for i in 0..m {
+            buf.log_probs[i] = lp[i] + [0.5, -0.5, 0.05, -0.05, 0.3, 0.0][i];
+            buf.values[i] = v[i] + [0.5, -0.5, 0.05, -0.05, 0.3, 0.0][i];
+        }
+        let mut mb = Minibatch::default();
+        mb.gather(&buf, &(0..m).collect::<Vec<_>>());
+        let config = PpoConfig {
+            ent_coef: 0.05,
+            ..PpoConfig::default()
+        };
+        let mut s = Scratch::new(m);
+        let total = |o: &MinibatchLosses| {
+            o.policy_loss - config.ent_coef * o.entropy + config.vf_coef * o.value_loss
+        };
+        ppo_minibatch(&mut p, &mb, &mut s, &config, 0.2).unwrap();
+        let grads = p.net().grads().to_vec();
+        for k in (0..grads.len()).step_by(3) {
+            let orig = p.net().params()[k];
+            let hstep = 1e-3f32;
+            p.net_mut().params_mut()[k] = orig + hstep;
+            let lp = total(&ppo_minibatch(&mut p, &mb, &mut s, &config, 0.2).unwrap());
+            p.net_mut().params_mut()[k] = orig - hstep;
+            let lm = total(&ppo_minibatch(&mut p, &mb, &mut s, &config, 0.2).unwrap());
+            p.net_mut().params_mut()[k] = orig;
+            let fd = (lp - lm) / (2.0 * hstep as f64);
+            assert!(
+                (fd - grads[k] as f64).abs() < 3e-3 + 2e-2 * fd.abs(),
+                "param {k}: fd {fd} vs {}",
+                grads[k]
+            );
+        }
+    }
+}

@@ -1,0 +1,461 @@
+//! The rollout buffer of the on-policy agents and the collector that fills it from a
+//! [`VectorEnv`], plus SB3-`VecNormalize`-style observation and reward normalisation.
+//!
+//! # Autoreset: `SameStep`
+//! The collector requires a vector env in [`AutoresetMode::SameStep`]: an env whose episode
+//! ends is reset within the same step, so every stored row is a real transition (no masked
+//! reset steps, unlike `NextStep`), and the final observation of a truncated episode is in
+//! [`VectorEnv::final_observations`] at that very step. Its value `V(final obs)` is computed
+//! there and stored in [`RolloutBuffer::next_values`], which is what [`crate::gae`] needs to
+//! bootstrap truncations correctly (SB3 issue #633).
+//!
+//! # Layout
+//! Every buffer is time-major and contiguous: row `t * num_envs + e` is env `e` at step
+//! `t`. Nothing is allocated per step once the collector is built.
+
+use serde::{Deserialize, Serialize};
+
+use rlforge_core::{AutoresetMode, Rng, RunningMeanStd, Status, VectorEnv};
+
+use crate::error::{Result, invalid};
+use crate::policy::Policy;
+
+/// Observation and reward normalisation shared by all envs of a vector env (one set of
+/// statistics, updated with every batch of observations, as SB3's `VecNormalize`), with
+/// Gymnasium's reward rule (`G <- γ G (1 - terminated) + r`, reward `r / sqrt(Var G + ε)`)
+/// and CleanRL's clipping of both to ±10.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Normalizer {
+    /// Observation statistics, if observations are normalised.
+    pub obs_rms: Option<RunningMeanStd>,
+    /// Statistics of the discounted return, if rewards are normalised.
+    pub ret_rms: Option<RunningMeanStd>,
+    /// Running discounted return of each env.
+    pub returns: Vec<f64>,
+    /// Discount of the running return.
+    pub gamma: f64,
+    /// Normalised observations are clipped to `±clip_obs`.
+    pub clip_obs: f32,
+    /// Normalised rewards are clipped to `±clip_reward`.
+    pub clip_reward: f32,
+    /// Added to the variance before the square root.
+    pub epsilon: f64,
+}
+
+impl Normalizer {
+    /// Normalisation for `num_envs` envs of `obs_dim` observations (each part optional).
+    pub fn new(obs_dim: usize, num_envs: usize, obs: bool, reward: bool, gamma: f64) -> Self {
+        Self {
+            obs_rms: obs.then(|| RunningMeanStd::new(obs_dim)),
+            ret_rms: reward.then(|| RunningMeanStd::new(1)),
+            returns: vec![0.0; num_envs],
+            gamma,
+            clip_obs: 10.0,
+            clip_reward: 10.0,
+            epsilon: 1e-8,
+        }
+    }
+
+    /// Normalises observations (a batch of rows) without updating the statistics.
+    pub fn normalize_obs(&self, raw: &[f32], out: &mut [f32]) {
+        match &self.obs_rms {
+            Some(rms) => {
+                let d = rms.dim().max(1);
+                for (r, o) in raw.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
+                    rms.normalize_into(r, o, self.epsilon);
+                }
+                for o in out.iter_mut() {
+                    *o = o.clamp(-self.clip_obs, self.clip_obs);
+                }
+            }
+            None => out.copy_from_slice(raw),
+        }
+    }
+
+    /// Updates the observation statistics with a batch of rows, then normalises it.
+    pub fn observe_obs(&mut self, raw: &[f32], out: &mut [f32]) {
+        if let Some(rms) = &mut self.obs_rms {
+            rms.update_batch(raw);
+        }
+        self.normalize_obs(raw, out);
+    }
+
+    /// Updates the return statistics with one step of rewards and writes the normalised
+    /// rewards (unchanged as `f32` when rewards are not normalised).
+    pub fn observe_rewards(&mut self, rewards: &[f64], statuses: &[Status], out: &mut [f32]) {
+        match &mut self.ret_rms {
+            Some(rms) => {
+                for (i, &r) in rewards.iter().enumerate() {
+                    let keep = if statuses[i].is_terminated() {
+                        0.0
+                    } else {
+                        1.0
+                    };
+                    self.returns[i] = self.returns[i] * self.gamma * keep + r;
+                    rms.update_scalar(self.returns[i]);
+                }
+                let scale = (rms.var[0] + self.epsilon).sqrt();
+                for (o, &r) in out.iter_mut().zip(rewards) {
+                    *o = ((r / scale) as f32).clamp(-self.clip_reward, self.clip_reward);
+                }
+            }
+            None => {
+                for (o, &r) in out.iter_mut().zip(rewards) {
+                    *o = r as f32;
+                }
+            }
+        }
+    }
+}
+
+/// One rollout of `num_steps` steps of `num_envs` envs, time-major.
+#[derive(Clone, Debug)]
+pub struct RolloutBuffer {
+    /// Steps per env.
+    pub num_steps: usize,
+    /// Envs.
+    pub num_envs: usize,
+    /// Values per observation.
+    pub obs_dim: usize,
+    /// Values per stored action.
+    pub action_dim: usize,
+    /// Observations the actions were taken in (normalised if enabled).
+    pub obs: Vec<f32>,
+    /// Actions (`action_dim` per row; discrete indices as `f32`).
+    pub actions: Vec<f32>,
+    /// `log π(a | s)` at collection time.
+    pub log_probs: Vec<f32>,
+    /// `V(s)` at collection time.
+    pub values: Vec<f32>,
+    /// Rewards (normalised if enabled).
+    pub rewards: Vec<f32>,
+    /// Status of each step.
+    pub statuses: Vec<Status>,
+    /// Value of the observation after each step: the next row's value, `V(final obs)` on
+    /// truncation, `V(last obs)` at the last step, 0 on termination.
+    pub next_values: Vec<f32>,
+    /// Advantages (filled by the algorithm, e.g. with [`crate::gae::gae`]).
+    pub advantages: Vec<f32>,
+    /// Value targets (filled by the algorithm).
+    pub returns: Vec<f32>,
+}
+
+impl RolloutBuffer {
+    /// A zeroed buffer.
+    pub fn new(num_steps: usize, num_envs: usize, obs_dim: usize, action_dim: usize) -> Self {
+        let n = num_steps * num_envs;
+        Self {
+            num_steps,
+            num_envs,
+            obs_dim,
+            action_dim,
+            obs: vec![0.0; n * obs_dim],
+            actions: vec![0.0; n * action_dim],
+            log_probs: vec![0.0; n],
+            values: vec![0.0; n],
+            rewards: vec![0.0; n],
+            statuses: vec![Status::Running; n],
+            next_values: vec![0.0; n],
+            advantages: vec![0.0; n],
+            returns: vec![0.0; n],
+        }
+    }
+
+    /// Rows (`num_steps * num_envs`).
+    pub fn len(&self) -> usize {
+        self.num_steps * self.num_envs
+    }
+
+    /// Whether the buffer has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Computes GAE(λ) advantages and returns into the buffer.
+    pub fn compute_gae(&mut self, gamma: f32, lambda: f32) -> Result<()> {
+        crate::gae::gae(
+            &self.rewards,
+            &self.values,
+            &self.next_values,
+            &self.statuses,
+            self.num_envs,
+            gamma,
+            lambda,
+            &mut self.advantages,
+            &mut self.returns,
+        )
+    }
+}
+
+/// A gathered minibatch (reused scratch buffers).
+#[derive(Clone, Debug, Default)]
+pub struct Minibatch {
+    /// Rows.
+    pub len: usize,
+    /// Observations.
+    pub obs: Vec<f32>,
+    /// Actions.
+    pub actions: Vec<f32>,
+    /// Old log-probabilities.
+    pub log_probs: Vec<f32>,
+    /// Old values.
+    pub values: Vec<f32>,
+    /// Advantages.
+    pub advantages: Vec<f32>,
+    /// Value targets.
+    pub returns: Vec<f32>,
+}
+
+impl Minibatch {
+    /// Copies rows `idx` of `buf` into the minibatch.
+    pub fn gather(&mut self, buf: &RolloutBuffer, idx: &[usize]) {
+        let (od, ad) = (buf.obs_dim, buf.action_dim);
+        self.len = idx.len();
+        self.obs.clear();
+        self.actions.clear();
+        self.log_probs.clear();
+        self.values.clear();
+        self.advantages.clear();
+        self.returns.clear();
+        for &i in idx {
+            self.obs.extend_from_slice(&buf.obs[i * od..(i + 1) * od]);
+            self.actions
+                .extend_from_slice(&buf.actions[i * ad..(i + 1) * ad]);
+            self.log_probs.push(buf.log_probs[i]);
+            self.values.push(buf.values[i]);
+            self.advantages.push(buf.advantages[i]);
+            self.returns.push(buf.returns[i]);
+        }
+    }
+}
+
+/// Fills a [`RolloutBuffer`] from a `SameStep` vector env with a [`Policy`].
+#[derive(Clone, Debug)]
+pub struct Collector {
+    /// The latest rollout.
+    pub buffer: RolloutBuffer,
+    /// The normalisation state.
+    pub normalizer: Normalizer,
+    /// Current (normalised) observations, `[num_envs * obs_dim]`.
+    next_obs: Vec<f32>,
+    final_obs: Vec<f32>,
+    final_rows: Vec<usize>,
+    final_values: Vec<f32>,
+    last_values: Vec<f32>,
+    /// Returns of the episodes finished during the latest rollout.
+    pub episode_returns: Vec<f64>,
+    /// Lengths of the episodes finished during the latest rollout.
+    pub episode_lengths: Vec<u64>,
+    /// Bootstrap truncated steps from `V(final obs)` (true, SB3's
+    /// `handle_timeout_termination`); false stores truncations as terminations, the
+    /// pre-#633 bug, kept as a negative control for tests.
+    pub bootstrap_truncation: bool,
+    final_normed: Vec<f32>,
+}
+
+impl Collector {
+    /// A collector of `num_steps` steps for `venv` (which must be in `SameStep` mode).
+    pub fn new(
+        venv: &dyn VectorEnv,
+        num_steps: usize,
+        action_dim: usize,
+        normalizer: Normalizer,
+    ) -> Result<Self> {
+        if venv.autoreset_mode() != AutoresetMode::SameStep {
+            return Err(invalid(
+                "vector env autoreset mode",
+                format!("{:?}", venv.autoreset_mode()),
+                "SameStep (the collector reads final observations in the step they occur)",
+            ));
+        }
+        let (n, od) = (venv.num_envs(), venv.obs_dim());
+        if normalizer.returns.len() != n {
+            return Err(invalid(
+                "normalizer.returns",
+                format!("{} envs", normalizer.returns.len()),
+                &format!("{n} envs"),
+            ));
+        }
+        Ok(Self {
+            buffer: RolloutBuffer::new(num_steps, n, od, action_dim),
+            normalizer,
+            next_obs: vec![0.0; n * od],
+            final_obs: Vec::with_capacity(n * od),
+            final_rows: Vec::with_capacity(n),
+            final_values: vec![0.0; n],
+            last_values: vec![0.0; n],
+            episode_returns: Vec::new(),
+            episode_lengths: Vec::new(),
+            bootstrap_truncation: true,
+            final_normed: Vec::with_capacity(n * od),
+        })
+    }
+
+    /// Resets the envs (env `i` with `seed + i`) and takes their first observations.
+    pub fn reset(&mut self, venv: &mut dyn VectorEnv, seed: Option<u64>) -> Result<()> {
+        venv.reset(seed)?;
+        self.normalizer
+            .observe_obs(venv.observations(), &mut self.next_obs);
+        Ok(())
+    }
+
+    /// Collects one rollout of `num_steps` steps, sampling actions with `rng`.
+    pub fn collect(
+        &mut self,
+        venv: &mut dyn VectorEnv,
+        policy: &mut Policy,
+        rng: &mut Rng,
+    ) -> Result<()> {
+        let b = &mut self.buffer;
+        let (n, od, ad) = (b.num_envs, b.obs_dim, b.action_dim);
+        self.episode_returns.clear();
+        self.episode_lengths.clear();
+        for t in 0..b.num_steps {
+            let r0 = t * n;
+            // Rollout step: act in the current observations.
+            b.obs[r0 * od..(r0 + n) * od].copy_from_slice(&self.next_obs);
+            policy.act(
+                &self.next_obs,
+                n,
+                false,
+                rng,
+                &mut b.actions[r0 * ad..(r0 + n) * ad],
+                &mut b.log_probs[r0..r0 + n],
+                &mut b.values[r0..r0 + n],
+            )?;
+            let actions = policy.env_actions(&b.actions[r0 * ad..(r0 + n) * ad]);
+            venv.step(actions)?;
+            let statuses = venv.statuses();
+            b.statuses[r0..r0 + n].copy_from_slice(statuses);
+            self.normalizer
+                .observe_rewards(venv.rewards(), statuses, &mut b.rewards[r0..r0 + n]);
+            // Truncated envs bootstrap from the value of their final observation.
+            self.final_obs.clear();
+            self.final_rows.clear();
+            for (i, s) in statuses.iter().enumerate() {
+                if s.is_done() {
+                    self.episode_returns.push(venv.episode_returns()[i]);
+                    self.episode_lengths.push(venv.episode_lengths()[i]);
+                }
+                b.next_values[r0 + i] = 0.0;
+                if s.is_truncated() {
+                    self.final_rows.push(i);
+                    self.final_obs
+                        .extend_from_slice(&venv.final_observations()[i * od..(i + 1) * od]);
+                }
+            }
+            if !self.final_rows.is_empty() {
+                let k = self.final_rows.len();
+                self.final_normed.resize(k * od, 0.0);
+                self.normalizer
+                    .normalize_obs(&self.final_obs, &mut self.final_normed);
+                policy.values(&self.final_normed, k, &mut self.final_values[..k])?;
+                for (j, &i) in self.final_rows.iter().enumerate() {
+                    b.next_values[r0 + i] = self.final_values[j];
+                }
+            }
+            if !self.bootstrap_truncation {
+                for s in &mut b.statuses[r0..r0 + n] {
+                    if s.is_truncated() {
+                        *s = Status::Terminated;
+                    }
+                }
+            }
+            self.normalizer
+                .observe_obs(venv.observations(), &mut self.next_obs);
+        }
+        // Bootstrap values of running steps: the next row's value, or V(last obs).
+        policy.values(&self.next_obs, n, &mut self.last_values)?;
+        for t in 0..b.num_steps {
+            for e in 0..n {
+                let i = t * n + e;
+                if b.statuses[i] == Status::Running {
+                    b.next_values[i] = if t + 1 < b.num_steps {
+                        b.values[i + n]
+                    } else {
+                        self.last_values[e]
+                    };
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::PolicyConfig;
+    use rlforge_core::testing::InfiniteEnv;
+    use rlforge_core::wrappers::TimeLimit;
+    use rlforge_core::{Env, SyncVectorEnv};
+
+    #[test]
+    fn truncated_rows_bootstrap_from_final_observation_value() {
+        let envs: Vec<_> = (0..2)
+            .map(|_| TimeLimit::new(InfiniteEnv::new(), 3).unwrap())
+            .collect();
+        let mut venv = SyncVectorEnv::new(envs, AutoresetMode::SameStep).unwrap();
+        let mut rng = Rng::seed_from_u64(0);
+        let e = InfiniteEnv::new();
+        let mut policy = Policy::new(
+            e.observation_space(),
+            e.action_space(),
+            &PolicyConfig::default(),
+            &mut rng,
+        )
+        .unwrap();
+        let norm = Normalizer::new(1, 2, false, false, 0.99);
+        let mut c = Collector::new(&venv, 7, 1, norm).unwrap();
+        c.reset(&mut venv, Some(1)).unwrap();
+        c.collect(&mut venv, &mut policy, &mut rng).unwrap();
+        let b = &c.buffer;
+        let mut v0 = [0.0];
+        policy.values(&[0.0], 1, &mut v0).unwrap();
+        for t in 0..7 {
+            for e in 0..2 {
+                let i = t * 2 + e;
+                let expect = if t % 3 == 2 {
+                    Status::Truncated
+                } else {
+                    Status::Running
+                };
+                assert_eq!(b.statuses[i], expect, "row {i}");
+                // Every observation is 0, so every bootstrap value is V(0).
+                assert_eq!(b.next_values[i], v0[0]);
+                assert_eq!(b.rewards[i], 1.0);
+            }
+        }
+        assert_eq!(c.episode_returns, vec![3.0; 4]);
+    }
+
+    #[test]
+    fn next_step_mode_is_rejected() {
+        let envs = vec![TimeLimit::new(InfiniteEnv::new(), 3).unwrap()];
+        let venv = SyncVectorEnv::new(envs, AutoresetMode::NextStep).unwrap();
+        let err =
+            Collector::new(&venv, 4, 1, Normalizer::new(1, 1, false, false, 0.9)).unwrap_err();
+        assert!(err.to_string().contains("SameStep"), "{err}");
+    }
+
+    #[test]
+    fn reward_normalisation_follows_the_discounted_return() {
+        let mut n = Normalizer::new(1, 1, false, true, 0.5);
+        let mut out = [0.0f32];
+        let mut g = 0.0f64;
+        let mut rms = RunningMeanStd::new(1);
+        for (k, r) in [1.0, 2.0, -1.0].into_iter().enumerate() {
+            let st = if k == 1 {
+                Status::Terminated
+            } else {
+                Status::Running
+            };
+            n.observe_rewards(&[r], &[st], &mut out);
+            g = g * 0.5 * if k == 1 { 0.0 } else { 1.0 } + r;
+            rms.update_scalar(g);
+            let expect = (r / (rms.var[0] + 1e-8).sqrt()) as f32;
+            assert_eq!(out[0], expect.clamp(-10.0, 10.0));
+        }
+    }
+}

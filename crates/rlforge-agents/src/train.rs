@@ -1,0 +1,178 @@
+//! Plumbing shared by the training loops: building the vector env, the per-update metrics
+//! and the logging hook ([`Callback`]) with early stop, run options and the result.
+
+use std::path::PathBuf;
+
+use rlforge_core::{AutoresetMode, Env, SyncVectorEnv, ThreadedVectorEnv, VectorEnv};
+use rlforge_envs::registry::{MakeOptions, make};
+use rlforge_nn::Parameters;
+
+use crate::error::Result;
+use crate::policy::Policy;
+use crate::rollout::Normalizer;
+
+/// Builds env `index` of a vector env (used instead of the registry, e.g. for test envs).
+pub type EnvFactory<'a> = &'a (dyn Fn(usize) -> Result<Box<dyn Env>> + Sync);
+
+/// A `SameStep` vector env of `num_envs` envs from `factory` or, if `None`, from the
+/// registry id `env_id` (`TimeLimit` included, no `OrderEnforcing`). `threads <= 1` steps
+/// on the calling thread; more uses a [`ThreadedVectorEnv`], bit-identical to the sync one.
+pub fn make_vector_env(
+    env_id: &str,
+    factory: Option<EnvFactory<'_>>,
+    num_envs: usize,
+    threads: usize,
+) -> Result<Box<dyn VectorEnv>> {
+    let opts = MakeOptions {
+        disable_order_enforcing: true,
+        ..MakeOptions::default()
+    };
+    let envs = (0..num_envs)
+        .map(|i| match factory {
+            Some(f) => f(i),
+            None => Ok(make(env_id, &opts)?),
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(if threads <= 1 {
+        Box::new(SyncVectorEnv::new(envs, AutoresetMode::SameStep)?)
+    } else {
+        Box::new(ThreadedVectorEnv::new(
+            envs,
+            AutoresetMode::SameStep,
+            threads,
+        )?)
+    })
+}
+
+/// What one update did, passed to the [`Callback`] and kept in [`TrainResult::history`].
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct UpdateMetrics {
+    /// 1-based update index.
+    pub update: u64,
+    /// Env steps so far (all envs).
+    pub global_step: u64,
+    /// Returns of the episodes that ended during this update's rollout (raw rewards).
+    pub episode_returns: Vec<f64>,
+    /// Lengths of those episodes.
+    pub episode_lengths: Vec<u64>,
+    /// Policy loss (last minibatch).
+    pub policy_loss: f64,
+    /// Value loss (last minibatch).
+    pub value_loss: f64,
+    /// Mean entropy (last minibatch).
+    pub entropy: f64,
+    /// Approximate KL `mean((r - 1) - log r)` (last minibatch; 0 for A2C).
+    pub approx_kl: f64,
+    /// Fraction of ratios outside the clip range (mean over minibatches; 0 for A2C).
+    pub clip_fraction: f64,
+    /// Explained variance of the values against the returns.
+    pub explained_variance: f64,
+    /// Learning rate used.
+    pub learning_rate: f64,
+    /// Gradient norm before clipping (last minibatch).
+    pub grad_norm: f64,
+    /// Env steps per second of wall time so far (not deterministic; ignore in comparisons).
+    pub fps: f64,
+}
+
+impl UpdateMetrics {
+    /// The metrics without the wall-clock field, for bit-identical comparisons.
+    pub fn deterministic_part(&self) -> UpdateMetrics {
+        UpdateMetrics {
+            fps: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
+/// Whether training continues after an update.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    /// Go on.
+    Continue,
+    /// Stop now (early stop); the result is returned normally.
+    Stop,
+}
+
+/// A logging / early-stopping hook called after every update.
+pub trait Callback {
+    /// Called with the metrics of each update.
+    fn on_update(&mut self, metrics: &UpdateMetrics) -> Control;
+}
+
+impl<F: FnMut(&UpdateMetrics) -> Control> Callback for F {
+    fn on_update(&mut self, metrics: &UpdateMetrics) -> Control {
+        self(metrics)
+    }
+}
+
+/// Optional inputs of a training run.
+#[derive(Default)]
+pub struct RunOptions<'a> {
+    /// Called after each update.
+    pub callback: Option<&'a mut dyn Callback>,
+    /// Builds the envs instead of the registry (the config's `env_id` is still recorded).
+    pub env_factory: Option<EnvFactory<'a>>,
+    /// Resume from this checkpoint instead of starting fresh.
+    pub resume_from: Option<PathBuf>,
+}
+
+impl std::fmt::Debug for RunOptions<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunOptions")
+            .field("callback", &self.callback.is_some())
+            .field("env_factory", &self.env_factory.is_some())
+            .field("resume_from", &self.resume_from)
+            .finish()
+    }
+}
+
+/// The outcome of a training run.
+#[derive(Clone, Debug)]
+pub struct TrainResult {
+    /// The trained policy.
+    pub policy: Policy,
+    /// The final normalisation state (needed to evaluate with normalised observations).
+    pub normalizer: Normalizer,
+    /// Metrics of every update run (from the resume point when resumed).
+    pub history: Vec<UpdateMetrics>,
+    /// Env steps taken in total.
+    pub global_step: u64,
+    /// Updates done in total.
+    pub updates: u64,
+    /// Whether the callback stopped the run early.
+    pub stopped_early: bool,
+}
+
+impl TrainResult {
+    /// FNV-1a hash of the bits of every parameter (determinism checks).
+    pub fn params_hash(&self) -> u64 {
+        params_hash(self.policy.net().params())
+    }
+}
+
+/// FNV-1a hash of the bits of `params`.
+pub fn params_hash(params: &[f32]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for p in params {
+        for b in p.to_bits().to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// The seed of the env resets at checkpoint boundary `update` (SplitMix64 of both).
+pub fn boundary_seed(seed: u64, update: u64) -> u64 {
+    rlforge_core::rng::splitmix64(seed ^ rlforge_core::rng::splitmix64(update))
+}
+
+/// The mean of `xs` (NaN if empty).
+pub fn mean(xs: &[f64]) -> f64 {
+    if xs.is_empty() {
+        f64::NAN
+    } else {
+        xs.iter().sum::<f64>() / xs.len() as f64
+    }
+}

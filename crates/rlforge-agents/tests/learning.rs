@@ -1,0 +1,284 @@
+//! Learning, truncation, determinism and resume tests with fixed seeds and small budgets.
+
+use rlforge_agents::a2c::{self, A2cConfig};
+use rlforge_agents::eval::evaluate;
+use rlforge_agents::ppo::{self, PpoConfig};
+use rlforge_agents::train::{Control, RunOptions, UpdateMetrics};
+use rlforge_agents::{AgentsError, Result};
+use rlforge_core::Env;
+use rlforge_core::testing::InfiniteEnv;
+use rlforge_core::wrappers::TimeLimit;
+
+/// CartPole-v1 is solved at 475; a random policy scores ~22.
+#[test]
+fn ppo_learns_cartpole_in_50k_steps() {
+    let config = PpoConfig {
+        total_timesteps: 50_000,
+        ..PpoConfig::default()
+    };
+    let mut r = ppo::train(&config, 1).unwrap();
+    let e = evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None).unwrap();
+    eprintln!("ppo 50k: eval mean {} std {}", e.mean, e.std);
+    assert!(e.mean >= 300.0, "PPO eval mean {} after 50k steps", e.mean);
+}
+
+#[test]
+fn a2c_learns_cartpole() {
+    let config = A2cConfig {
+        total_timesteps: 100_000,
+        ..A2cConfig::zoo_cartpole()
+    };
+    let mut r = a2c::train(&config, 0).unwrap();
+    let e = evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None).unwrap();
+    eprintln!("a2c 100k: eval mean {} std {}", e.mean, e.std);
+    assert!(e.mean >= 150.0, "A2C eval mean {}", e.mean);
+}
+
+fn infinite(_: usize) -> Result<Box<dyn Env>> {
+    Ok(Box::new(
+        TimeLimit::new(InfiniteEnv::new(), 8).map_err(AgentsError::from)?,
+    ))
+}
+
+/// V(s0) learned on InfiniteEnv (reward 1 forever, constant observation) under an 8-step
+/// time limit, via PPO's value head.
+fn infinite_value_ppo(handle_timeout: bool) -> f64 {
+    let mut config = PpoConfig {
+        env_id: "InfiniteEnv".into(),
+        total_timesteps: 20_000,
+        num_envs: 4,
+        num_steps: 32,
+        gamma: 0.98,
+        learning_rate: 3e-3,
+        anneal_lr: false,
+        ent_coef: 0.0,
+        clip_vloss: false,
+        handle_timeout_termination: handle_timeout,
+        ..PpoConfig::default()
+    };
+    config.policy.hidden = vec![64];
+    let opts = RunOptions {
+        env_factory: Some(&infinite),
+        ..RunOptions::default()
+    };
+    let mut r = ppo::train_with(&config, 0, opts).unwrap();
+    let mut v = [0.0f32];
+    r.policy.values(&[0.0], 1, &mut v).unwrap();
+    v[0] as f64
+}
+
+/// SB3's `test_infinite_horizon`: with truncation bootstrapped from V(final obs) the value
+/// of every state is 1 / (1 - γ) = 50; treating truncation as termination (the bug of SB3
+/// issue #633) gives the mean of the truncated sums, about 4.4, far from 50.
+#[test]
+fn truncation_bootstrap_recovers_infinite_horizon_value() {
+    let expected = InfiniteEnv::value(0.98);
+    let good = infinite_value_ppo(true);
+    let bad = infinite_value_ppo(false);
+    eprintln!("V(s0) with bootstrap {good}, without {bad}, expected {expected}");
+    assert!(
+        (good - expected).abs() < 1.0,
+        "V(s0) = {good}, expected {expected}"
+    );
+    assert!(
+        (bad - expected).abs() > 10.0,
+        "negative control V(s0) = {bad}"
+    );
+}
+
+fn small_ppo() -> PpoConfig {
+    PpoConfig {
+        total_timesteps: 8 * 4 * 64,
+        num_steps: 64,
+        ..PpoConfig::default()
+    }
+}
+
+fn strip(h: &[UpdateMetrics]) -> Vec<UpdateMetrics> {
+    h.iter().map(UpdateMetrics::deterministic_part).collect()
+}
+
+#[test]
+fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
+    let c = small_ppo();
+    let a = ppo::train(&c, 7).unwrap();
+    let b = ppo::train(&c, 7).unwrap();
+    let threaded = ppo::train(
+        &PpoConfig {
+            env_threads: 2,
+            ..c.clone()
+        },
+        7,
+    )
+    .unwrap();
+    assert_eq!(a.params_hash(), b.params_hash());
+    assert_eq!(a.params_hash(), threaded.params_hash());
+    assert_eq!(strip(&a.history), strip(&b.history));
+    assert_eq!(strip(&a.history), strip(&threaded.history));
+    let other = ppo::train(&c, 8).unwrap();
+    assert_ne!(a.params_hash(), other.params_hash());
+    let ca = A2cConfig {
+        total_timesteps: 2_000,
+        ..A2cConfig::default()
+    };
+    assert_eq!(
+        a2c::train(&ca, 3).unwrap().params_hash(),
+        a2c::train(&ca, 3).unwrap().params_hash()
+    );
+}
+
+#[test]
+fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
+    let dir = std::env::temp_dir().join(format!("rlforge-agents-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let full_path = dir.join("full.safetensors");
+    let part_path = dir.join("part.safetensors");
+    let base = PpoConfig {
+        checkpoint_every: 4,
+        normalize_observation: true,
+        normalize_reward: true,
+        ..small_ppo()
+    };
+    let full = ppo::train(
+        &PpoConfig {
+            checkpoint_path: Some(full_path),
+            ..base.clone()
+        },
+        5,
+    )
+    .unwrap();
+    let part_cfg = PpoConfig {
+        checkpoint_path: Some(part_path.clone()),
+        ..base.clone()
+    };
+    let mut stop_at_4 = |m: &UpdateMetrics| {
+        if m.update == 4 {
+            Control::Stop
+        } else {
+            Control::Continue
+        }
+    };
+    let part = ppo::train_with(
+        &part_cfg,
+        5,
+        RunOptions {
+            callback: Some(&mut stop_at_4),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(part.stopped_early && part.updates == 4);
+    let resumed = ppo::train_with(
+        &part_cfg,
+        5,
+        RunOptions {
+            resume_from: Some(part_path.clone()),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(resumed.updates, full.updates);
+    assert_eq!(resumed.params_hash(), full.params_hash());
+    assert_eq!(strip(&resumed.history), strip(&full.history[4..]));
+    assert_eq!(resumed.normalizer, full.normalizer);
+
+    // A2C too.
+    let a_base = A2cConfig {
+        total_timesteps: 40 * 12,
+        checkpoint_every: 6,
+        checkpoint_path: Some(dir.join("a2c.safetensors")),
+        ..A2cConfig::default()
+    };
+    let a_full = a2c::train(&a_base, 2).unwrap();
+    let mut stop_at_6 = |m: &UpdateMetrics| {
+        if m.update == 6 {
+            Control::Stop
+        } else {
+            Control::Continue
+        }
+    };
+    a2c::train_with(
+        &a_base,
+        2,
+        RunOptions {
+            callback: Some(&mut stop_at_6),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let a_res = a2c::train_with(
+        &a_base,
+        2,
+        RunOptions {
+            resume_from: a_base.checkpoint_path.clone(),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(a_res.params_hash(), a_full.params_hash());
+
+    // Mismatches are named.
+    let wrong_env = PpoConfig {
+        env_id: "Acrobot-v1".into(),
+        ..part_cfg.clone()
+    };
+    let e = ppo::train_with(
+        &wrong_env,
+        5,
+        RunOptions {
+            resume_from: Some(part_path.clone()),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("env_id"), "{e}");
+    let mut wide = part_cfg.clone();
+    wide.policy.hidden = vec![32, 32];
+    let e = ppo::train_with(
+        &wide,
+        5,
+        RunOptions {
+            resume_from: Some(part_path.clone()),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("network"), "{e}");
+    let e = a2c::train_with(
+        &a_base,
+        2,
+        RunOptions {
+            resume_from: Some(part_path),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            AgentsError::CheckpointFormat { .. } | AgentsError::CheckpointMismatch { .. }
+        ),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn invalid_config_fails_before_any_work() {
+    let c = PpoConfig {
+        gamma: 1.5,
+        env_id: "NoSuchEnv-v0".into(),
+        ..PpoConfig::default()
+    };
+    let e = ppo::train(&c, 0).unwrap_err();
+    assert!(e.to_string().contains("gamma = 1.5"), "{e}");
+    let e = ppo::train(
+        &PpoConfig {
+            env_id: "NoSuchEnv-v0".into(),
+            ..small_ppo()
+        },
+        0,
+    )
+    .unwrap_err();
+    assert!(matches!(e, AgentsError::Envs(_)), "{e}");
+}

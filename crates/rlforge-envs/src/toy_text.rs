@@ -1,0 +1,699 @@
+//! Tabular MDPs as environments ([`MdpEnv`]) and Gymnasium's toy-text suite built on it:
+//! FrozenLake, CliffWalking and Taxi, with Gymnasium's transition tables and ansi frames.
+//!
+//! # Semantics
+//! * The state is an index into an [`Mdp`]. `reset` draws it from the model's start
+//!   distribution with the env's [`Rng`]; `step` looks up the (state, action) row and samples
+//!   a successor with [`Mdp::sample`] (one uniform draw and a scan of the row, as Gymnasium's
+//!   `categorical_sample` does). Entering a terminal state ends the episode with
+//!   [`Status::Terminated`].
+//! * Observations ([`ObsEncoding`]): the state index (`Discrete(S)`, Gymnasium's encoding),
+//!   a one-hot `Box(0, 1, (S,))`, or the grid cell `(row, col)` of a grid world as a `Box` or
+//!   a `MultiDiscrete([rows, cols])`.
+//! * Per-state action sets: the action space is `Discrete(A)` over the model's global action
+//!   set; an action a state does not offer is an error ([`CoreError::Env`]) naming the actions
+//!   it does offer. Every Gymnasium toy-text env offers all actions everywhere.
+//! * Stepping in a terminal state (only possible without `OrderEnforcing`) behaves as
+//!   Gymnasium's toy-text envs do: the agent stays, reward 0, `Terminated` again.
+//!
+//! # Fidelity
+//! The dynamics equal Gymnasium 1.4's `env.unwrapped.P` tables: FrozenLake and CliffWalking
+//! come from the grid presets of `rlforge_mdp::grid`, Taxi is rebuilt here from the rules of
+//! `gymnasium/envs/toy_text/taxi.py` (`_build_dry_transitions`); the integration test
+//! `tests/toy_text.rs` compares every row with the committed Gymnasium dumps. Random streams
+//! are rlforge's PCG64, not NumPy's, so sampled episodes differ from Gymnasium's.
+
+use std::fmt::Write as _;
+use std::sync::Arc;
+
+use rlforge_core::error::check_len;
+use rlforge_core::{
+    ActionRef, CoreError, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo,
+};
+use rlforge_mdp::grid::{CellKind, GridWorld};
+use rlforge_mdp::{Mdp, MdpBuilder, MdpError};
+
+use crate::error::EnvsError;
+
+/// Seed of the stream an env uses before its first seeded reset.
+const DEFAULT_SEED: u64 = 0;
+
+const ANSI_ONLY: &[RenderMode] = &[RenderMode::Ansi];
+
+/// How an [`MdpEnv`] encodes its state as an observation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ObsEncoding {
+    /// The state index, `Discrete(n_states)` (Gymnasium's toy-text encoding).
+    #[default]
+    Index,
+    /// A one-hot vector, `Box(0, 1, (n_states,), f32)`.
+    OneHot,
+    /// The grid cell `(row, col)` as `Box([0, 0], [rows - 1, cols - 1], f32)` (grid worlds).
+    CoordsBox,
+    /// The grid cell `(row, col)` as `MultiDiscrete([rows, cols])` (grid worlds).
+    CoordsMultiDiscrete,
+}
+
+/// How an [`MdpEnv`] draws its ansi frame.
+#[derive(Clone, Debug, PartialEq)]
+enum TextStyle {
+    /// `state <label> (last action <label>)`.
+    Generic,
+    /// A grid world's map with the agent's cell highlighted.
+    Grid,
+    /// Gymnasium FrozenLake's `_render_text`.
+    FrozenLake,
+    /// Gymnasium CliffWalking's `_render_text`.
+    CliffWalking,
+    /// Gymnasium Taxi's `_render_text`.
+    Taxi,
+}
+
+/// A tabular [`Mdp`] as an [`Env`]. See the [module docs](self) for the semantics.
+#[derive(Clone, Debug)]
+pub struct MdpEnv {
+    mdp: Arc<Mdp>,
+    /// The grid world behind the model, for cell coordinates and map rendering.
+    grid: Option<Arc<GridWorld>>,
+    encoding: ObsEncoding,
+    style: TextStyle,
+    name: String,
+    state: usize,
+    last_action: Option<usize>,
+    rng: Rng,
+    observation_space: Space,
+    action_space: Space,
+}
+
+fn mdp_error(name: &str, e: MdpError) -> EnvsError {
+    EnvsError::InvalidParam {
+        id: name.to_owned(),
+        field: "model".to_owned(),
+        value: e.to_string(),
+        expected: "a valid tabular MDP".to_owned(),
+    }
+}
+
+impl MdpEnv {
+    /// The model as an env with index observations and generic text rendering.
+    pub fn new(mdp: Mdp) -> Result<Self, EnvsError> {
+        Self::from_arc(Arc::new(mdp))
+    }
+
+    /// Like [`new`](Self::new), sharing the model (cheap clones for vector envs).
+    pub fn from_arc(mdp: Arc<Mdp>) -> Result<Self, EnvsError> {
+        let observation_space = Space::discrete(mdp.n_states() as u64)?;
+        let action_space = Space::discrete(mdp.n_actions() as u64)?;
+        Ok(Self {
+            mdp,
+            grid: None,
+            encoding: ObsEncoding::Index,
+            style: TextStyle::Generic,
+            name: "MdpEnv".to_owned(),
+            state: 0,
+            last_action: None,
+            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            observation_space,
+            action_space,
+        })
+    }
+
+    /// A grid world's exact model as an env; renders the map with the agent on it.
+    pub fn from_grid(grid: &GridWorld) -> Result<Self, EnvsError> {
+        let mdp = grid.to_mdp().map_err(|e| mdp_error(grid.name(), e))?;
+        let mut env = Self::new(mdp)?;
+        env.grid = Some(Arc::new(grid.clone()));
+        env.style = TextStyle::Grid;
+        env.name = grid.name().to_owned();
+        Ok(env)
+    }
+
+    /// Gymnasium `FrozenLake-v1` with `map_name` `"4x4"` or `"8x8"` and `is_slippery`
+    /// (Gymnasium's default is slippery: the intended direction or either perpendicular
+    /// one, 1/3 each). Reward 1 on reaching G; holes and the goal end the episode.
+    pub fn frozen_lake(map_name: &str, is_slippery: bool) -> Result<Self, EnvsError> {
+        let preset = match (map_name, is_slippery) {
+            ("4x4", false) => "frozenlake-4x4",
+            ("4x4", true) => "frozenlake-4x4-slippery",
+            ("8x8", false) => "frozenlake-8x8",
+            ("8x8", true) => "frozenlake-8x8-slippery",
+            _ => {
+                return Err(EnvsError::InvalidParam {
+                    id: "FrozenLake-v1".to_owned(),
+                    field: "map_name".to_owned(),
+                    value: format!("{map_name:?}"),
+                    expected: "\"4x4\" or \"8x8\"".to_owned(),
+                });
+            }
+        };
+        Self::from_preset(preset, TextStyle::FrozenLake, "FrozenLake-v1")
+    }
+
+    /// Gymnasium `CliffWalking-v1` (Sutton & Barto Example 6.6): -1 a step; stepping into
+    /// the cliff gives -100 and returns the agent to the start (not terminal); the goal
+    /// ends the episode. `is_slippery` as in Gymnasium's `CliffWalkingSlippery-v1`.
+    pub fn cliff_walking(is_slippery: bool) -> Result<Self, EnvsError> {
+        let preset = if is_slippery {
+            "cliffwalking-slippery"
+        } else {
+            "cliffwalking"
+        };
+        Self::from_preset(preset, TextStyle::CliffWalking, "CliffWalking-v1")
+    }
+
+    fn from_preset(preset: &str, style: TextStyle, name: &str) -> Result<Self, EnvsError> {
+        let grid = rlforge_mdp::grid::preset(preset).map_err(|e| mdp_error(name, e))?;
+        let mut env = Self::from_grid(&grid)?;
+        env.style = style;
+        env.name = name.to_owned();
+        Ok(env)
+    }
+
+    /// Gymnasium `Taxi-v3`/`Taxi-v4` without rain or a fickle passenger (Dietterich 2000):
+    /// 500 states `((row * 5 + col) * 5 + passenger) * 4 + destination`, 6 actions (south,
+    /// north, east, west, pickup, dropoff), -1 a step, -10 for an illegal pickup or dropoff,
+    /// +20 and termination for delivering the passenger.
+    pub fn taxi() -> Result<Self, EnvsError> {
+        let mut env = Self::new(taxi_mdp().map_err(|e| mdp_error("Taxi-v3", e))?)?;
+        env.style = TextStyle::Taxi;
+        env.name = "Taxi-v3".to_owned();
+        Ok(env)
+    }
+
+    /// Chooses the observation encoding; the coordinate encodings need a grid world.
+    pub fn with_encoding(mut self, encoding: ObsEncoding) -> Result<Self, EnvsError> {
+        let n = self.mdp.n_states();
+        let grid_shape = self.grid.as_ref().map(|g| (g.n_rows(), g.n_cols()));
+        self.observation_space = match (encoding, grid_shape) {
+            (ObsEncoding::Index, _) => Space::discrete(n as u64)?,
+            (ObsEncoding::OneHot, _) => Space::box_uniform(0.0, 1.0, &[n])?,
+            (ObsEncoding::CoordsBox, Some((r, c))) => {
+                Space::box_f32(&[0.0, 0.0], &[(r - 1) as f32, (c - 1) as f32])?
+            }
+            (ObsEncoding::CoordsMultiDiscrete, Some((r, c))) => {
+                Space::multi_discrete(&[r as u64, c as u64])?
+            }
+            (_, None) => {
+                return Err(EnvsError::InvalidParam {
+                    id: self.name.clone(),
+                    field: "encoding".to_owned(),
+                    value: format!("{encoding:?}"),
+                    expected: "Index or OneHot (coordinates need a grid world)".to_owned(),
+                });
+            }
+        };
+        self.encoding = encoding;
+        Ok(self)
+    }
+
+    /// The model.
+    pub fn mdp(&self) -> &Mdp {
+        &self.mdp
+    }
+
+    /// The grid world behind the model, if any.
+    pub fn grid(&self) -> Option<&GridWorld> {
+        self.grid.as_deref()
+    }
+
+    /// Whether anything is random: a start distribution over several states or a row with
+    /// several successors (CliffWalking-v1 is not: its episodes ignore the seed).
+    pub fn is_stochastic(&self) -> bool {
+        let m = &*self.mdp;
+        m.start().iter().filter(|&&p| p > 0.0).count() > 1
+            || (0..m.n_rows()).any(|r| m.successors(r).len() > 1)
+    }
+
+    /// The observation encoding.
+    pub fn encoding(&self) -> ObsEncoding {
+        self.encoding
+    }
+
+    /// The current state index.
+    pub fn state(&self) -> usize {
+        self.state
+    }
+
+    /// Puts the agent in state `s` (as assigning Gymnasium's `env.unwrapped.s`).
+    pub fn set_state(&mut self, s: usize) -> Result<(), EnvsError> {
+        if s >= self.mdp.n_states() {
+            return Err(EnvsError::InvalidParam {
+                id: self.name.clone(),
+                field: "state".to_owned(),
+                value: s.to_string(),
+                expected: format!("a state index below {}", self.mdp.n_states()),
+            });
+        }
+        self.state = s;
+        Ok(())
+    }
+
+    /// The last action taken (`None` right after a reset).
+    pub fn last_action(&self) -> Option<usize> {
+        self.last_action
+    }
+
+    /// Sets the last action shown by the ansi frame (as Gymnasium's `lastaction`).
+    pub fn set_last_action(&mut self, a: Option<usize>) {
+        self.last_action = a;
+    }
+
+    /// Writes the observation of the current state.
+    fn write_obs(&self, obs: &mut [f32]) -> Result<(), CoreError> {
+        check_len("observation", obs.len(), self.observation_space.buffer_len())?;
+        match self.encoding {
+            ObsEncoding::Index => obs[0] = self.state as f32,
+            ObsEncoding::OneHot => {
+                obs.fill(0.0);
+                obs[self.state] = 1.0;
+            }
+            ObsEncoding::CoordsBox | ObsEncoding::CoordsMultiDiscrete => {
+                let (r, c) = self
+                    .grid
+                    .as_ref()
+                    .and_then(|g| g.coords(self.state))
+                    .ok_or_else(|| CoreError::Env {
+                        env: self.name.clone(),
+                        reason: format!("state {} has no grid cell", self.state),
+                    })?;
+                obs[0] = r as f32;
+                obs[1] = c as f32;
+            }
+        }
+        Ok(())
+    }
+
+    /// The ansi frame of the current state.
+    pub fn render_text(&self) -> String {
+        match self.style {
+            TextStyle::FrozenLake => self.render_frozen_lake(),
+            TextStyle::CliffWalking => self.render_cliff_walking(),
+            TextStyle::Taxi => render_taxi(self.state, self.last_action),
+            TextStyle::Grid => self.render_grid(),
+            TextStyle::Generic => self.render_generic(),
+        }
+    }
+
+    fn action_label(&self, a: usize) -> String {
+        self.mdp
+            .action_labels()
+            .get(a)
+            .cloned()
+            .unwrap_or_else(|| a.to_string())
+    }
+
+    fn render_generic(&self) -> String {
+        let label = self
+            .mdp
+            .state_labels()
+            .and_then(|l| l.get(self.state))
+            .map(|l| format!(" ({l})"))
+            .unwrap_or_default();
+        let mut out = format!("state {}{label}", self.state);
+        if self.mdp.is_terminal(self.state) {
+            out.push_str(" [terminal]");
+        }
+        if let Some(a) = self.last_action {
+            let _ = write!(out, "  (action {})", self.action_label(a));
+        }
+        out.push('\n');
+        out
+    }
+
+    /// The map with the agent's cell replaced by `@`, then the last action.
+    fn render_grid(&self) -> String {
+        let Some(g) = self.grid.as_deref() else {
+            return self.render_generic();
+        };
+        let here = g.coords(self.state);
+        let mut out = String::new();
+        for r in 0..g.n_rows() {
+            for c in 0..g.n_cols() {
+                if here == Some((r, c)) {
+                    out.push('@');
+                } else {
+                    out.push(g.symbol(r, c).unwrap_or('?'));
+                }
+            }
+            out.push('\n');
+        }
+        if let Some(a) = self.last_action {
+            let _ = writeln!(out, "  ({})", self.action_label(a));
+        }
+        out
+    }
+
+    fn render_frozen_lake(&self) -> String {
+        let Some(g) = self.grid.as_deref() else {
+            return self.render_generic();
+        };
+        let mut out = String::new();
+        match self.last_action {
+            Some(a) => {
+                let name = ["Left", "Down", "Right", "Up"].get(a).copied().unwrap_or("?");
+                let _ = writeln!(out, "  ({name})");
+            }
+            None => out.push('\n'),
+        }
+        let here = g.coords(self.state);
+        for r in 0..g.n_rows() {
+            for c in 0..g.n_cols() {
+                let ch = g.symbol(r, c).unwrap_or('?').to_string();
+                if here == Some((r, c)) {
+                    out.push_str(&colorize(&ch, RED, false, true));
+                } else {
+                    out.push_str(&ch);
+                }
+            }
+            out.push('\n');
+        }
+        out
+    }
+
+    fn render_cliff_walking(&self) -> String {
+        let Some(g) = self.grid.as_deref() else {
+            return self.render_generic();
+        };
+        let here = g.coords(self.state);
+        let (nr, nc) = (g.n_rows(), g.n_cols());
+        let mut out = String::new();
+        for r in 0..nr {
+            for c in 0..nc {
+                let kind = g.cell_type(r, c).map(|t| t.kind);
+                let mut cell = if here == Some((r, c)) {
+                    " x "
+                } else if kind == Some(CellKind::Terminal) {
+                    " T "
+                } else if kind == Some(CellKind::Reset) {
+                    " C "
+                } else {
+                    " o "
+                };
+                if c == 0 {
+                    cell = cell.trim_start();
+                }
+                if c == nc - 1 {
+                    cell = cell.trim_end();
+                }
+                out.push_str(cell);
+                if c == nc - 1 {
+                    out.push('\n');
+                }
+            }
+        }
+        out.push('\n');
+        out
+    }
+}
+
+impl Env for MdpEnv {
+    fn observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+
+    fn action_space(&self) -> &Space {
+        &self.action_space
+    }
+
+    fn reset_into(
+        &mut self,
+        seed: Option<u64>,
+        obs: &mut [f32],
+        _info: &mut Info,
+    ) -> rlforge_core::error::Result<()> {
+        check_len("observation", obs.len(), self.observation_space.buffer_len())?;
+        if let Some(seed) = seed {
+            self.rng = Rng::seed_from_u64(seed);
+        }
+        self.state = self.mdp.sample_start(&mut self.rng);
+        self.last_action = None;
+        self.write_obs(obs)
+    }
+
+    #[inline]
+    fn step_into(
+        &mut self,
+        action: ActionRef<'_>,
+        obs: &mut [f32],
+        _info: &mut Info,
+    ) -> rlforge_core::error::Result<StepInfo> {
+        check_len("observation", obs.len(), self.observation_space.buffer_len())?;
+        let a = action.discrete()?;
+        if a < 0 || a as u64 >= self.mdp.n_actions() as u64 {
+            return Err(CoreError::ActionOutOfSpace {
+                action: a.to_string(),
+                space: self.action_space.to_string(),
+            });
+        }
+        let a = a as usize;
+        if self.mdp.is_terminal(self.state) {
+            // Gymnasium's toy-text terminal states loop on themselves with reward 0.
+            self.last_action = Some(a);
+            self.write_obs(obs)?;
+            return Ok(StepInfo::new(0.0, Status::Terminated));
+        }
+        let Some(row) = self.mdp.row(self.state, a) else {
+            return Err(CoreError::Env {
+                env: self.name.clone(),
+                reason: format!(
+                    "action {a} is not available in state {}; available actions: {:?}",
+                    self.state,
+                    self.mdp.actions(self.state).collect::<Vec<_>>()
+                ),
+            });
+        };
+        let (next, reward) = self.mdp.sample(row, &mut self.rng);
+        self.state = next;
+        self.last_action = Some(a);
+        self.write_obs(obs)?;
+        let terminated = self.mdp.is_terminal(next);
+        Ok(StepInfo::new(reward, Status::from_flags(terminated, false)))
+    }
+
+    fn render_modes(&self) -> &[RenderMode] {
+        ANSI_ONLY
+    }
+
+    fn render(&mut self, mode: RenderMode) -> rlforge_core::error::Result<Render> {
+        match mode {
+            RenderMode::Ansi => Ok(Render::Ansi(self.render_text())),
+            other => Err(rlforge_core::env::unsupported_render_mode(other, ANSI_ONLY)),
+        }
+    }
+}
+
+// --- Gymnasium's `utils.colorize` --------------------------------------------------------
+
+const RED: u8 = 31;
+const GREEN: u8 = 32;
+const YELLOW: u8 = 33;
+const BLUE: u8 = 34;
+const MAGENTA: u8 = 35;
+
+/// `gymnasium.utils.colorize`: `ESC[<color (+10 if highlight)>[;1]m text ESC[0m`.
+fn colorize(text: &str, color: u8, bold: bool, highlight: bool) -> String {
+    let num = if highlight { color + 10 } else { color };
+    let bold = if bold { ";1" } else { "" };
+    format!("\x1b[{num}{bold}m{text}\x1b[0m")
+}
+
+// --- Taxi ----------------------------------------------------------------------------------
+
+/// Gymnasium's Taxi map: `:` is an open side, `|` a wall.
+const TAXI_MAP: [&str; 7] = [
+    "+---------+",
+    "|R: | : :G|",
+    "| : | : : |",
+    "| : : : : |",
+    "| | : | : |",
+    "|Y| : |B: |",
+    "+---------+",
+];
+
+/// The four pick-up/drop-off locations R, G, Y, B as (row, col).
+pub const TAXI_LOCS: [(usize, usize); 4] = [(0, 0), (0, 4), (4, 0), (4, 3)];
+
+/// Taxi action names, in action order.
+pub const TAXI_ACTIONS: [&str; 6] = ["south", "north", "east", "west", "pickup", "dropoff"];
+
+/// `taxi.encode`: `((row * 5 + col) * 5 + passenger) * 4 + destination`.
+pub fn taxi_encode(row: usize, col: usize, pass: usize, dest: usize) -> usize {
+    ((row * 5 + col) * 5 + pass) * 4 + dest
+}
+
+/// `taxi.decode`: `(row, col, passenger, destination)`; passenger 4 means in the taxi.
+pub fn taxi_decode(s: usize) -> (usize, usize, usize, usize) {
+    (s / 100, (s / 20) % 5, (s / 4) % 5, s % 4)
+}
+
+fn taxi_map_byte(r: usize, c: usize) -> u8 {
+    TAXI_MAP[r].as_bytes()[c]
+}
+
+/// One deterministic Taxi transition (`_build_dry_transitions`): `(next, reward, terminated)`.
+fn taxi_transition(row: usize, col: usize, pass: usize, dest: usize, action: usize) -> (usize, f64, bool) {
+    let loc = (row, col);
+    let (mut nr, mut nc, mut np) = (row, col, pass);
+    let mut reward = -1.0;
+    let mut terminated = false;
+    match action {
+        0 => nr = (row + 1).min(4),
+        1 => nr = row.saturating_sub(1),
+        // East/west only through a `:` in the map (the taxi.py `if action == 2 and ...`).
+        2 if taxi_map_byte(1 + row, 2 * col + 2) == b':' => nc = (col + 1).min(4),
+        3 if taxi_map_byte(1 + row, 2 * col) == b':' => nc = col.saturating_sub(1),
+        4 => {
+            if pass < 4 && loc == TAXI_LOCS[pass] {
+                np = 4;
+            } else {
+                reward = -10.0;
+            }
+        }
+        5 => {
+            if pass == 4 && loc == TAXI_LOCS[dest] {
+                np = dest;
+                terminated = true;
+                reward = 20.0;
+            } else if let Some(i) = TAXI_LOCS.iter().position(|&l| l == loc).filter(|_| pass == 4) {
+                np = i;
+            } else {
+                reward = -10.0;
+            }
+        }
+        _ => {}
+    }
+    (taxi_encode(nr, nc, np, dest), reward, terminated)
+}
+
+/// Gymnasium Taxi's model. The 100 states with the passenger at its destination are
+/// terminal: a successful dropoff is the only way into them (checked against Gymnasium's
+/// table in `tests/toy_text.rs`), and Gymnasium's episode ends there. Start: uniform over the
+/// 300 states with the passenger waiting at a location other than the destination.
+pub fn taxi_mdp() -> Result<Mdp, MdpError> {
+    let mut b = MdpBuilder::new(500, 6);
+    b.reserve(6 * 400);
+    let mut start = vec![0.0; 500];
+    for s in 0..500 {
+        let (row, col, pass, dest) = taxi_decode(s);
+        if pass == dest {
+            b.terminal(s);
+            continue;
+        }
+        if pass < 4 {
+            start[s] = 1.0;
+        }
+        for a in 0..6 {
+            let (next, r, _) = taxi_transition(row, col, pass, dest, a);
+            b.transition(s, a, next, 1.0, r);
+        }
+    }
+    let total: f64 = start.iter().sum();
+    start.iter_mut().for_each(|p| *p /= total);
+    b.start(start);
+    b.build()?
+        .with_action_labels(TAXI_ACTIONS.iter().map(|s| (*s).to_owned()).collect())
+}
+
+/// Gymnasium Taxi's `_render_text` for state `s` after `last_action`.
+fn render_taxi(s: usize, last_action: Option<usize>) -> String {
+    let mut out: Vec<Vec<String>> = TAXI_MAP
+        .iter()
+        .map(|l| l.chars().map(|c| c.to_string()).collect())
+        .collect();
+    let (row, col, pass, dest) = taxi_decode(s);
+    let taxi = (1 + row, 2 * col + 1);
+    if pass < 4 {
+        out[taxi.0][taxi.1] = colorize(&out[taxi.0][taxi.1], YELLOW, false, true);
+        let (pi, pj) = TAXI_LOCS[pass];
+        out[1 + pi][2 * pj + 1] = colorize(&out[1 + pi][2 * pj + 1], BLUE, true, false);
+    } else {
+        let cell = &out[taxi.0][taxi.1];
+        let cell = if cell == " " { "_" } else { cell.as_str() };
+        out[taxi.0][taxi.1] = colorize(cell, GREEN, false, true);
+    }
+    let (di, dj) = TAXI_LOCS[dest];
+    out[1 + di][2 * dj + 1] = colorize(&out[1 + di][2 * dj + 1], MAGENTA, false, false);
+    let mut text = out
+        .iter()
+        .map(|r| r.concat())
+        .collect::<Vec<_>>()
+        .join("\n");
+    text.push('\n');
+    match last_action {
+        Some(a) => {
+            let names = ["South", "North", "East", "West", "Pickup", "Dropoff"];
+            let _ = writeln!(text, "  ({})", names.get(a).copied().unwrap_or("?"));
+        }
+        None => text.push('\n'),
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn taxi_codec_round_trips() {
+        for s in 0..500 {
+            let (r, c, p, d) = taxi_decode(s);
+            assert_eq!(taxi_encode(r, c, p, d), s);
+        }
+    }
+
+    #[test]
+    fn taxi_walls_block_east_west() {
+        // Row 0, col 1 has a wall on its east side ("R: | : :G|").
+        let (next, r, t) = taxi_transition(0, 1, 0, 1, 2);
+        assert_eq!((next, r, t), (taxi_encode(0, 1, 0, 1), -1.0, false));
+        // Delivering at the destination ends the episode with +20.
+        let (next, r, t) = taxi_transition(0, 4, 4, 1, 5);
+        assert_eq!((next, r, t), (taxi_encode(0, 4, 1, 1), 20.0, true));
+    }
+
+    #[test]
+    fn terminal_state_loops_with_zero_reward() {
+        let mut env = MdpEnv::frozen_lake("4x4", false).unwrap();
+        env.reset(Some(0)).unwrap();
+        env.set_state(5).unwrap(); // a hole
+        let s = env.step(ActionRef::Discrete(2)).unwrap();
+        assert_eq!((s.obs[0], s.reward, s.status), (5.0, 0.0, Status::Terminated));
+    }
+
+    #[test]
+    fn unavailable_action_names_the_offered_ones() {
+        let mut b = MdpBuilder::new(2, 2);
+        b.transition(0, 1, 1, 1.0, 1.0).terminal(1).start_state(0);
+        let mut env = MdpEnv::new(b.build().unwrap()).unwrap();
+        env.reset(Some(1)).unwrap();
+        let err = env.step(ActionRef::Discrete(0)).unwrap_err().to_string();
+        assert!(err.contains("not available in state 0") && err.contains("[1]"), "{err}");
+        assert!(env.step(ActionRef::Discrete(2)).is_err());
+        let s = env.step(ActionRef::Discrete(1)).unwrap();
+        assert_eq!((s.reward, s.status), (1.0, Status::Terminated));
+    }
+
+    #[test]
+    fn encodings_have_matching_spaces() {
+        let base = MdpEnv::frozen_lake("4x4", true).unwrap();
+        for enc in [
+            ObsEncoding::Index,
+            ObsEncoding::OneHot,
+            ObsEncoding::CoordsBox,
+            ObsEncoding::CoordsMultiDiscrete,
+        ] {
+            let mut env = base.clone().with_encoding(enc).unwrap();
+            let (obs, _) = env.reset(Some(2)).unwrap();
+            assert!(env.observation_space().contains_buffer(&obs), "{enc:?}: {obs:?}");
+            for _ in 0..20 {
+                let s = env.step(ActionRef::Discrete(1)).unwrap();
+                assert!(env.observation_space().contains_buffer(&s.obs), "{enc:?}");
+                if s.status.is_done() {
+                    break;
+                }
+            }
+        }
+        let taxi = MdpEnv::taxi().unwrap();
+        assert!(taxi.with_encoding(ObsEncoding::CoordsBox).is_err());
+    }
+}
