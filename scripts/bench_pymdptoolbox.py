@@ -192,9 +192,12 @@ def main():
                 rs_e2e = r[f"build_{suffix}"] + rs_solve
                 py_run = py[f"run_{suffix}"]
                 py_e2e = py[f"end_to_end_{suffix}"]
+                # Per-thread CPU clocks tick coarsely for runs of a few ms: 0 means "too short".
+                def ratio(a, b):
+                    return f"{a / b:>7.1f}x" if b > 0 else f"{'n/a':>8}"
                 print(f"{pm:>3} {rm:>8} {py['iterations']:>5}/{rs['iterations']:<6} {py_run:>10.4f} "
-                      f"{rs_solve:>10.4f} {py_run / rs_solve:>7.1f}x "
-                      f"{py_e2e:>9.3f} {rs_e2e:>9.4f} {py_e2e / rs_e2e:>6.1f}x "
+                      f"{rs_solve:>10.4f} {ratio(py_run, rs_solve)} "
+                      f"{py_e2e:>9.3f} {rs_e2e:>9.4f} {ratio(py_e2e, rs_e2e)} "
                       f"{py['v0']:>10.5f} {rs['v0']:>10.5f}")
     json.dump(report, sys.stderr)
     sys.stderr.write("\n")

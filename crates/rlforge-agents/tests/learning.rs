@@ -25,13 +25,14 @@ fn ppo_learns_cartpole_in_50k_steps() {
 #[test]
 fn a2c_learns_cartpole() {
     let config = A2cConfig {
-        total_timesteps: 100_000,
+        total_timesteps: 300_000,
         ..A2cConfig::zoo_cartpole()
     };
     let mut r = a2c::train(&config, 0).unwrap();
     let e = evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None).unwrap();
-    eprintln!("a2c 100k: eval mean {} std {}", e.mean, e.std);
-    assert!(e.mean >= 150.0, "A2C eval mean {}", e.mean);
+    eprintln!("a2c 300k: eval mean {} std {}", e.mean, e.std);
+    // Seeds 0, 1, 2 all evaluate at 500 after 300k steps (about 1 s).
+    assert!(e.mean >= 400.0, "A2C eval mean {}", e.mean);
 }
 
 fn infinite(_: usize) -> Result<Box<dyn Env>> {

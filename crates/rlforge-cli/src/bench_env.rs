@@ -8,8 +8,8 @@ use clap::ValueEnum;
 use rlforge_core::{
     ActionsRef, AutoresetMode, Env, Rng, Space, SyncVectorEnv, ThreadedVectorEnv, VectorEnv,
 };
-use rlforge_envs::CartPole;
 use rlforge_envs::registry::{self, EnvKind, MakeOptions};
+use rlforge_envs::{CartPole, CartPoleVec};
 
 use crate::output::{duration, print};
 
@@ -20,6 +20,8 @@ pub enum Mode {
     Sync,
     /// `ThreadedVectorEnv`: contiguous chunks on `--threads` threads.
     Threaded,
+    /// `CartPoleVec`: the struct-of-arrays batch (CartPole-v0/v1 only), one thread.
+    Batched,
 }
 
 /// Arguments of `rlforge bench-env`.
@@ -120,13 +122,17 @@ fn time<V: VectorEnv>(mut venv: V, args: &Args) -> anyhow::Result<(f64, std::tim
     Ok((total / dt.as_secs_f64(), dt))
 }
 
-fn bench<E: Env + 'static>(envs: Vec<E>, args: &Args) -> anyhow::Result<(f64, std::time::Duration)> {
+fn bench<E: Env + 'static>(
+    envs: Vec<E>,
+    args: &Args,
+) -> anyhow::Result<(f64, std::time::Duration)> {
     match args.mode {
         Mode::Sync => time(SyncVectorEnv::new(envs, AutoresetMode::NextStep)?, args),
         Mode::Threaded => time(
             ThreadedVectorEnv::new(envs, AutoresetMode::NextStep, args.threads as usize)?,
             args,
         ),
+        Mode::Batched => bail!("--mode batched is only available for CartPole-v0/v1"),
     }
 }
 
@@ -136,7 +142,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let n = args.num_envs as usize;
     let opts = MakeOptions::default();
     // CartPole gets the monomorphised `TimeLimit<CartPole>` path; the rest run boxed.
-    let (rate, dt, path) = if spec.kind == EnvKind::CartPole {
+    let (rate, dt, path) = if args.mode == Mode::Batched && spec.kind == EnvKind::CartPole {
+        let limit = spec.max_episode_steps.unwrap_or(500);
+        let venv = CartPoleVec::with_params(n, Default::default(), limit)?;
+        let (r, d) = time(venv, &args)?;
+        (r, d, "CartPoleVec")
+    } else if spec.kind == EnvKind::CartPole {
         let envs = (0..n)
             .map(|_| registry::make_typed::<CartPole>(spec.id, &opts))
             .collect::<Result<Vec<_>, _>>()?;
@@ -156,6 +167,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mode = match args.mode {
         Mode::Sync => "sync".to_owned(),
         Mode::Threaded => format!("threaded, {} threads", args.threads),
+        Mode::Batched => "batched".to_owned(),
     };
     print(&format!(
         "{}: {} envs ({path}, {mode}), {} steps in {}: {:.3} M steps/s\n",

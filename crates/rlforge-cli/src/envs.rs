@@ -75,7 +75,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             ]
         })
         .collect();
-    let header = ["ID", "OBSERVATION", "ACTION", "TIME LIMIT", "REWARD THRESHOLD"];
+    let header = [
+        "ID",
+        "OBSERVATION",
+        "ACTION",
+        "TIME LIMIT",
+        "REWARD THRESHOLD",
+    ];
     let mut widths = header.map(str::len);
     for row in &table {
         for (w, cell) in widths.iter_mut().zip(row) {

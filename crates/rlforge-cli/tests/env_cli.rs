@@ -40,7 +40,10 @@ fn envs_lists_the_registry() {
     let col = lines[0].find("ACTION").unwrap();
     let taxi = lines.iter().find(|l| l.starts_with("Taxi-v3 ")).unwrap();
     assert_eq!(&taxi[col..col + 11], "Discrete(6)");
-    assert!(taxi.contains("Discrete(500)") && taxi.trim_end().ends_with('8'), "{taxi}");
+    assert!(
+        taxi.contains("Discrete(500)") && taxi.trim_end().ends_with('8'),
+        "{taxi}"
+    );
 
     let o = rlforge(&["envs", "--json"]);
     assert!(o.status.success());
@@ -58,12 +61,21 @@ fn envs_lists_the_registry() {
 fn check_env_passes_registered_envs_and_rejects_unknown_ids() {
     for id in ["CartPole-v1", "FrozenLake-v1", "CliffWalking-v1", "Taxi-v3"] {
         let o = rlforge(&["check-env", id, "--steps", "50"]);
-        assert_eq!(o.status.code(), Some(0), "{id}: {}{}", stdout(&o), stderr(&o));
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{id}: {}{}",
+            stdout(&o),
+            stderr(&o)
+        );
         assert!(stdout(&o).contains("no findings"));
     }
     assert_fails(&["check-env", "Cartpole-v1"], "did you mean `CartPole-v1`");
     assert_fails(&["check-env", "Taxi-v9"], "did you mean `Taxi-v4`");
-    assert_fails(&["check-env", "CartPole-v1", "--steps", "x"], "invalid value");
+    assert_fails(
+        &["check-env", "CartPole-v1", "--steps", "x"],
+        "invalid value",
+    );
 }
 
 #[test]
@@ -75,11 +87,22 @@ fn render_prints_gymnasium_text_frames() {
     assert!(text.contains("+---------+"));
     assert!(text.contains("5 steps"));
     // The same seed gives the same frames.
-    assert_eq!(text, stdout(&rlforge(&["render", "Taxi-v3", "--steps", "5", "--seed", "3"])));
+    assert_eq!(
+        text,
+        stdout(&rlforge(&[
+            "render", "Taxi-v3", "--steps", "5", "--seed", "3"
+        ]))
+    );
     assert_fails(&["render", "CartPole-v1", "--steps", "2"], "pass --gif");
-    assert_fails(&["render", "Taxi-v3", "--gif", "x.gif"], "cannot render images");
+    assert_fails(
+        &["render", "Taxi-v3", "--gif", "x.gif"],
+        "cannot render images",
+    );
     assert_fails(&["render", "Taxi-v3", "--steps", "0"], "invalid value '0'");
-    assert_fails(&["render", "Taxi-v3", "--policy", "ppo"], "invalid value 'ppo'");
+    assert_fails(
+        &["render", "Taxi-v3", "--policy", "ppo"],
+        "invalid value 'ppo'",
+    );
     assert_fails(&["render", "FrozenLake-v2"], "did you mean `FrozenLake-v1`");
 }
 
@@ -102,19 +125,42 @@ fn render_writes_a_gif() {
 
 #[test]
 fn bench_env_reports_a_rate() {
-    for mode in ["sync", "threaded"] {
+    for mode in ["sync", "threaded", "batched"] {
         let o = rlforge(&[
-            "bench-env", "CartPole-v1", "--num-envs", "16", "--steps", "50", "--mode", mode,
+            "bench-env",
+            "CartPole-v1",
+            "--num-envs",
+            "16",
+            "--steps",
+            "50",
+            "--mode",
+            mode,
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
         let text = stdout(&o);
-        assert!(text.contains("16 envs") && text.contains("800 steps"), "{text}");
+        assert!(
+            text.contains("16 envs") && text.contains("800 steps"),
+            "{text}"
+        );
         assert!(text.contains("M steps/s"), "{text}");
     }
     let o = rlforge(&["bench-env", "Taxi-v3", "--num-envs", "4", "--steps", "20"]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert_fails(&["bench-env", "CartPole-v1", "--num-envs", "0"], "invalid value '0'");
-    assert_fails(&["bench-env", "CartPole-v1", "--mode", "async"], "invalid value 'async'");
-    assert_fails(&["bench-env", "CartPole-v1", "--threads", "0"], "invalid value '0'");
+    assert_fails(
+        &["bench-env", "CartPole-v1", "--num-envs", "0"],
+        "invalid value '0'",
+    );
+    assert_fails(
+        &["bench-env", "CartPole-v1", "--mode", "async"],
+        "invalid value 'async'",
+    );
+    assert_fails(
+        &["bench-env", "CartPole-v1", "--threads", "0"],
+        "invalid value '0'",
+    );
     assert_fails(&["bench-env", "Humanoid-v4"], "does not exist");
+    assert_fails(
+        &["bench-env", "Taxi-v3", "--mode", "batched"],
+        "only available for CartPole",
+    );
 }

@@ -1,6 +1,6 @@
 //! Vector-env throughput on CartPole-v1 with random actions and autoreset (NextStep), at
 //! 1, 8, 64 and 1024 envs, for `SyncVectorEnv<TimeLimit<CartPole>>` and
-//! `ThreadedVectorEnv` (2 threads). Throughput is reported in env steps (elements) per
+//! `ThreadedVectorEnv` (2 threads) and the struct-of-arrays `CartPoleVec`. Throughput is reported in env steps (elements) per
 //! second. The actions of a step come from one `Rng`: one `u64` gives 64 binary actions, so
 //! drawing them costs little next to the physics.
 //! Run: `cargo bench -p rlforge-envs --bench vector_cartpole`.
@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use rlforge_core::{ActionsRef, AutoresetMode, Rng, SyncVectorEnv, ThreadedVectorEnv, VectorEnv};
-use rlforge_envs::{CartPole, MakeOptions, make_typed};
+use rlforge_envs::{CartPole, CartPoleVec, MakeOptions, make_typed};
 
 /// Fills `actions` with random 0/1 values, 64 per `u64` draw.
 fn random_binary(rng: &mut Rng, actions: &mut [i64]) {
@@ -47,7 +47,13 @@ fn vector_cartpole(c: &mut Criterion) {
     for n in [1usize, 8, 64, 1024] {
         g.throughput(Throughput::Elements(n as u64));
         g.bench_with_input(BenchmarkId::new("sync", n), &n, |b, &n| {
-            run(b, SyncVectorEnv::new(envs(n), AutoresetMode::NextStep).unwrap())
+            run(
+                b,
+                SyncVectorEnv::new(envs(n), AutoresetMode::NextStep).unwrap(),
+            )
+        });
+        g.bench_with_input(BenchmarkId::new("cartpole_vec", n), &n, |b, &n| {
+            run(b, CartPoleVec::new(n).unwrap())
         });
         g.bench_with_input(BenchmarkId::new("threaded2", n), &n, |b, &n| {
             run(

@@ -31,6 +31,8 @@
 //!   [`list`] and [`spec`] describe the registry.
 //! * [`make_typed`] returns the concrete `TimeLimit<E>` for monomorphised hot paths (vector
 //!   envs); `CartPole::new()` etc. give the bare env.
+//! * [`CartPoleVec`] is a struct-of-arrays batch of CartPole-v1 envs implementing
+//!   `VectorEnv` directly, bit-identical to `SyncVectorEnv<TimeLimit<CartPole>>`.
 //! * [`render`] draws Gymnasium-like `rgb_array` frames with tiny-skia and writes PNG and
 //!   animated GIF files atomically.
 //! * [`toy_text`] turns any tabular `rlforge_mdp::Mdp` into an env ([`MdpEnv`]) and builds
@@ -40,6 +42,7 @@
 
 pub mod acrobot;
 pub mod cartpole;
+pub mod cartpole_vec;
 mod classic;
 pub mod error;
 pub mod mountain_car;
@@ -53,6 +56,7 @@ pub mod toy_text;
 
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
+pub use cartpole_vec::CartPoleVec;
 pub use error::EnvsError;
 pub use mountain_car::MountainCar;
 pub use mountain_car_continuous::MountainCarContinuous;

@@ -551,7 +551,11 @@ impl RegisteredEnv for MdpEnv {
     ) -> Result<Self, EnvsError> {
         match spec.kind {
             EnvKind::FrozenLake => {
-                let default_map = if spec.name == "FrozenLake8x8" { "8x8" } else { "4x4" };
+                let default_map = if spec.name == "FrozenLake8x8" {
+                    "8x8"
+                } else {
+                    "4x4"
+                };
                 let map = match kwargs.get("map_name") {
                     None => default_map.to_owned(),
                     Some(KwargValue::Text(t)) if t == "4x4" || t == "8x8" => t.clone(),

@@ -260,7 +260,11 @@ impl MdpEnv {
 
     /// Writes the observation of the current state.
     fn write_obs(&self, obs: &mut [f32]) -> Result<(), CoreError> {
-        check_len("observation", obs.len(), self.observation_space.buffer_len())?;
+        check_len(
+            "observation",
+            obs.len(),
+            self.observation_space.buffer_len(),
+        )?;
         match self.encoding {
             ObsEncoding::Index => obs[0] = self.state as f32,
             ObsEncoding::OneHot => {
@@ -350,7 +354,10 @@ impl MdpEnv {
         let mut out = String::new();
         match self.last_action {
             Some(a) => {
-                let name = ["Left", "Down", "Right", "Up"].get(a).copied().unwrap_or("?");
+                let name = ["Left", "Down", "Right", "Up"]
+                    .get(a)
+                    .copied()
+                    .unwrap_or("?");
                 let _ = writeln!(out, "  ({name})");
             }
             None => out.push('\n'),
@@ -421,7 +428,11 @@ impl Env for MdpEnv {
         obs: &mut [f32],
         _info: &mut Info,
     ) -> rlforge_core::error::Result<()> {
-        check_len("observation", obs.len(), self.observation_space.buffer_len())?;
+        check_len(
+            "observation",
+            obs.len(),
+            self.observation_space.buffer_len(),
+        )?;
         if let Some(seed) = seed {
             self.rng = Rng::seed_from_u64(seed);
         }
@@ -437,7 +448,11 @@ impl Env for MdpEnv {
         obs: &mut [f32],
         _info: &mut Info,
     ) -> rlforge_core::error::Result<StepInfo> {
-        check_len("observation", obs.len(), self.observation_space.buffer_len())?;
+        check_len(
+            "observation",
+            obs.len(),
+            self.observation_space.buffer_len(),
+        )?;
         let a = action.discrete()?;
         if a < 0 || a as u64 >= self.mdp.n_actions() as u64 {
             return Err(CoreError::ActionOutOfSpace {
@@ -531,7 +546,13 @@ fn taxi_map_byte(r: usize, c: usize) -> u8 {
 }
 
 /// One deterministic Taxi transition (`_build_dry_transitions`): `(next, reward, terminated)`.
-fn taxi_transition(row: usize, col: usize, pass: usize, dest: usize, action: usize) -> (usize, f64, bool) {
+fn taxi_transition(
+    row: usize,
+    col: usize,
+    pass: usize,
+    dest: usize,
+    action: usize,
+) -> (usize, f64, bool) {
     let loc = (row, col);
     let (mut nr, mut nc, mut np) = (row, col, pass);
     let mut reward = -1.0;
@@ -554,7 +575,11 @@ fn taxi_transition(row: usize, col: usize, pass: usize, dest: usize, action: usi
                 np = dest;
                 terminated = true;
                 reward = 20.0;
-            } else if let Some(i) = TAXI_LOCS.iter().position(|&l| l == loc).filter(|_| pass == 4) {
+            } else if let Some(i) = TAXI_LOCS
+                .iter()
+                .position(|&l| l == loc)
+                .filter(|_| pass == 4)
+            {
                 np = i;
             } else {
                 reward = -10.0;
@@ -657,7 +682,10 @@ mod tests {
         env.reset(Some(0)).unwrap();
         env.set_state(5).unwrap(); // a hole
         let s = env.step(ActionRef::Discrete(2)).unwrap();
-        assert_eq!((s.obs[0], s.reward, s.status), (5.0, 0.0, Status::Terminated));
+        assert_eq!(
+            (s.obs[0], s.reward, s.status),
+            (5.0, 0.0, Status::Terminated)
+        );
     }
 
     #[test]
@@ -667,7 +695,10 @@ mod tests {
         let mut env = MdpEnv::new(b.build().unwrap()).unwrap();
         env.reset(Some(1)).unwrap();
         let err = env.step(ActionRef::Discrete(0)).unwrap_err().to_string();
-        assert!(err.contains("not available in state 0") && err.contains("[1]"), "{err}");
+        assert!(
+            err.contains("not available in state 0") && err.contains("[1]"),
+            "{err}"
+        );
         assert!(env.step(ActionRef::Discrete(2)).is_err());
         let s = env.step(ActionRef::Discrete(1)).unwrap();
         assert_eq!((s.reward, s.status), (1.0, Status::Terminated));
@@ -684,7 +715,10 @@ mod tests {
         ] {
             let mut env = base.clone().with_encoding(enc).unwrap();
             let (obs, _) = env.reset(Some(2)).unwrap();
-            assert!(env.observation_space().contains_buffer(&obs), "{enc:?}: {obs:?}");
+            assert!(
+                env.observation_space().contains_buffer(&obs),
+                "{enc:?}: {obs:?}"
+            );
             for _ in 0..20 {
                 let s = env.step(ActionRef::Discrete(1)).unwrap();
                 assert!(env.observation_space().contains_buffer(&s.obs), "{enc:?}");

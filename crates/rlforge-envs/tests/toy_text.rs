@@ -6,13 +6,15 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use rlforge_core::{ActionRef, Env, RenderMode, Render, Status, check_env, CheckOptions};
-use rlforge_envs::registry::{KwargValue, MakeOptions, make, make_typed};
+use rlforge_core::{ActionRef, CheckOptions, Env, Render, RenderMode, Status, check_env};
 use rlforge_envs::MdpEnv;
+use rlforge_envs::registry::{KwargValue, MakeOptions, make, make_typed};
 use rlforge_mdp::import::{GymnasiumTable, parse_gymnasium_json};
 
 fn data(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..").join(rel)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .join(rel)
 }
 
 fn table(rel: &str) -> GymnasiumTable {
@@ -49,7 +51,9 @@ fn assert_same_dynamics(env: &MdpEnv, rel: &str) {
             continue;
         }
         for (a, entries) in acts.iter().enumerate() {
-            let row = mdp.row(s, a).unwrap_or_else(|| panic!("{rel}: no row ({s}, {a})"));
+            let row = mdp
+                .row(s, a)
+                .unwrap_or_else(|| panic!("{rel}: no row ({s}, {a})"));
             live_rows += 1;
             for e in entries {
                 assert_eq!(
@@ -130,12 +134,18 @@ fn ansi_frames_equal_gymnasium() {
         .unwrap();
         env.reset(Some(0)).unwrap();
         for f in case["frames"].as_array().unwrap() {
-            env.set_state(f["state"].as_u64().unwrap() as usize).unwrap();
+            env.set_state(f["state"].as_u64().unwrap() as usize)
+                .unwrap();
             env.set_last_action(f["last_action"].as_u64().map(|a| a as usize));
             let Render::Ansi(text) = env.render(RenderMode::Ansi).unwrap() else {
                 panic!("not text")
             };
-            assert_eq!(text, f["text"].as_str().unwrap(), "{id} state {}", f["state"]);
+            assert_eq!(
+                text,
+                f["text"].as_str().unwrap(),
+                "{id} state {}",
+                f["state"]
+            );
         }
     }
 }
@@ -173,7 +183,10 @@ fn cliff_sends_back_to_start_without_ending() {
     assert_eq!(obs, [36.0]);
     // Action 1 (right) from the start steps into the cliff.
     let s = env.step(ActionRef::Discrete(1)).unwrap();
-    assert_eq!((s.obs[0], s.reward, s.status), (36.0, -100.0, Status::Running));
+    assert_eq!(
+        (s.obs[0], s.reward, s.status),
+        (36.0, -100.0, Status::Running)
+    );
     // Up, 11 x right, down: the goal.
     let mut last = env.step(ActionRef::Discrete(0)).unwrap();
     for _ in 0..11 {
@@ -181,7 +194,10 @@ fn cliff_sends_back_to_start_without_ending() {
     }
     assert_eq!(last.status, Status::Running);
     let end = env.step(ActionRef::Discrete(2)).unwrap();
-    assert_eq!((end.obs[0], end.reward, end.status), (47.0, -1.0, Status::Terminated));
+    assert_eq!(
+        (end.obs[0], end.reward, end.status),
+        (47.0, -1.0, Status::Terminated)
+    );
 }
 
 #[test]
@@ -225,10 +241,13 @@ fn checker_finds_nothing_wrong() {
         ("CliffWalkingSlippery-v1", true),
         ("Taxi-v3", true),
     ] {
-        let typed = make_typed::<MdpEnv>(id, &MakeOptions {
-            max_episode_steps: Some(100),
-            ..MakeOptions::default()
-        })
+        let typed = make_typed::<MdpEnv>(
+            id,
+            &MakeOptions {
+                max_episode_steps: Some(100),
+                ..MakeOptions::default()
+            },
+        )
         .unwrap();
         assert_eq!(typed.inner().is_stochastic(), stochastic, "{id}");
         let mut env = make(id, &MakeOptions::default()).unwrap();

@@ -163,7 +163,9 @@ pub enum MdpError {
         pivot: usize,
     },
     /// A model is too large for the requested dense method.
-    #[error("{method} needs a dense {n}x{n} matrix ({bytes} bytes), above the limit of {limit} bytes")]
+    #[error(
+        "{method} needs a dense {n}x{n} matrix ({bytes} bytes), above the limit of {limit} bytes"
+    )]
     TooLarge {
         /// The method.
         method: &'static str,

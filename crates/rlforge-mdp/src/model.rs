@@ -255,7 +255,11 @@ impl Mdp {
     /// The row of (s, a), or an error naming what the state offers.
     pub fn row_checked(&self, s: usize, a: usize) -> Result<usize> {
         if s >= self.n_states {
-            return Err(MdpError::StateOutOfRange { what: "state", state: s, n_states: self.n_states });
+            return Err(MdpError::StateOutOfRange {
+                what: "state",
+                state: s,
+                n_states: self.n_states,
+            });
         }
         self.row(s, a).ok_or_else(|| MdpError::ActionNotAvailable {
             state: s,
@@ -360,7 +364,9 @@ impl Mdp {
     /// A copy in the given storage.
     pub fn to_storage(&self, storage: Storage) -> Result<Mdp> {
         let mut b = MdpBuilder::new(self.n_states, self.n_actions);
-        b.gamma(self.gamma).storage(storage).start(self.start.clone());
+        b.gamma(self.gamma)
+            .storage(storage)
+            .start(self.start.clone());
         for s in 0..self.n_states {
             if self.terminal[s] {
                 b.terminal(s);
@@ -390,7 +396,11 @@ fn shape(what: &str, expected: usize, found: usize) -> MdpError {
 
 pub(crate) fn check_gamma(gamma: f64) -> Result<()> {
     if !gamma.is_finite() {
-        return Err(MdpError::NonFinite { what: "discount gamma", location: "gamma".into(), value: gamma });
+        return Err(MdpError::NonFinite {
+            what: "discount gamma",
+            location: "gamma".into(),
+            value: gamma,
+        });
     }
     if !(0.0..=1.0).contains(&gamma) {
         return Err(MdpError::Gamma { value: gamma });
@@ -480,8 +490,21 @@ impl MdpBuilder {
     }
     /// Adds P(next | state, action) = prob with reward r(state, action, next) = reward.
     /// Entries for the same (s, a, s') are kept separately and add up.
-    pub fn transition(&mut self, state: usize, action: usize, next: usize, prob: f64, reward: f64) -> &mut Self {
-        self.entries.push(Entry { state, action, next, prob, reward });
+    pub fn transition(
+        &mut self,
+        state: usize,
+        action: usize,
+        next: usize,
+        prob: f64,
+        reward: f64,
+    ) -> &mut Self {
+        self.entries.push(Entry {
+            state,
+            action,
+            next,
+            prob,
+            reward,
+        });
         self
     }
     /// Declares that `action` is available in `state` (implied by any transition from it).
@@ -544,26 +567,50 @@ impl MdpBuilder {
         let mut terminal = vec![false; ns];
         for &t in &self.terminal {
             if t >= ns {
-                return Err(MdpError::StateOutOfRange { what: "terminal", state: t, n_states: ns });
+                return Err(MdpError::StateOutOfRange {
+                    what: "terminal",
+                    state: t,
+                    n_states: ns,
+                });
             }
             terminal[t] = true;
         }
         let loc = |e: &Entry| format!("s={}, a={}, s'={}", e.state, e.action, e.next);
         for e in &self.entries {
             if e.state >= ns {
-                return Err(MdpError::StateOutOfRange { what: "transition state", state: e.state, n_states: ns });
+                return Err(MdpError::StateOutOfRange {
+                    what: "transition state",
+                    state: e.state,
+                    n_states: ns,
+                });
             }
             if e.next >= ns {
-                return Err(MdpError::StateOutOfRange { what: "transition next state", state: e.next, n_states: ns });
+                return Err(MdpError::StateOutOfRange {
+                    what: "transition next state",
+                    state: e.next,
+                    n_states: ns,
+                });
             }
             if e.action >= na {
-                return Err(MdpError::ActionOutOfRange { what: "transition action", action: e.action, n_actions: na });
+                return Err(MdpError::ActionOutOfRange {
+                    what: "transition action",
+                    action: e.action,
+                    n_actions: na,
+                });
             }
             if !e.prob.is_finite() {
-                return Err(MdpError::NonFinite { what: "probability", location: loc(e), value: e.prob });
+                return Err(MdpError::NonFinite {
+                    what: "probability",
+                    location: loc(e),
+                    value: e.prob,
+                });
             }
             if !e.reward.is_finite() {
-                return Err(MdpError::NonFinite { what: "reward", location: loc(e), value: e.reward });
+                return Err(MdpError::NonFinite {
+                    what: "reward",
+                    location: loc(e),
+                    value: e.reward,
+                });
             }
             if e.prob < 0.0 {
                 return Err(MdpError::NegativeProbability {
@@ -583,10 +630,18 @@ impl MdpBuilder {
         }
         for &(s, a) in &self.declared {
             if s >= ns {
-                return Err(MdpError::StateOutOfRange { what: "action declaration", state: s, n_states: ns });
+                return Err(MdpError::StateOutOfRange {
+                    what: "action declaration",
+                    state: s,
+                    n_states: ns,
+                });
             }
             if a >= na {
-                return Err(MdpError::ActionOutOfRange { what: "action declaration", action: a, n_actions: na });
+                return Err(MdpError::ActionOutOfRange {
+                    what: "action declaration",
+                    action: a,
+                    n_actions: na,
+                });
             }
             if terminal[s] {
                 return Err(MdpError::BadParameter {
@@ -598,13 +653,25 @@ impl MdpBuilder {
         }
         for &(s, a, r) in &self.sa_reward {
             if s >= ns {
-                return Err(MdpError::StateOutOfRange { what: "reward r(s,a)", state: s, n_states: ns });
+                return Err(MdpError::StateOutOfRange {
+                    what: "reward r(s,a)",
+                    state: s,
+                    n_states: ns,
+                });
             }
             if a >= na {
-                return Err(MdpError::ActionOutOfRange { what: "reward r(s,a)", action: a, n_actions: na });
+                return Err(MdpError::ActionOutOfRange {
+                    what: "reward r(s,a)",
+                    action: a,
+                    n_actions: na,
+                });
             }
             if !r.is_finite() {
-                return Err(MdpError::NonFinite { what: "reward r(s,a)", location: format!("s={s}, a={a}"), value: r });
+                return Err(MdpError::NonFinite {
+                    what: "reward r(s,a)",
+                    location: format!("s={s}, a={a}"),
+                    value: r,
+                });
             }
         }
 
@@ -717,7 +784,11 @@ impl MdpBuilder {
         let start = match &self.start {
             Some(StartSpec::State(s0)) => {
                 if *s0 >= ns {
-                    return Err(MdpError::StateOutOfRange { what: "start state", state: *s0, n_states: ns });
+                    return Err(MdpError::StateOutOfRange {
+                        what: "start state",
+                        state: *s0,
+                        n_states: ns,
+                    });
                 }
                 if terminal[*s0] && terminal.iter().any(|t| !t) {
                     return Err(MdpError::BadDistribution {
@@ -751,7 +822,10 @@ impl MdpBuilder {
                 if live == 0 {
                     vec![1.0 / ns as f64; ns]
                 } else {
-                    terminal.iter().map(|&t| if t { 0.0 } else { 1.0 / live as f64 }).collect()
+                    terminal
+                        .iter()
+                        .map(|&t| if t { 0.0 } else { 1.0 / live as f64 })
+                        .collect()
                 }
             }
         };
@@ -787,9 +861,18 @@ impl MdpBuilder {
                     dp[i] = p1;
                 }
             }
-            Transitions::Dense(DenseTransitions { n_states: ns, prob: dp, reward: dr })
+            Transitions::Dense(DenseTransitions {
+                n_states: ns,
+                prob: dp,
+                reward: dr,
+            })
         } else {
-            Transitions::Sparse(SparseTransitions { row_ptr, next, prob, reward })
+            Transitions::Sparse(SparseTransitions {
+                row_ptr,
+                next,
+                prob,
+                reward,
+            })
         };
         Ok(Mdp {
             n_states: ns,
@@ -810,16 +893,20 @@ impl MdpBuilder {
 /// Whether some row lists the same successor twice with different rewards (entries of a row
 /// are sorted by successor at this point).
 fn has_conflicting_duplicates(row_ptr: &[usize], next: &[u32], reward: &[f64]) -> bool {
-    row_ptr.windows(2).any(|w| {
-        (w[0] + 1..w[1]).any(|k| next[k] == next[k - 1] && reward[k] != reward[k - 1])
-    })
+    row_ptr
+        .windows(2)
+        .any(|w| (w[0] + 1..w[1]).any(|k| next[k] == next[k - 1] && reward[k] != reward[k - 1]))
 }
 
 /// Checks that `d` is a probability vector: finite, non-negative, summing to 1 within `tol`.
 pub fn check_distribution(what: &'static str, d: &[f64], tol: f64) -> Result<()> {
     for (i, &p) in d.iter().enumerate() {
         if !p.is_finite() {
-            return Err(MdpError::NonFinite { what, location: format!("index {i}"), value: p });
+            return Err(MdpError::NonFinite {
+                what,
+                location: format!("index {i}"),
+                value: p,
+            });
         }
         if p < 0.0 {
             return Err(MdpError::BadDistribution {

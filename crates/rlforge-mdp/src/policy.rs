@@ -83,7 +83,9 @@ impl Policy {
                         return Err(MdpError::BadDistribution {
                             what: "policy",
                             location: format!("s={s}, a={a}"),
-                            problem: format!("probability {p} on an action the state does not offer"),
+                            problem: format!(
+                                "probability {p} on an action the state does not offer"
+                            ),
                         });
                     }
                     None => {}

@@ -1380,8 +1380,15 @@ fn random_mdp(ns: usize, na: usize, seed: u64) -> Mdp {
             b.start_state(live[rng.index(live.len())]);
         }
         _ => {
-            let w: Vec<f64> =
-                (0..ns).map(|s| if terminal[s] { 0.0 } else { rng.uniform() + 1e-3 }).collect();
+            let w: Vec<f64> = (0..ns)
+                .map(|s| {
+                    if terminal[s] {
+                        0.0
+                    } else {
+                        rng.uniform() + 1e-3
+                    }
+                })
+                .collect();
             let t: f64 = w.iter().sum();
             b.start(w.iter().map(|x| x / t).collect());
         }

@@ -51,7 +51,10 @@ fn max_expected_steps(m: &Mdp, sol: &Solution) -> f64 {
     }
     let steps = b.build().unwrap();
     let pi = sol.greedy_policy(&steps).unwrap();
-    evaluate_exact(&steps, &pi).unwrap().into_iter().fold(0.0, f64::max)
+    evaluate_exact(&steps, &pi)
+        .unwrap()
+        .into_iter()
+        .fold(0.0, f64::max)
 }
 
 fn max_diff(a: &[f64], b: &[f64]) -> f64 {
