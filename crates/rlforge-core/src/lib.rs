@@ -59,6 +59,7 @@
 pub mod checker;
 pub mod env;
 pub mod error;
+pub mod fs;
 pub mod rng;
 pub mod running_stats;
 pub mod space;

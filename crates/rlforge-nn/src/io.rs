@@ -9,8 +9,7 @@
 
 use std::collections::HashMap;
 use std::fs;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
@@ -34,31 +33,7 @@ fn format_err(path: &Path, e: impl std::fmt::Display) -> NnError {
 /// Writes `bytes` to `path` atomically: a temporary file beside it, `fsync`, rename over
 /// `path`, then `fsync` of the directory (best effort where directories cannot be opened).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "checkpoint".into());
-    let tmp = dir.join(format!(".{name}.tmp.{}", std::process::id()));
-    let result = (|| {
-        let mut f = fs::File::create(&tmp).map_err(io_err(&tmp))?;
-        f.write_all(bytes).map_err(io_err(&tmp))?;
-        f.sync_all().map_err(io_err(&tmp))?;
-        drop(f);
-        fs::rename(&tmp, path).map_err(io_err(path))
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-        return result;
-    }
-    if let Ok(d) = fs::File::open(&dir) {
-        // Makes the rename durable; not supported on every platform, hence best effort.
-        let _ = d.sync_all();
-    }
-    Ok(())
+    rlforge_core::fs::write_atomic(path, bytes).map_err(io_err(path))
 }
 
 /// Serialises the parameters of `net` to safetensors bytes (tensors by name, f32
@@ -166,7 +141,7 @@ mod tests {
     use crate::{ActorCritic, ActorCriticSpec, Architecture};
     use rlforge_core::Rng;
 
-    fn tmpdir(tag: &str) -> PathBuf {
+    fn tmpdir(tag: &str) -> std::path::PathBuf {
         let d = std::env::temp_dir().join(format!("rlforge-nn-io-{tag}-{}", std::process::id()));
         fs::create_dir_all(&d).unwrap();
         d
