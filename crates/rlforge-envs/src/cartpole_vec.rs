@@ -4,7 +4,7 @@
 //!
 //! The state lives in four `f64` arrays (x, x_dot, theta, theta_dot) plus per-env step
 //! counters and generators; one step is a single loop over the envs doing exactly the
-//! floating-point operations of [`CartPoleDynamics::step_dynamics`], in the same order, so
+//! floating-point operations of [`crate::cartpole::CartPoleDynamics::step_dynamics`], in the same order, so
 //! every observation, reward and status has the same bits as the scalar envs (tested below).
 
 use rlforge_core::error::check_len;
