@@ -153,7 +153,8 @@ impl PpoConfig {
     /// rl-baselines3-zoo's `hyperparams/ppo.yml` entry for CartPole-v1: `n_envs 8,
     /// n_timesteps 1e5, n_steps 32, batch_size 256, gae_lambda 0.8, gamma 0.98, n_epochs
     /// 20, ent_coef 0.0, learning_rate lin_0.001, clip_range lin_0.2` (SB3 defaults
-    /// otherwise: no value clipping, Adam eps 1e-8, SB3's value-loss scale).
+    /// otherwise: no value clipping, SB3's value-loss scale; Adam eps 1e-5, which SB3's
+    /// `ActorCriticPolicy` sets when no optimizer arguments are given).
     pub fn zoo_cartpole() -> Self {
         Self {
             total_timesteps: 100_000,
@@ -169,10 +170,9 @@ impl PpoConfig {
             clip_coef: 0.2,
             anneal_clip: true,
             clip_vloss: false,
-            // SB3: value loss `F.mse_loss` (no 1/2) x vf_coef 0.5 = our `0.5 mse` x 1.0;
-            // torch Adam's eps 1e-8 (CleanRL uses 1e-5).
+            // SB3: value loss `F.mse_loss` (no 1/2) x vf_coef 0.5 = our `0.5 mse` x 1.0.
+            // Adam eps stays 1e-5: SB3's `ActorCriticPolicy` passes eps 1e-5 to Adam.
             vf_coef: 1.0,
-            adam_eps: 1e-8,
             ..Self::default()
         }
     }
