@@ -25,9 +25,11 @@
 //! never contracts `a * b + c` by itself) and otherwise [`Kernel::Libm`], the
 //! same passes calling `f64::sin`/`f64::cos` ([`Kernel::Portable`], the certified kernel
 //! with Dekker's products on the baseline target, is slower than libm there).
-//! With `threads > 1` the blocks are split into tasks (at least 128 envs, about 4 per
-//! thread) run on a persistent pool: each thread claims its own contiguous tasks first and
-//! then steals unclaimed ones, idle workers spin 50 µs and then park. Envs are
+//! With `threads > 1` the blocks are split into one contiguous task per thread (at least
+//! 128 envs each) run on a persistent pool: each thread claims its own task first and then
+//! takes any task nobody has claimed yet, idle workers spin 50 µs and then park. Actions
+//! are checked and packed into bytes by the calling thread first, so the pool threads read
+//! 1 byte per env that crossed cores, not 8. Envs are
 //! independent and each has its own generator, so results do not depend on the thread
 //! count or on which thread ran a task.
 
@@ -391,6 +393,8 @@ pub struct CartPoleVec {
     infos: Vec<Info>,
     /// Env ranges of the pool's tasks (one task without a pool).
     tasks: Vec<Range<usize>>,
+    /// The last step's actions, checked and packed into bytes.
+    packed: Vec<u8>,
     pool: Option<Pool>,
     threads: usize,
     observation_space: Space,
@@ -458,13 +462,14 @@ impl CartPoleVec {
             next_step: opts.autoreset == AutoresetMode::NextStep,
             kernel,
         };
-        // Tasks of whole blocks, at least MIN_TASK envs, about 4 per thread for stealing.
+        // One task of whole blocks per thread (at least MIN_TASK envs each): each thread
+        // keeps its envs in its own cache, and a thread that is late has its task taken
+        // whole by one that is done. With 2 threads and 1,024 envs this ran 67.7 M steps/s
+        // against 64.7 M with 2 tasks per thread and 55.8 M with 4 (`rlforge bench-env
+        // CartPole-v1 --num-envs 1024 --threads 2 --steps 10000 --repeat 3`, same minute):
+        // finer tasks get stolen, and each stolen task moves its envs to the other core.
         let threads = opts.threads.min(num_envs.div_ceil(MIN_TASK)).max(1);
-        let n_tasks = if threads == 1 {
-            1
-        } else {
-            (threads * 4).min(num_envs.div_ceil(MIN_TASK))
-        };
+        let n_tasks = threads;
         let blocks = num_envs.div_ceil(BLOCK);
         let tasks: Vec<Range<usize>> = (0..n_tasks)
             .map(|t| {
@@ -488,6 +493,7 @@ impl CartPoleVec {
             lanes: Lanes::new(num_envs),
             infos: vec![Info::new(); num_envs],
             tasks,
+            packed: vec![0; num_envs],
             pool,
             threads,
             observation_space: rlforge_core::Env::observation_space(&proto).clone(),
@@ -546,7 +552,7 @@ impl CartPoleVec {
 }
 
 /// Steps the envs of `l` with `actions` (checked: 0 or 1, one per env).
-fn step_lanes(cfg: &Config, l: LanesMut<'_>, actions: &[i64]) {
+fn step_lanes(cfg: &Config, l: LanesMut<'_>, actions: &[u8]) {
     match cfg.kernel {
         Resolved::Libm => step_blocks::<false, false>(cfg, l, actions),
         Resolved::Portable => step_blocks::<true, false>(cfg, l, actions),
@@ -561,13 +567,13 @@ fn step_lanes(cfg: &Config, l: LanesMut<'_>, actions: &[i64]) {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512dq,avx512vl,avx2,fma")]
-fn step_blocks_avx512(cfg: &Config, l: LanesMut<'_>, actions: &[i64]) {
+fn step_blocks_avx512(cfg: &Config, l: LanesMut<'_>, actions: &[u8]) {
     step_blocks::<true, true>(cfg, l, actions);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn step_blocks_avx2(cfg: &Config, l: LanesMut<'_>, actions: &[i64]) {
+fn step_blocks_avx2(cfg: &Config, l: LanesMut<'_>, actions: &[u8]) {
     step_blocks::<true, true>(cfg, l, actions);
 }
 
@@ -575,7 +581,7 @@ fn step_blocks_avx2(cfg: &Config, l: LanesMut<'_>, actions: &[i64]) {
 fn step_blocks<const FAST: bool, const FMA: bool>(
     cfg: &Config,
     mut l: LanesMut<'_>,
-    actions: &[i64],
+    actions: &[u8],
 ) {
     let n = l.len();
     let mut start = 0;
@@ -591,7 +597,7 @@ fn step_blocks<const FAST: bool, const FMA: bool>(
 fn step_block<const FAST: bool, const FMA: bool>(
     cfg: &Config,
     mut l: LanesMut<'_>,
-    actions: &[i64],
+    actions: &[u8],
 ) {
     let m = l.len();
     let p = &cfg.p;
@@ -754,15 +760,18 @@ fn flagged(flags: &[bool]) -> Bits {
 /// Bit `j` set where `flags[j]` is (`flags.len() <= 64`).
 #[inline(always)]
 fn mask_of(flags: &[bool]) -> u64 {
+    let chunks = flags.chunks_exact(8);
+    let rest = chunks.remainder();
     let mut mask = 0u64;
-    for (c, chunk) in flags.chunks(8).enumerate().take(8) {
-        let mut bytes = [0u8; 8];
-        for (b, &f) in bytes.iter_mut().zip(chunk) {
-            *b = u8::from(f);
-        }
-        // Each byte is 0 or 1; the multiply moves byte i's bit to bit 56 + i.
-        let x = u64::from_le_bytes(bytes);
-        mask |= (x.wrapping_mul(0x0102_0408_1020_4080) >> 56) << (8 * c);
+    let mut shift = 0;
+    for chunk in chunks {
+        // Each byte is 0 or 1 (one 8-byte load); the multiply moves byte i to bit 56 + i.
+        let x = u64::from_le_bytes(std::array::from_fn(|i| u8::from(chunk[i])));
+        mask |= (x.wrapping_mul(0x0102_0408_1020_4080) >> 56) << shift;
+        shift += 8;
+    }
+    for (i, &f) in rest.iter().enumerate() {
+        mask |= u64::from(f) << (shift + i);
     }
     mask
 }
@@ -902,8 +911,16 @@ impl VectorEnv for CartPoleVec {
         };
         let n = self.num_envs();
         check_len("actions", actions.len(), n)?;
-        // One vectorisable pass to find out whether every action is 0 or 1.
-        if actions.iter().fold(0u64, |acc, &a| acc | (a as u64)) > 1 {
+        // One vectorisable pass finds out whether every action is 0 or 1 and packs them
+        // into bytes: pool threads then read 1 byte per env written by this thread instead
+        // of 8 (with 2 threads the worker's tasks took 20-35% longer than the caller's
+        // while they read the caller's `i64`s, one cache-line transfer per 8 envs).
+        let mut any = 0u64;
+        for (p, &a) in self.packed.iter_mut().zip(actions) {
+            any |= a as u64;
+            *p = a as u8;
+        }
+        if any > 1 {
             let i = actions.iter().position(|&a| a != 0 && a != 1).unwrap_or(0);
             return Err(CoreError::InEnv {
                 index: i,
@@ -915,10 +932,11 @@ impl VectorEnv for CartPoleVec {
         }
         let cfg = self.cfg;
         match &mut self.pool {
-            None => step_lanes(&cfg, self.lanes.all(), actions),
+            None => step_lanes(&cfg, self.lanes.all(), &self.packed),
             Some(pool) => {
                 let raw = self.lanes.raw();
                 let tasks = &self.tasks;
+                let actions = &self.packed;
                 let run = pool.run(&|t| {
                     let r = tasks[t].clone();
                     // SAFETY: the tasks' ranges are disjoint and within the lanes, the pool
