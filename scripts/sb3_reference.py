@@ -2,8 +2,9 @@
 """Stable-Baselines3 reference learning curves and throughput for PPO and A2C on CartPole-v1.
 
 Writes crates/rlforge-agents/tests/data/sb3/cartpole_curves.json, the peer numbers that
-issue 4 compares rlforge against (sample efficiency: median eval curve over 5 seeds;
-speed: training env-steps/s and time-to-solve, measured on the same machine).
+issue 4 compares rlforge against (sample efficiency: median eval curve over 20 seeds, with
+the first 5 also compared on their own; speed: training env-steps/s and time-to-solve,
+measured on the same machine, for the first 5 seeds).
 
 Usage
 -----
@@ -19,12 +20,36 @@ time when the box is busy with compile jobs), at low priority since the machine 
     nice -n 10 /work/venv-sb3/bin/python scripts/sb3_reference.py
 
 Options: ``--out PATH`` (default: the JSON above), ``--algos ppo a2c``, ``--seeds 0 1 2 3 4``,
-``--throughput-seeds 0 1 2``, ``--a2c-throughput-steps 200000``, and ``--timing-only``, which
+``--throughput-seeds 0 1 2``, ``--a2c-throughput-steps 200000``, ``--curve-steps`` and
+``--add-seeds`` (below), and ``--timing-only``, which
 keeps the curves already in ``--out`` and re-measures only throughput and time-to-solve (the
 latter in runs that stop at the first solved evaluation), e.g. once the shared machine is
 quieter::
 
     nice -n 10 /work/venv-sb3/bin/python scripts/sb3_reference.py --timing-only
+
+More seeds are added to an existing file with ``--add-seeds``, which runs only the curve runs
+of the new seeds, keeps every stored entry (curves, timing) as it is, and records the
+command, date and versions of the addition under ``added_seeds``. Seeds 5-19 were added so::
+
+    nice -n 19 /work/venv-nn/bin/python scripts/sb3_reference.py --add-seeds \
+        --algos ppo --seeds 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19
+    nice -n 19 /work/venv-nn/bin/python scripts/sb3_reference.py --add-seeds \
+        --algos a2c --curve-steps 100000 --seeds 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19
+
+``--curve-steps N`` ends the curve runs after N env steps (``learn(total_timesteps=N)``)
+instead of the zoo's n_timesteps. It is refused for an algorithm whose settings contain a
+``lin_`` schedule (PPO): SB3 computes ``progress_remaining = 1 - num_timesteps /
+total_timesteps``, so a shorter total would anneal lr and clip range faster and change the
+run. A2C's zoo entry has a constant learning rate, and nothing else in SB3's A2C reads
+total_timesteps (it only bounds the ``while num_timesteps < total_timesteps`` loop, and 1e5
+is a multiple of the 40-step rollout), so the first N steps of a 5e5 run and an N-step run
+are the same computation; evaluations up to N are unchanged. Each algorithm's entry records
+the steps every seed trained for in ``curve_steps``: the 100k-mark comparison needs only 1e5,
+which saves 4/5 of A2C's training time. Checked with SB3 2.9.2 / torch 2.15 before adding
+seeds 5-19: A2C seed 0 trained to 1e5 (``--worker curve a2c 0 100000``) gave exactly the
+evaluation means and stds of the stored 5e5-step run at 10k..100k, and a rerun of PPO seed 0
+gave exactly its stored curve, so the added seeds come from the same computation.
 
 Every run is a separate
 Python process (so "process start" in time-to-solve really is a fresh interpreter, including
@@ -49,7 +74,8 @@ torch runs on the CPU with ``torch.set_num_threads(1)`` (2 threads thrash on thi
 Evaluation (the EvalCallback equivalent)
 ----------------------------------------
 A callback fires whenever ``model.num_timesteps`` (env steps summed over all 8 envs) crosses
-a multiple of 10,000: first at 10k, last at n_timesteps (PPO 100k, A2C 500k). SB3's own
+a multiple of 10,000: first at 10k, last at n_timesteps (PPO 100k, A2C 500k) or at
+``--curve-steps``. SB3's own
 EvalCallback counts ``eval_freq`` in callback calls (= steps / n_envs), which is why it is not
 used directly. 10,000 is a multiple of 8, so evaluations happen at exactly 10k, 20k, ...
 Like EvalCallback, the callback may fire in the middle of a rollout; the policy is the one
@@ -202,13 +228,20 @@ def evaluate(model, seed):
     return float(returns.mean()), float(returns.std())
 
 
-def worker_curve(algo, seed, stop_when_solved=False):
+def has_schedule(algo):
+    """True if a zoo setting of `algo` is a lin_ schedule (depends on total_timesteps)."""
+    return any(isinstance(v, str) and v.startswith("lin_") for v in ZOO[algo].values())
+
+
+def worker_curve(algo, seed, stop_when_solved=False, total=None):
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(1)
     model = make_model(algo, seed)
-    total = ZOO[algo]["n_timesteps"]
+    total = ZOO[algo]["n_timesteps"] if total is None else total
+    if total != ZOO[algo]["n_timesteps"] and has_schedule(algo):
+        raise ValueError(f"{algo} has a lin_ schedule spanning n_timesteps; cannot stop at {total}")
 
     class PeriodicEval(BaseCallback):
         def __init__(self):
@@ -243,6 +276,7 @@ def worker_curve(algo, seed, stop_when_solved=False):
         "solved_at": callback.solved_at,
         "time_to_solve_s": callback.time_to_solve,
         "num_timesteps": int(model.num_timesteps),
+        "curve_steps": total,
         "train_steps_per_s_excl_eval": model.num_timesteps / train_time,
         "eval_time_s": callback.eval_time,
         "torch_threads": torch.get_num_threads(),
@@ -316,6 +350,92 @@ def median_or_none(values):
     return None if m is None or m == float("inf") else m
 
 
+def curve_steps_of(entry):
+    """Steps each stored seed's curve run trained for (the zoo total unless recorded)."""
+    default = entry["settings"]["n_timesteps"]
+    return {str(s): entry.get("curve_steps", {}).get(str(s), default) for s in entry["seeds"]}
+
+
+def add_seeds(args, previous, command, now):
+    """Add the curve runs of new seeds to the stored entries, changing nothing stored."""
+    import gymnasium
+    import stable_baselines3
+    import torch
+
+    versions = {
+        "sb3_version": stable_baselines3.__version__,
+        "torch_version": torch.__version__,
+        "gymnasium_version": gymnasium.__version__,
+    }
+    for key, value in versions.items():
+        if previous.get(key) != value:
+            sys.exit(f"--add-seeds: {key} is {value}, the stored runs used {previous.get(key)}")
+    data = dict(previous)
+    for algo in args.algos:
+        if algo not in previous:
+            sys.exit(f"--add-seeds: {args.out} has no {algo} entry to add to")
+        entry = dict(previous[algo])
+        have = set(entry["seeds"])
+        clash = sorted(set(args.seeds) & have)
+        if clash:
+            sys.exit(f"--add-seeds: {algo} seeds {clash} are stored already")
+        total = args.curve_steps or ZOO[algo]["n_timesteps"]
+        # Timing lists (time_to_solve_s, *_in_curve_runs, ...) stay those of the first seeds.
+        entry.setdefault("timing_seeds", list(entry["seeds"]))
+        steps = curve_steps_of(entry)
+        curves, curves_std = dict(entry["curves"]), dict(entry["curves_std"])
+        solved = dict(entry["solved_at"])
+        for seed in args.seeds:
+            r = run_worker(["curve", algo, str(seed), str(total)])
+            curves[str(seed)] = r["curve"]
+            curves_std[str(seed)] = r["curve_std"]
+            solved[str(seed)] = r["solved_at"]
+            steps[str(seed)] = r["curve_steps"]
+            print(
+                f"{algo} seed {seed}: solved_at={r['solved_at']} final={r['curve'][-1]} "
+                f"steps={r['num_timesteps']}",
+                file=sys.stderr,
+                flush=True,
+            )
+        seeds = sorted(have | set(args.seeds))
+        solved_steps = sorted(s for s in solved.values() if s is not None)
+        entry.update(
+            {
+                "seeds": seeds,
+                "curves": {str(s): curves[str(s)] for s in seeds},
+                "curves_std": {str(s): curves_std[str(s)] for s in seeds},
+                "curve_steps": {str(s): steps[str(s)] for s in seeds},
+                "solved_at": {str(s): solved[str(s)] for s in seeds},
+                "solved_at_median": median_or_none(list(solved.values())),
+                "solved_at_range": [solved_steps[0], solved_steps[-1]] if solved_steps else None,
+                "solved_count": len(solved_steps),
+                "added_seeds": entry.get("added_seeds", [])
+                + [
+                    {
+                        "seeds": list(args.seeds),
+                        "curve_steps": total,
+                        "command": command,
+                        "date": now,
+                        **versions,
+                        "python_version": platform.python_version(),
+                    }
+                ],
+            }
+        )
+        if total != ZOO[algo]["n_timesteps"]:
+            entry["curve_steps_note"] = (
+                f"seeds with curve_steps {total} trained with learn(total_timesteps={total}) "
+                f"instead of n_timesteps {ZOO[algo]['n_timesteps']}: {algo}'s learning rate is "
+                "constant (no lin_ schedule) and nothing else in SB3 reads total_timesteps, so "
+                "their curves up to that step are those of a full-length run; solved_at is "
+                "null for them if unsolved by then"
+            )
+        data[algo] = entry
+        # Save after each algorithm, so a later failure keeps the finished runs.
+        write_atomic(args.out, data)
+    print(f"wrote {args.out}", file=sys.stderr)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default=DEFAULT_OUT)
@@ -329,13 +449,26 @@ def main():
         help="re-measure only throughput and time-to-solve (e.g. on a quieter machine), "
         "keeping the curves already in --out",
     )
+    parser.add_argument(
+        "--curve-steps",
+        type=int,
+        help="train the curve runs for this many env steps instead of the zoo's n_timesteps "
+        "(only for algorithms without lin_ schedules, i.e. A2C)",
+    )
+    parser.add_argument(
+        "--add-seeds",
+        action="store_true",
+        help="run only the curve runs of --seeds (none of them stored yet) and add them to "
+        "the entries in --out, keeping everything stored; no timing runs",
+    )
     parser.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     args = parser.parse_args()
 
     if args.worker:
         kind, algo, seed = args.worker[0], args.worker[1], int(args.worker[2])
         if kind == "curve":
-            result = worker_curve(algo, seed)
+            total = int(args.worker[3]) if len(args.worker) > 3 else None
+            result = worker_curve(algo, seed, total=total)
         elif kind == "solve":
             result = worker_curve(algo, seed, stop_when_solved=True)
         else:
@@ -353,14 +486,30 @@ def main():
         + " "
         + subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
     )
-    command = "nice -n 10 python scripts/sb3_reference.py " + " ".join(sys.argv[1:])
+    command = f"nice -n {os.nice(0)} python scripts/sb3_reference.py " + " ".join(sys.argv[1:])
     now = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     previous = {}
     if os.path.exists(args.out):
         with open(args.out) as f:
             previous = json.load(f)
-    elif args.timing_only:
-        parser.error(f"--timing-only needs an existing {args.out}")
+    elif args.timing_only or args.add_seeds:
+        parser.error(f"--timing-only and --add-seeds need an existing {args.out}")
+    if args.timing_only and (args.add_seeds or args.curve_steps is not None):
+        parser.error("--timing-only runs no curves; drop --add-seeds and --curve-steps")
+    if args.curve_steps is not None:
+        for algo in args.algos:
+            if has_schedule(algo) and args.curve_steps != ZOO[algo]["n_timesteps"]:
+                parser.error(
+                    f"--curve-steps {args.curve_steps}: {algo}'s lin_ schedules span "
+                    f"n_timesteps = {ZOO[algo]['n_timesteps']}, so its runs cannot be shortened"
+                )
+            if args.curve_steps % EVAL_EVERY != 0 or args.curve_steps <= 0:
+                parser.error(
+                    f"--curve-steps {args.curve_steps}: expected a positive multiple of {EVAL_EVERY}"
+                )
+    if args.add_seeds:
+        add_seeds(args, previous, command, now)
+        return
     data = {
         "sb3_version": stable_baselines3.__version__,
         "torch_version": torch.__version__,
@@ -385,9 +534,12 @@ def main():
         out = data.get(algo, {})
         if not args.timing_only:
             curves, curve_std, solved, tts, in_run_sps, eval_s, loads = {}, {}, {}, [], [], [], []
+            steps = {}
+            total = args.curve_steps or ZOO[algo]["n_timesteps"]
             for seed in args.seeds:
-                r = run_worker(["curve", algo, str(seed)])
+                r = run_worker(["curve", algo, str(seed), str(total)])
                 curves[str(seed)] = r["curve"]
+                steps[str(seed)] = r["curve_steps"]
                 curve_std[str(seed)] = r["curve_std"]
                 solved[str(seed)] = r["solved_at"]
                 tts.append(r["time_to_solve_s"])
@@ -411,6 +563,7 @@ def main():
                 "curves_date": now,
                 "curves": curves,
                 "curves_std": curve_std,
+                "curve_steps": steps,
                 "solved_at": solved,
                 "solved_at_median": median_or_none(list(solved.values())),
                 "solved_at_range": [steps_sorted[0], steps_sorted[-1]] if steps_sorted else None,
@@ -424,7 +577,7 @@ def main():
         else:
             # Time-to-solve again, in runs that stop at the first solved evaluation.
             tts, loads = [], []
-            for seed in out["seeds"]:
+            for seed in out.get("timing_seeds", out["seeds"]):
                 r = run_worker(["solve", algo, str(seed)])
                 if r["solved_at"] != out["solved_at"][str(seed)]:
                     print(

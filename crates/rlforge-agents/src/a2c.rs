@@ -20,13 +20,11 @@ use rlforge_nn::optim::{
 };
 
 use crate::checkpoint;
-use crate::config::{
-    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
-};
+use crate::config::{Common, check_common, check_positive, check_unit, set_field};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
-use crate::rollout::{Collector, Normalizer};
+use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{
     Boundary, Control, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
     make_vector_env, notify,
@@ -130,21 +128,20 @@ impl A2cConfig {
 
     /// Checks every field; returns `(batch_size, num_updates)`.
     pub fn validate(&self) -> Result<(usize, u64)> {
-        if self.env_id.is_empty() {
-            return Err(invalid(
-                "env_id",
-                "\"\"",
-                "a registry id such as CartPole-v1",
-            ));
-        }
-        check_at_least_one("num_envs", self.num_envs as u64)?;
-        check_at_least_one("n_steps", self.n_steps as u64)?;
-        check_positive("learning_rate", self.learning_rate)?;
-        check_unit("gamma", self.gamma)?;
+        check_common(&Common {
+            env_id: &self.env_id,
+            counts: &[
+                ("num_envs", self.num_envs as u64),
+                ("n_steps", self.n_steps as u64),
+            ],
+            learning_rate: self.learning_rate,
+            gamma: self.gamma,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            max_grad_norm: Some(self.max_grad_norm),
+            adam_eps: None,
+        })?;
         check_unit("gae_lambda", self.gae_lambda)?;
-        check_non_negative("ent_coef", self.ent_coef)?;
-        check_non_negative("vf_coef", self.vf_coef)?;
-        check_positive("max_grad_norm", self.max_grad_norm)?;
         check_unit("rms_prop_alpha", self.rms_prop_alpha)?;
         check_positive("rms_prop_eps", self.rms_prop_eps)?;
         self.policy.validate()?;
@@ -238,9 +235,8 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
         None => collector.reset(venv.as_mut(), Some(seed))?,
     }
 
-    let z = || vec![0.0f32; batch];
-    let (mut logp, mut ent, mut v, mut adv) = (z(), z(), z(), z());
-    let (mut d_logp, mut d_ent, mut d_v) = (z(), z(), z());
+    let coefs = LossCoefs::of(config.ent_coef, config.vf_coef, config.normalize_advantage);
+    let mut scratch = LossScratch::new(batch);
     let mut history = Vec::new();
     let mut stopped_early = false;
     let started = Instant::now();
@@ -274,32 +270,7 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
             .compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
 
         // Update: one gradient step on the whole rollout.
-        let b = &collector.buffer;
-        policy.net_mut().zero_grad();
-        policy.evaluate_actions(&b.obs, &b.actions, batch, &mut logp, &mut ent, &mut v)?;
-        adv.copy_from_slice(&b.advantages);
-        if config.normalize_advantage {
-            let mean = adv.iter().map(|&a| a as f64).sum::<f64>() / batch as f64;
-            let var =
-                adv.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (batch - 1) as f64;
-            let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
-            for a in &mut adv {
-                *a = (*a - mean) / denom;
-            }
-        }
-        let inv = 1.0 / batch as f32;
-        let (ent_coef, vf_coef) = (config.ent_coef as f32, config.vf_coef as f32);
-        let (mut pl, mut vl, mut el) = (0.0f64, 0.0f64, 0.0f64);
-        for i in 0..batch {
-            pl -= (adv[i] * logp[i]) as f64;
-            let err = v[i] - b.returns[i];
-            vl += (err * err) as f64;
-            el += ent[i] as f64;
-            d_logp[i] = -adv[i] * inv;
-            d_ent[i] = -ent_coef * inv;
-            d_v[i] = vf_coef * 2.0 * err * inv;
-        }
-        policy.backward(&d_logp, &d_ent, &d_v)?;
+        let loss = a2c_gradient(&mut policy, &collector.buffer, &coefs, &mut scratch)?;
         let (params, grads) = policy.net_mut().params_and_grads_mut();
         let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
         if !norm.is_finite() {
@@ -318,9 +289,9 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
             global_step,
             episode_returns: collector.episode_returns.clone(),
             episode_lengths: collector.episode_lengths.clone(),
-            policy_loss: pl / batch as f64,
-            value_loss: vl / batch as f64,
-            entropy: el / batch as f64,
+            policy_loss: loss.policy,
+            value_loss: loss.value,
+            entropy: loss.entropy,
             approx_kl: 0.0,
             clip_fraction: 0.0,
             explained_variance: explained_variance(&b.values, &b.returns),
@@ -351,6 +322,119 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
         global_step,
         updates: update,
         stopped_early,
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// Loss (shared with A3C, whose per-worker gradient is this one)
+// ---------------------------------------------------------------------------------------
+
+/// The coefficients of A2C's loss.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct LossCoefs {
+    ent_coef: f32,
+    vf_coef: f32,
+    normalize_advantage: bool,
+}
+
+impl LossCoefs {
+    /// From the config's `ent_coef`, `vf_coef` and `normalize_advantage`.
+    pub(crate) fn of(ent_coef: f64, vf_coef: f64, normalize_advantage: bool) -> Self {
+        Self {
+            ent_coef: ent_coef as f32,
+            vf_coef: vf_coef as f32,
+            normalize_advantage,
+        }
+    }
+}
+
+/// Reused vectors of [`a2c_gradient`], one entry per rollout row.
+#[derive(Clone, Debug)]
+pub(crate) struct LossScratch {
+    logp: Vec<f32>,
+    ent: Vec<f32>,
+    v: Vec<f32>,
+    adv: Vec<f32>,
+    d_logp: Vec<f32>,
+    d_ent: Vec<f32>,
+    d_v: Vec<f32>,
+}
+
+impl LossScratch {
+    /// Scratch for rollouts of `rows` rows.
+    pub(crate) fn new(rows: usize) -> Self {
+        let z = || vec![0.0f32; rows];
+        Self {
+            logp: z(),
+            ent: z(),
+            v: z(),
+            adv: z(),
+            d_logp: z(),
+            d_ent: z(),
+            d_v: z(),
+        }
+    }
+}
+
+/// The losses of one gradient, means over the rollout.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Losses {
+    /// `−mean(A log π)`.
+    pub(crate) policy: f64,
+    /// `mean((V − R)²)`.
+    pub(crate) value: f64,
+    /// `mean(H)`.
+    pub(crate) entropy: f64,
+}
+
+/// Zeroes the policy's gradients and accumulates the gradient of A2C's loss on the rollout
+/// `b` (advantages and returns already computed):
+/// `L = −mean(A log π) − c_e mean(H) + c_v mean((V − R)²)` (SB3's `F.mse_loss`, no ½), the
+/// advantages optionally normalised over the rollout (sample std, `+ 1e-8`).
+pub(crate) fn a2c_gradient(
+    policy: &mut Policy,
+    b: &RolloutBuffer,
+    coefs: &LossCoefs,
+    sc: &mut LossScratch,
+) -> Result<Losses> {
+    let batch = b.len();
+    let LossScratch {
+        logp,
+        ent,
+        v,
+        adv,
+        d_logp,
+        d_ent,
+        d_v,
+    } = sc;
+    policy.net_mut().zero_grad();
+    policy.evaluate_actions(&b.obs, &b.actions, batch, logp, ent, v)?;
+    adv.copy_from_slice(&b.advantages);
+    if coefs.normalize_advantage {
+        let mean = adv.iter().map(|&a| a as f64).sum::<f64>() / batch as f64;
+        let var = adv.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (batch - 1) as f64;
+        let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
+        for a in adv.iter_mut() {
+            *a = (*a - mean) / denom;
+        }
+    }
+    let inv = 1.0 / batch as f32;
+    let (ent_coef, vf_coef) = (coefs.ent_coef, coefs.vf_coef);
+    let (mut pl, mut vl, mut el) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..batch {
+        pl -= (adv[i] * logp[i]) as f64;
+        let err = v[i] - b.returns[i];
+        vl += (err * err) as f64;
+        el += ent[i] as f64;
+        d_logp[i] = -adv[i] * inv;
+        d_ent[i] = -ent_coef * inv;
+        d_v[i] = vf_coef * 2.0 * err * inv;
+    }
+    policy.backward(d_logp, d_ent, d_v)?;
+    Ok(Losses {
+        policy: pl / batch as f64,
+        value: vl / batch as f64,
+        entropy: el / batch as f64,
     })
 }
 

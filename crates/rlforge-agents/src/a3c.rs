@@ -52,16 +52,30 @@
 //!
 //! # Checkpoints and determinism
 //! At every `checkpoint_every`-th update the worker that applied it snapshots the shared
-//! state (parameters, optimizer) under the lock and writes the checkpoint (outside the
-//! lock) with its own generator; every worker then resets its envs with seeds derived from
-//! [`boundary_seed`] (env state is not checkpointable, see [`crate::checkpoint`]).
-//! Observation / reward normalisation is not offered (Mnih et al. use none; a running
-//! statistic shared between asynchronous workers would add a second order-dependent state).
+//! state (parameters, optimizer, observation statistics) under the lock and writes the
+//! checkpoint (outside the lock) with its own generator; every worker then resets its envs
+//! with seeds derived from [`boundary_seed`] (env state is not checkpointable, see
+//! [`crate::checkpoint`]).
+//!
+//! # Observation normalisation
+//! `normalize_observation` (off by default; Mnih et al. use none) normalises observations
+//! with running statistics as A2C's [`Normalizer`] does, shared by the workers like the
+//! parameters: each worker updates a local copy with every observation it takes, and in
+//! its critical section brings it into the shared statistics and copies the result back.
+//! If no other worker merged since its latest sync, the shared statistics simply become
+//! its own (bit for bit, so one worker's statistics are A2C's); otherwise its increment
+//! since that sync (count, mean and variance recovered by inverting Chan et al.'s merge) is
+//! merged into them. At exit each worker merges what it observed after its last update,
+//! so the final statistics are those of every observation the workers took. They are
+//! saved in checkpoints, restored on resume and shown to the callback (the worker's
+//! statistics after the update, including a boundary's env reset, as A2C's view).
+//! Reward normalisation is not offered (its running return is per env and order-dependent).
 //!
 //! - `workers = 1`: the run is a pure function of `(config, seed)`, bit-identical run to
 //!   run, at any `env_threads`, and resuming is bit-identical to never stopping. It is in
 //!   fact bit-identical to [`crate::a2c`] with `num_envs = envs_per_worker` and the same
-//!   optimizer settings (tested): A3C's per-worker computation is A2C's.
+//!   optimizer settings, observation normalisation included (tested): A3C's per-worker
+//!   computation is A2C's, the loss and its gradient are the same function.
 //! - `workers > 1`: each worker's envs (env `i` of worker `w` is seeded `seed + w·E + i`,
 //!   `E = envs_per_worker`, as one vector env of all `workers·E` envs would be), its action
 //!   generator (`Rng::child(seed, 1 + w)`), the initial parameters, the number of updates
@@ -91,15 +105,16 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use rlforge_core::Rng;
+use rlforge_core::{Rng, RunningMeanStd};
 use rlforge_nn::Parameters;
 use rlforge_nn::optim::{
     Adam, AdamConfig, AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_grad_norm,
 };
 
+use crate::a2c::{LossCoefs, LossScratch, a2c_gradient};
 use crate::checkpoint;
 use crate::config::{
-    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
+    Common, check_common, check_positive, check_resumed_normalizer, check_unit, set_field,
 };
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::explained_variance;
@@ -164,6 +179,9 @@ pub struct A3cConfig {
     pub adam_eps: f64,
     /// Normalise advantages over each worker's rollout.
     pub normalize_advantage: bool,
+    /// Normalise observations with running statistics shared by the workers (module docs;
+    /// saved in checkpoints and needed to evaluate the policy).
+    pub normalize_observation: bool,
     /// Bootstrap truncated episodes from `V(final obs)`.
     pub handle_timeout_termination: bool,
     /// Threads stepping each worker's envs (results do not depend on it).
@@ -198,6 +216,7 @@ impl Default for A3cConfig {
             rms_prop_style: RmsPropStyle::Torch,
             adam_eps: 1e-8,
             normalize_advantage: false,
+            normalize_observation: false,
             handle_timeout_termination: true,
             env_threads: 1,
             checkpoint_every: 0,
@@ -216,22 +235,21 @@ impl A3cConfig {
     /// Checks every field; returns `(batch, num_updates)`: the rows of one worker's
     /// rollout (`envs_per_worker * n_steps`) and the number of gradients the run applies.
     pub fn validate(&self) -> Result<(usize, u64)> {
-        if self.env_id.is_empty() {
-            return Err(invalid(
-                "env_id",
-                "\"\"",
-                "a registry id such as CartPole-v1",
-            ));
-        }
-        check_at_least_one("workers", self.workers as u64)?;
-        check_at_least_one("envs_per_worker", self.envs_per_worker as u64)?;
-        check_at_least_one("n_steps", self.n_steps as u64)?;
-        check_positive("learning_rate", self.learning_rate)?;
-        check_unit("gamma", self.gamma)?;
+        check_common(&Common {
+            env_id: &self.env_id,
+            counts: &[
+                ("workers", self.workers as u64),
+                ("envs_per_worker", self.envs_per_worker as u64),
+                ("n_steps", self.n_steps as u64),
+            ],
+            learning_rate: self.learning_rate,
+            gamma: self.gamma,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            max_grad_norm: Some(self.max_grad_norm),
+            adam_eps: Some(self.adam_eps),
+        })?;
         check_unit("gae_lambda", self.gae_lambda)?;
-        check_non_negative("ent_coef", self.ent_coef)?;
-        check_non_negative("vf_coef", self.vf_coef)?;
-        check_positive("max_grad_norm", self.max_grad_norm)?;
         if !(0.0..1.0).contains(&self.rms_prop_alpha) {
             return Err(invalid(
                 "rms_prop_alpha",
@@ -240,7 +258,6 @@ impl A3cConfig {
             ));
         }
         check_positive("rms_prop_eps", self.rms_prop_eps)?;
-        check_positive("adam_eps", self.adam_eps)?;
         self.policy.validate()?;
         let batch = self.envs_per_worker * self.n_steps;
         if batch == 1 && self.normalize_advantage {
@@ -300,7 +317,8 @@ pub struct WorkerStats {
     pub applied: u64,
     /// Rollouts whose gradient was discarded because the run had stopped.
     pub discarded: u64,
-    /// Lock acquisitions (one per applied gradient, plus the first sync).
+    /// Lock acquisitions (one per applied gradient, plus the first sync, plus with
+    /// `normalize_observation` a last merge of the observation statistics at exit).
     pub acquisitions: u64,
     /// Total time spent waiting for the lock.
     pub wait: Duration,
@@ -437,6 +455,77 @@ struct Shared {
     /// The update of the latest env reset (0 at the start) and its env seed base.
     reset_epoch: u64,
     reset_base: u64,
+    /// The shared observation statistics (no statistics without `normalize_observation`).
+    normalizer: Normalizer,
+    /// How many times workers have merged their statistics into `normalizer`.
+    merges: u64,
+}
+
+/// A worker's view of the shared observation statistics at its latest sync.
+struct StatsSync {
+    /// The shared statistics it copied.
+    rms: Option<RunningMeanStd>,
+    /// [`Shared::merges`] at that time.
+    merges: u64,
+}
+
+impl StatsSync {
+    /// Copies the shared statistics into the worker's normaliser.
+    fn pull(s: &Shared, local: &mut Normalizer) -> Self {
+        local.obs_rms.clone_from(&s.normalizer.obs_rms);
+        Self {
+            rms: s.normalizer.obs_rms.clone(),
+            merges: s.merges,
+        }
+    }
+
+    /// Whether the worker has observed anything since its latest sync.
+    fn changed(&self, local: &Normalizer) -> bool {
+        match (&self.rms, &local.obs_rms) {
+            (Some(then), Some(now)) => then.count != now.count,
+            _ => false,
+        }
+    }
+
+    /// Under the lock: brings the worker's statistics into the shared ones, then copies
+    /// the result back. If no other worker merged since this worker's sync, the shared
+    /// statistics become the worker's, bit for bit (so one worker keeps A2C's sequential
+    /// statistics); otherwise the worker's increment since its sync is merged into them
+    /// ([`merge_increment`]).
+    fn push(&mut self, s: &mut Shared, local: &mut Normalizer) {
+        if let (Some(then), Some(now), Some(shared)) =
+            (&self.rms, &local.obs_rms, &mut s.normalizer.obs_rms)
+        {
+            if s.merges == self.merges {
+                shared.clone_from(now);
+            } else {
+                merge_increment(shared, then, now);
+            }
+            s.merges += 1;
+        }
+        *self = Self::pull(s, local);
+    }
+}
+
+/// Merges into `into` the samples that turned the statistics `then` into `now` (`now` =
+/// `then` updated with more samples): their count, mean and population variance are
+/// recovered by inverting Chan et al.'s merge, then merged with the same formula.
+fn merge_increment(into: &mut RunningMeanStd, then: &RunningMeanStd, now: &RunningMeanStd) {
+    let n = now.count - then.count;
+    if n <= 0.0 {
+        return;
+    }
+    let dim = now.dim();
+    let (mut mean, mut var) = (vec![0.0f64; dim], vec![0.0f64; dim]);
+    for j in 0..dim {
+        mean[j] = (now.count * now.mean[j] - then.count * then.mean[j]) / n;
+        let delta = mean[j] - then.mean[j];
+        let m2 = now.var[j] * now.count
+            - then.var[j] * then.count
+            - delta * delta * then.count * n / now.count;
+        var[j] = m2.max(0.0) / n;
+    }
+    into.update_from_moments(&mean, &var, n);
 }
 
 /// Worker → coordinator.
@@ -446,11 +535,18 @@ enum Msg {
         metrics: UpdateMetrics,
         /// The shared parameters after this update, for the callback's view.
         params: Option<Vec<f32>>,
+        /// The worker's observation statistics after this update (the shared ones, plus
+        /// the observations of a checkpoint boundary's env reset), for the callback's view.
+        normalizer: Option<Box<Normalizer>>,
     },
     Failed(AgentsError),
     /// The worker panicked (a bug); the panic is re-raised when the scope joins it.
     Panicked,
 }
+
+/// What the coordinator shows the callback of one update: the parameters and the
+/// normalisation state (sent only when a callback is set, the latter only when normalising).
+type View = (Option<Vec<f32>>, Option<Box<Normalizer>>);
 
 /// What every worker reads.
 struct Ctx<'a> {
@@ -501,6 +597,13 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         .map(|w| Rng::child(seed, 1 + w as u64))
         .collect();
     let (mut update, mut global_step, mut reset_base) = (0u64, 0u64, seed);
+    let mut normalizer = Normalizer::new(
+        obs_dim,
+        config.envs_per_worker,
+        config.normalize_observation,
+        false,
+        config.gamma,
+    );
     if let Some(path) = &resume_from {
         let ck = checkpoint::load::<A3cConfig>(path)?;
         ck.check_compatible("a3c", &config.env_id, &policy, config.envs_per_worker, seed)?;
@@ -514,6 +617,8 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         }
         ck.load_weights(&mut policy)?;
         let s = ck.state;
+        check_resumed_normalizer(path, config.normalize_observation, &s.normalizer)?;
+        normalizer = s.normalizer;
         (optimizer, update, global_step) = (s.optimizer, s.update, s.global_step);
         reset_base = boundary_seed(seed, update);
         for (w, r) in rngs.iter_mut().enumerate().skip(1) {
@@ -521,7 +626,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         }
         rngs[0] = s.rng;
     }
-    let normalizer = Normalizer::new(obs_dim, config.envs_per_worker, false, false, config.gamma);
+    let mut view_normalizer = normalizer.clone();
     let shared = Mutex::new(Shared {
         params: policy.net().params().to_vec(),
         optimizer,
@@ -530,6 +635,8 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         global_step,
         reset_epoch: update,
         reset_base,
+        normalizer,
+        merges: 0,
     });
     let stop = AtomicBool::new(false);
     let ctx = Ctx {
@@ -563,7 +670,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         drop(tx);
 
         // Coordinate: record the metrics in update order, run the callback, relay stops.
-        let mut pending: BTreeMap<u64, (usize, UpdateMetrics, Option<Vec<f32>>)> = BTreeMap::new();
+        let mut pending: BTreeMap<u64, (usize, UpdateMetrics, View)> = BTreeMap::new();
         let mut next = update + 1;
         let mut halted = false;
         for msg in rx.iter() {
@@ -587,9 +694,10 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
                     worker,
                     metrics,
                     params,
+                    normalizer,
                 } => {
-                    pending.insert(metrics.update, (worker, metrics, params));
-                    while let Some((w, m, p)) = pending.remove(&next) {
+                    pending.insert(metrics.update, (worker, metrics, (params, normalizer)));
+                    while let Some((w, m, (p, nz))) = pending.remove(&next) {
                         next += 1;
                         let control = if stopped {
                             Control::Stop
@@ -597,7 +705,10 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
                             if let Some(p) = &p {
                                 view.net_mut().params_mut().copy_from_slice(p);
                             }
-                            notify(callback.as_deref_mut(), &m, &view, &normalizer)
+                            if let Some(nz) = nz {
+                                view_normalizer = *nz;
+                            }
+                            notify(callback.as_deref_mut(), &m, &view, &view_normalizer)
                         };
                         if control == Control::Stop && !stopped {
                             stopped = true;
@@ -625,7 +736,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
     Ok(A3cRun {
         result: TrainResult {
             policy,
-            normalizer,
+            normalizer: sh.normalizer,
             history,
             global_step: sh.global_step,
             updates: sh.applied,
@@ -689,7 +800,7 @@ fn worker_loop(
         None => None,
     };
     let mut venv = make_vector_env(&c.env_id, factory, epw, c.env_threads)?;
-    let normalizer = Normalizer::new(venv.obs_dim(), epw, false, false, c.gamma);
+    let normalizer = Normalizer::new(venv.obs_dim(), epw, c.normalize_observation, false, c.gamma);
     let mut collector = Collector::new(venv.as_ref(), c.n_steps, policy.action_dim(), normalizer)?;
     collector.bootstrap_truncation = c.handle_timeout_termination;
     let mut rng = ctx.rngs[w].clone();
@@ -704,15 +815,15 @@ fn worker_loop(
         s.claimed += 1;
     }
     policy.net_mut().params_mut().copy_from_slice(&s.params);
+    let mut sync = StatsSync::pull(&s, &mut collector.normalizer);
     let mut synced_at = s.applied;
     let (mut epoch, base) = (s.reset_epoch, s.reset_base);
     drop(s);
     stats.record_lock(asked, got, Instant::now());
     collector.reset(venv.as_mut(), Some(env_seed(base)))?;
 
-    let z = || vec![0.0f32; batch];
-    let (mut logp, mut ent, mut v, mut adv) = (z(), z(), z(), z());
-    let (mut d_logp, mut d_ent, mut d_v) = (z(), z(), z());
+    let coefs = LossCoefs::of(c.ent_coef, c.vf_coef, c.normalize_advantage);
+    let mut scratch = LossScratch::new(batch);
     while has_slot {
         // Rollout with the local parameters.
         collector.collect(venv.as_mut(), policy, &mut rng)?;
@@ -723,32 +834,7 @@ fn worker_loop(
             .compute_gae(c.gamma as f32, c.gae_lambda as f32)?;
 
         // Local gradient of A2C's loss on the rollout.
-        let b = &collector.buffer;
-        policy.net_mut().zero_grad();
-        policy.evaluate_actions(&b.obs, &b.actions, batch, &mut logp, &mut ent, &mut v)?;
-        adv.copy_from_slice(&b.advantages);
-        if c.normalize_advantage {
-            let mean = adv.iter().map(|&a| a as f64).sum::<f64>() / batch as f64;
-            let var =
-                adv.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (batch - 1) as f64;
-            let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
-            for a in &mut adv {
-                *a = (*a - mean) / denom;
-            }
-        }
-        let inv = 1.0 / batch as f32;
-        let (ent_coef, vf_coef) = (c.ent_coef as f32, c.vf_coef as f32);
-        let (mut pl, mut vl, mut el) = (0.0f64, 0.0f64, 0.0f64);
-        for i in 0..batch {
-            pl -= (adv[i] * logp[i]) as f64;
-            let err = v[i] - b.returns[i];
-            vl += (err * err) as f64;
-            el += ent[i] as f64;
-            d_logp[i] = -adv[i] * inv;
-            d_ent[i] = -ent_coef * inv;
-            d_v[i] = vf_coef * 2.0 * err * inv;
-        }
-        policy.backward(&d_logp, &d_ent, &d_v)?;
+        let loss = a2c_gradient(policy, &collector.buffer, &coefs, &mut scratch)?;
         let norm = clip_grad_norm(policy.net_mut().grads_mut(), c.max_grad_norm as f32);
         if !norm.is_finite() {
             return Err(AgentsError::Diverged {
@@ -782,6 +868,9 @@ fn worker_loop(
         s.global_step += batch as u64;
         let global_step = s.global_step;
         policy.net_mut().params_mut().copy_from_slice(&s.params);
+        if c.normalize_observation {
+            sync.push(s, &mut collector.normalizer);
+        }
         synced_at = update;
         let boundary = c.checkpoint_every > 0 && update % c.checkpoint_every == 0;
         let snapshot = if boundary {
@@ -809,9 +898,9 @@ fn worker_loop(
             global_step,
             episode_returns: collector.episode_returns.clone(),
             episode_lengths: collector.episode_lengths.clone(),
-            policy_loss: pl / batch as f64,
-            value_loss: vl / batch as f64,
-            entropy: el / batch as f64,
+            policy_loss: loss.policy,
+            value_loss: loss.value,
+            entropy: loss.entropy,
             approx_kl: 0.0,
             clip_fraction: 0.0,
             explained_variance: explained_variance(&b.values, &b.returns),
@@ -838,12 +927,22 @@ fn worker_loop(
             };
             boundary.checkpoint(&m, learner)?;
         }
+
+        // Checkpoint boundary (any worker's): fresh episodes from the boundary seed (before
+        // the callback, as A2C: its view of the statistics includes the reset's).
+        if new_epoch != epoch {
+            epoch = new_epoch;
+            collector.reset(venv.as_mut(), Some(env_seed(new_base)))?;
+        }
         let params = ctx.wait_for_verdict.then(|| policy.net().params().to_vec());
+        let normalizer = (ctx.wait_for_verdict && c.normalize_observation)
+            .then(|| Box::new(collector.normalizer.clone()));
         if tx
             .send(Msg::Update {
                 worker: w,
                 metrics: m,
                 params,
+                normalizer,
             })
             .is_err()
         {
@@ -852,12 +951,16 @@ fn worker_loop(
         if ctx.wait_for_verdict && verdict.recv() != Ok(Control::Continue) {
             break;
         }
-
-        // Checkpoint boundary (any worker's): fresh episodes from the boundary seed.
-        if new_epoch != epoch {
-            epoch = new_epoch;
-            collector.reset(venv.as_mut(), Some(env_seed(new_base)))?;
-        }
+    }
+    // The observations since the latest merge (a boundary reset, a discarded rollout) join
+    // the shared statistics too, so that they are those of every observation seen.
+    if sync.changed(&collector.normalizer) {
+        let asked = Instant::now();
+        let mut guard = lock(ctx.shared);
+        let got = Instant::now();
+        sync.push(&mut guard, &mut collector.normalizer);
+        drop(guard);
+        stats.record_lock(asked, got, Instant::now());
     }
     Ok(())
 }
@@ -929,6 +1032,81 @@ mod tests {
                 assert_eq!((k.lr, k.beta1, k.beta2, k.eps), (7e-4, 0.9, 0.999, 1e-8));
             }
             other => panic!("{other:?}"),
+        }
+    }
+
+    /// Merging the increment `then → now` into other statistics gives what updating them
+    /// with the increment's samples directly gives; a worker's push with nobody else's
+    /// merge in between copies its statistics bit for bit.
+    #[test]
+    fn statistics_increments_merge_like_their_samples() {
+        let mut rng = Rng::seed_from_u64(7);
+        let mut batch = |n: usize, shift: f64| -> Vec<f32> {
+            (0..n * 3)
+                .map(|i| (rng.normal() * (1.0 + i as f64 % 3.0) + shift) as f32)
+                .collect()
+        };
+        let (a, b1, b2, c) = (
+            batch(500, 2.0),
+            batch(40, -1.0),
+            batch(7, 5.0),
+            batch(90, 0.5),
+        );
+        let mut then = RunningMeanStd::new(3);
+        then.update_batch(&a);
+        let mut now = then.clone();
+        now.update_batch(&b1);
+        now.update_batch(&b2);
+        let mut direct = RunningMeanStd::new(3);
+        direct.update_batch(&c);
+        let mut merged = direct.clone();
+        direct.update_batch(&[b1.clone(), b2.clone()].concat());
+        merge_increment(&mut merged, &then, &now);
+        assert!((merged.count - direct.count).abs() < 1e-9);
+        for j in 0..3 {
+            assert!((merged.mean[j] - direct.mean[j]).abs() < 1e-10, "mean {j}");
+            assert!((merged.var[j] - direct.var[j]).abs() < 1e-9, "var {j}");
+        }
+        // No new samples: nothing changes.
+        let before = merged.clone();
+        merge_increment(&mut merged, &now, &now);
+        assert_eq!(merged, before);
+
+        // Pushes: exact copy when nobody merged since the sync, increment otherwise.
+        let mut shared = Shared {
+            params: Vec::new(),
+            optimizer: A3cConfig::default().make_optimizer(1).unwrap(),
+            claimed: 0,
+            applied: 0,
+            global_step: 0,
+            reset_epoch: 0,
+            reset_base: 0,
+            normalizer: Normalizer::new(3, 1, true, false, 0.99),
+            merges: 0,
+        };
+        let (mut w0, mut w1) = (
+            Normalizer::new(3, 1, true, false, 0.99),
+            Normalizer::new(3, 1, true, false, 0.99),
+        );
+        let mut s0 = StatsSync::pull(&shared, &mut w0);
+        let mut s1 = StatsSync::pull(&shared, &mut w1);
+        w0.obs_rms.as_mut().unwrap().update_batch(&a);
+        w1.obs_rms.as_mut().unwrap().update_batch(&c);
+        assert!(s0.changed(&w0) && s1.changed(&w1));
+        let w0_stats = w0.obs_rms.clone();
+        s0.push(&mut shared, &mut w0);
+        assert_eq!(shared.normalizer.obs_rms, w0_stats);
+        assert_eq!(w0.obs_rms, w0_stats);
+        assert!(!s0.changed(&w0));
+        s1.push(&mut shared, &mut w1);
+        let mut both = RunningMeanStd::new(3);
+        both.update_batch(&[a.clone(), c.clone()].concat());
+        let got = shared.normalizer.obs_rms.as_ref().unwrap();
+        assert_eq!(shared.merges, 2);
+        assert_eq!(w1.obs_rms.as_ref(), Some(got));
+        for j in 0..3 {
+            assert!((got.mean[j] - both.mean[j]).abs() < 1e-10);
+            assert!((got.var[j] - both.var[j]).abs() < 1e-9);
         }
     }
 

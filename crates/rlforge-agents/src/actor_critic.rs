@@ -40,6 +40,12 @@
 //! * **Iterations.** One [`UpdateMetrics`], checkpoint boundary and callback per
 //!   `num_steps` steps of every env: one batch update in batch mode, `num_steps` per-step
 //!   updates in online mode (losses are then means over those updates).
+//! * **Observation normalisation** (`normalize_observation`, off by default) as PPO's and
+//!   A2C's: one set of running statistics over all envs, updated with every observation
+//!   taken (reset and next observations), `s` and `s'` stored normalised (a final
+//!   observation with the statistics before that step's update, as the rollout
+//!   [`crate::rollout::Collector`] does), saved in checkpoints, restored on resume and
+//!   passed to the callback's view and the result for evaluation.
 //!
 //! # Defaults
 //! No published reference fixes these (SB3 and CleanRL have no plain actor-critic): they are
@@ -57,6 +63,14 @@
 //! * [`ActorCriticConfig::online`]: 1 env, an update after every step, actor Adam 1e-4,
 //!   critic 1e-3, no gradient clipping (see `max_grad_norm`). It reached the threshold in
 //!   5 of 5 seeds, after 66 k – 82 k steps.
+//!
+//! The CartPole-v1 preset (`presets/actor_critic/CartPole-v1.toml`) is the batch default.
+//! Switching the form with [`ActorCriticConfig::set`] (`rlforge train actor_critic
+//! CartPole-v1 --set mode=online`) goes to the online form's settings
+//! ([`ActorCriticConfig::switch_mode`]): the measured online run, not the batch form's
+//! 8 envs and learning rates stepping online. Online mode does take several envs (one
+//! update per step on their batch of transitions); set them after the switch
+//! (`--set mode=online --set num_envs=4`, or `--envs 4`, which the CLI applies last).
 
 use std::ops::Range;
 use std::path::PathBuf;
@@ -69,9 +83,7 @@ use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_nor
 use rlforge_nn::{ActorCritic, Architecture, Parameters};
 
 use crate::checkpoint;
-use crate::config::{
-    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
-};
+use crate::config::{Common, check_common, check_positive, check_resumed_normalizer, set_field};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{explained_variance, n_step_returns};
 use crate::policy::{Policy, PolicyConfig};
@@ -114,7 +126,9 @@ pub enum CriticTarget {
 pub struct ActorCriticConfig {
     /// Registry id of the env.
     pub env_id: String,
-    /// `"batch"` or `"online"`.
+    /// `"batch"` or `"online"`. Changing it with [`ActorCriticConfig::set`] (the CLI's
+    /// `--set mode=...`) also moves the form's own settings along: see
+    /// [`ActorCriticConfig::switch_mode`].
     pub mode: Mode,
     /// `"monte_carlo"` (batch mode only) or `"bootstrap"`.
     pub critic_target: CriticTarget,
@@ -137,14 +151,19 @@ pub struct ActorCriticConfig {
     pub ent_coef: f64,
     /// Discount factor.
     pub gamma: f64,
-    /// Global gradient-norm limit, per optimizer (none: no clipping). Clipping the
-    /// gradient of a single transition biases online TD: the clipped per-step gradients no
-    /// longer average to the expected loss's gradient (the infinite-horizon test's
-    /// negative control then drifts to the bootstrapped value), so online mode leaves it off.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// Global gradient-norm limit, per optimizer (none: no clipping, written `"none"` in
+    /// TOML, which has no null, so that a config without clipping survives a round trip
+    /// instead of falling back to the default limit). Clipping the gradient of a single
+    /// transition biases online TD: the clipped per-step gradients no longer average to the
+    /// expected loss's gradient (the infinite-horizon test's negative control then drifts
+    /// to the bootstrapped value), so online mode leaves it off.
+    #[serde(with = "limit_or_none")]
     pub max_grad_norm: Option<f64>,
     /// Normalise the advantages of each update to mean 0, std 1.
     pub normalize_advantage: bool,
+    /// Normalise observations with running statistics (SB3 `VecNormalize`-style, clipped to
+    /// ±10; saved in checkpoints and needed to evaluate the policy).
+    pub normalize_observation: bool,
     /// Anneal both learning rates linearly towards 0 over the run.
     pub anneal_lr: bool,
     /// Adam epsilon.
@@ -160,6 +179,36 @@ pub struct ActorCriticConfig {
     pub checkpoint_path: Option<PathBuf>,
     /// Network shape.
     pub policy: PolicyConfig,
+}
+
+/// `Option<f64>` as a number or the word `"none"` (and `null`, read as none).
+mod limit_or_none {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error as _};
+
+    pub(super) fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(x) => s.serialize_f64(*x),
+            None => s.serialize_str("none"),
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        Number(f64),
+        Word(String),
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        match Option::<Repr>::deserialize(d)? {
+            Some(Repr::Number(x)) => Ok(Some(x)),
+            Some(Repr::Word(w)) if w == "none" => Ok(None),
+            None => Ok(None),
+            Some(Repr::Word(w)) => Err(D::Error::custom(format!(
+                "max_grad_norm = {w:?}: expected a number or \"none\""
+            ))),
+        }
+    }
 }
 
 impl Default for ActorCriticConfig {
@@ -179,6 +228,7 @@ impl Default for ActorCriticConfig {
             gamma: 0.99,
             max_grad_norm: Some(0.5),
             normalize_advantage: false,
+            normalize_observation: false,
             anneal_lr: false,
             adam_eps: 1e-5,
             handle_timeout_termination: true,
@@ -218,32 +268,77 @@ impl ActorCriticConfig {
         }
     }
 
-    /// Sets the dotted `key` to `value` (a `--set key=value` override).
+    /// The stock settings of a form: [`Self::default`] (batch) or [`Self::online`].
+    pub fn stock(mode: Mode) -> Self {
+        match mode {
+            Mode::Batch => Self::default(),
+            Mode::Online => Self::online(),
+        }
+    }
+
+    /// Switches to `mode`, moving the form-specific settings along: each of `critic_target`,
+    /// `num_envs`, `num_steps`, `learning_rate`, `critic_learning_rate`, `critic_steps` and
+    /// `max_grad_norm` that still has the current form's stock value ([`Self::stock`]) takes
+    /// the new form's; settings changed from stock are kept. So the batch preset with
+    /// `mode` switched to online is [`Self::online`] (1 env, an update per step, actor
+    /// learning rate 1e-4, no clipping), not an online run with the batch form's 8 envs,
+    /// 5 critic steps and learning rates; give a setting after the switch to change it
+    /// (e.g. `--set mode=online --envs 4`: several envs per online step). Nothing changes if
+    /// `mode` is the current one.
+    pub fn switch_mode(&mut self, mode: Mode) {
+        if mode == self.mode {
+            return;
+        }
+        let (from, to) = (Self::stock(self.mode), Self::stock(mode));
+        macro_rules! follow {
+            ($($field:ident),*) => {
+                $(if self.$field == from.$field {
+                    self.$field = to.$field;
+                })*
+            };
+        }
+        follow!(
+            critic_target,
+            num_envs,
+            num_steps,
+            learning_rate,
+            critic_learning_rate,
+            critic_steps,
+            max_grad_norm
+        );
+        self.mode = mode;
+    }
+
+    /// Sets the dotted `key` to `value` (a `--set key=value` override). Setting `mode` to
+    /// the other form switches with [`Self::switch_mode`].
     pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
-        set_field(self, key, value)
+        let before = self.mode;
+        set_field(self, key, value)?;
+        if self.mode != before {
+            let mode = self.mode;
+            self.mode = before;
+            self.switch_mode(mode);
+        }
+        Ok(())
     }
 
     /// Checks every field and derives the sizes; run before any work.
     pub fn validate(&self) -> Result<ActorCriticSizes> {
-        if self.env_id.is_empty() {
-            return Err(invalid(
-                "env_id",
-                "\"\"",
-                "a registry id such as CartPole-v1",
-            ));
-        }
-        check_at_least_one("num_envs", self.num_envs as u64)?;
-        check_at_least_one("num_steps", self.num_steps as u64)?;
-        check_at_least_one("critic_steps", self.critic_steps as u64)?;
-        check_positive("learning_rate", self.learning_rate)?;
+        check_common(&Common {
+            env_id: &self.env_id,
+            counts: &[
+                ("num_envs", self.num_envs as u64),
+                ("num_steps", self.num_steps as u64),
+                ("critic_steps", self.critic_steps as u64),
+            ],
+            learning_rate: self.learning_rate,
+            gamma: self.gamma,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            max_grad_norm: self.max_grad_norm,
+            adam_eps: Some(self.adam_eps),
+        })?;
         check_positive("critic_learning_rate", self.critic_learning_rate)?;
-        check_non_negative("vf_coef", self.vf_coef)?;
-        check_non_negative("ent_coef", self.ent_coef)?;
-        check_unit("gamma", self.gamma)?;
-        if let Some(g) = self.max_grad_norm {
-            check_positive("max_grad_norm", g)?;
-        }
-        check_positive("adam_eps", self.adam_eps)?;
         self.policy.validate()?;
         if self.mode == Mode::Online && self.critic_target == CriticTarget::MonteCarlo {
             return Err(invalid(
@@ -337,9 +432,12 @@ impl Transitions {
     }
 }
 
-/// The env side of training: current observations and the episode statistics.
+/// The env side of training: current observations, their normalisation and the episode
+/// statistics.
 struct Sampler {
+    /// Current observations (normalised if enabled), `[num_envs * obs_dim]`.
     obs: Vec<f32>,
+    normalizer: Normalizer,
     log_probs: Vec<f32>,
     values: Vec<f32>,
     bootstrap_truncation: bool,
@@ -350,7 +448,8 @@ struct Sampler {
 impl Sampler {
     fn reset(&mut self, venv: &mut dyn VectorEnv, seed: u64) -> Result<()> {
         venv.reset(Some(seed))?;
-        self.obs.copy_from_slice(venv.observations());
+        self.normalizer
+            .observe_obs(venv.observations(), &mut self.obs);
         Ok(())
     }
 
@@ -376,11 +475,16 @@ impl Sampler {
                 &mut self.values,
             )?;
             venv.step(policy.env_actions(acts))?;
-            let (next, finals) = (venv.observations(), venv.final_observations());
+            // `s'`: the final observation where the step ended the episode, normalised with
+            // the statistics before this step's observations update them (as the rollout
+            // `Collector` does); otherwise the next observation, which updates them.
+            let finals = venv.final_observations();
             for (i, &s) in venv.statuses().iter().enumerate() {
                 let (row, env) = ((rows + r0 + i) * od, i * od);
-                let src = if s.is_done() { finals } else { next };
-                buf.obs[row..row + od].copy_from_slice(&src[env..env + od]);
+                if s.is_done() {
+                    self.normalizer
+                        .normalize_obs(&finals[env..env + od], &mut buf.obs[row..row + od]);
+                }
                 buf.rewards[r0 + i] = venv.rewards()[i] as f32;
                 buf.statuses[r0 + i] = if s.is_truncated() && !self.bootstrap_truncation {
                     Status::Terminated
@@ -392,7 +496,14 @@ impl Sampler {
                     self.episode_lengths.push(venv.episode_lengths()[i]);
                 }
             }
-            self.obs.copy_from_slice(next);
+            self.normalizer
+                .observe_obs(venv.observations(), &mut self.obs);
+            for (i, &s) in venv.statuses().iter().enumerate() {
+                if !s.is_done() {
+                    let (row, env) = ((rows + r0 + i) * od, i * od);
+                    buf.obs[row..row + od].copy_from_slice(&self.obs[env..env + od]);
+                }
+            }
         }
         let (first, second) = buf.actions.split_at_mut(rows * ad);
         second.copy_from_slice(first);
@@ -772,10 +883,15 @@ pub fn train_with(
         &mut init_rng,
     )?;
     let mut opt = Optimizers::new(&policy, config)?;
-    // No normalisation (kept for the shared checkpoint and evaluation plumbing).
-    let normalizer = Normalizer::new(obs_dim, n, false, false, config.gamma);
     let mut sampler = Sampler {
         obs: vec![0.0; n * obs_dim],
+        normalizer: Normalizer::new(
+            obs_dim,
+            n,
+            config.normalize_observation,
+            false,
+            config.gamma,
+        ),
         log_probs: vec![0.0; n],
         values: vec![0.0; n],
         bootstrap_truncation: config.handle_timeout_termination,
@@ -793,7 +909,8 @@ pub fn train_with(
             if let (Some(group), Some(saved)) = (&mut opt.critic, s.config.critic_optimizer) {
                 group.optimizer = saved;
             }
-            rng = s.rng;
+            check_resumed_normalizer(path, config.normalize_observation, &s.normalizer)?;
+            (rng, sampler.normalizer) = (s.rng, s.normalizer);
             (update, global_step) = (s.update, s.global_step);
             sampler.reset(venv.as_mut(), boundary_seed(seed, update))?;
         }
@@ -882,12 +999,12 @@ pub fn train_with(
             policy: &policy,
             rng: &rng,
             optimizer: &opt.actor.optimizer,
-            normalizer: &normalizer,
+            normalizer: &sampler.normalizer,
         };
         if let Some(s) = boundary.checkpoint(&m, learner)? {
             sampler.reset(venv.as_mut(), s)?;
         }
-        let control = notify(callback.as_deref_mut(), &m, &policy, &normalizer);
+        let control = notify(callback.as_deref_mut(), &m, &policy, &sampler.normalizer);
         history.push(m);
         if control == Control::Stop {
             stopped_early = update < num_updates;
@@ -896,7 +1013,7 @@ pub fn train_with(
     }
     Ok(TrainResult {
         policy,
-        normalizer,
+        normalizer: sampler.normalizer,
         history,
         global_step,
         updates: update,
@@ -958,6 +1075,71 @@ mod tests {
         c.validate().unwrap();
         assert!(c.set("mode", "offline").is_err());
         assert!(c.set("no_such_key", "1").is_err());
+    }
+
+    #[test]
+    fn mode_switch_moves_stock_settings_and_keeps_customised_ones() {
+        let mut c = ActorCriticConfig::default();
+        c.set("num_envs", "4").unwrap();
+        c.set("ent_coef", "0.01").unwrap();
+        c.set("mode", "online").unwrap();
+        let want = ActorCriticConfig {
+            num_envs: 4,
+            ent_coef: 0.01,
+            ..ActorCriticConfig::online()
+        };
+        assert_eq!(c, want);
+        c.validate().unwrap();
+        // A customised form-specific setting survives the way back too.
+        c.set("mode", "batch").unwrap();
+        let want = ActorCriticConfig {
+            num_envs: 4,
+            ent_coef: 0.01,
+            ..ActorCriticConfig::default()
+        };
+        assert_eq!(c, want);
+        // Monte Carlo targets are not stock online: kept, and validation names them.
+        c.set("critic_target", "monte_carlo").unwrap();
+        c.set("mode", "online").unwrap();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("critic_target = monte_carlo"), "{e}");
+        // Setting the current mode changes nothing.
+        let mut d = ActorCriticConfig::default();
+        d.set("mode", "batch").unwrap();
+        assert_eq!(d, ActorCriticConfig::default());
+        assert!(d.set("mode", "offline").is_err());
+        assert_eq!(d, ActorCriticConfig::default());
+    }
+
+    /// No clipping is written `"none"`: the online form survives TOML round trips (every
+    /// `set` is one) instead of falling back to the default limit of 0.5.
+    #[test]
+    fn no_gradient_clipping_survives_toml_round_trips() {
+        let online = ActorCriticConfig::online();
+        let text = toml::to_string(&online).unwrap();
+        assert!(text.contains("max_grad_norm = \"none\""), "{text}");
+        assert_eq!(toml::from_str::<ActorCriticConfig>(&text).unwrap(), online);
+        let mut c = online.clone();
+        c.set("ent_coef", "0.01").unwrap();
+        assert_eq!(c.max_grad_norm, None);
+        c.set("max_grad_norm", "1").unwrap();
+        assert_eq!(c.max_grad_norm, Some(1.0));
+        c.set("max_grad_norm", "0.25").unwrap();
+        assert_eq!(c.max_grad_norm, Some(0.25));
+        c.set("max_grad_norm", "none").unwrap();
+        assert_eq!(c.max_grad_norm, None);
+        let e = c.set("max_grad_norm", "fast").unwrap_err().to_string();
+        assert!(e.contains("max_grad_norm"), "{e}");
+        // A file without the key takes the default limit; JSON null (checkpoints) is none.
+        let d: ActorCriticConfig = toml::from_str("gamma = 0.9").unwrap();
+        assert_eq!(d.max_grad_norm, Some(0.5));
+        let j = serde_json::to_string(&online).unwrap();
+        assert_eq!(
+            serde_json::from_str::<ActorCriticConfig>(&j).unwrap(),
+            online
+        );
+        let n: ActorCriticConfig = serde_json::from_str("{\"max_grad_norm\": null}").unwrap();
+        assert_eq!(n.max_grad_norm, None);
     }
 
     fn tiny_policy(arch: Architecture, action: &Space) -> Policy {

@@ -241,12 +241,21 @@ impl FromStr for Algo {
 impl AlgoConfig {
     /// Overlays the (possibly partial) TOML `text` on this config: keys present in `text`
     /// replace this config's values (tables merge key by key), the rest are kept. Unknown
-    /// keys and wrong types are errors; on error `self` is unchanged.
+    /// keys and wrong types are errors; on error `self` is unchanged. For actor-critic, a
+    /// `mode` in `text` that changes the form first switches the form's own settings
+    /// ([`actor_critic::ActorCriticConfig::switch_mode`], as `--set mode=...` does); the
+    /// other keys of `text` then apply on top.
     pub fn merge_toml(&mut self, text: &str) -> Result<()> {
         // Parse `text` alone first, so that errors point into it (not into the merge).
-        self.algo().config_from_toml(text)?;
+        let alone = self.algo().config_from_toml(text)?;
         let over: toml::Table = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
-        let mut base = self.to_table()?;
+        let mut start = self.clone();
+        if let (AlgoConfig::ActorCritic(c), AlgoConfig::ActorCritic(a)) = (&mut start, &alone)
+            && over.contains_key("mode")
+        {
+            c.switch_mode(a.mode);
+        }
+        let mut base = start.to_table()?;
         merge_tables(&mut base, over);
         let merged = toml::to_string(&base).map_err(|e| AgentsError::Override {
             key: "config".into(),

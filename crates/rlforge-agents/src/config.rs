@@ -1,10 +1,14 @@
 //! Helpers shared by the typed configs: `key=value` overrides through a TOML round trip,
-//! and range checks that name the field and value.
+//! range checks that name the field and value ([`check_common`] for the hyperparameters
+//! every algorithm has), and the resume check of the normalisation state.
+
+use std::path::Path;
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use crate::error::{AgentsError, Result, invalid};
+use crate::rollout::Normalizer;
 
 /// Sets the dotted `key` (e.g. `"learning_rate"` or `"policy.hidden"`) of `config` to
 /// `value`, parsed as a TOML value (`3e-4`, `true`, `[64, 64]`, `"tanh"`; a bare word that
@@ -85,6 +89,82 @@ pub fn check_at_least_one(field: &str, value: u64) -> Result<()> {
     }
 }
 
+/// `env_id` names an env (is not empty).
+pub fn check_env_id(env_id: &str) -> Result<()> {
+    if env_id.is_empty() {
+        Err(invalid(
+            "env_id",
+            "\"\"",
+            "a registry id such as CartPole-v1",
+        ))
+    } else {
+        Ok(())
+    }
+}
+
+/// The hyperparameters every algorithm's config shares, checked by [`check_common`].
+#[derive(Clone, Copy, Debug)]
+pub struct Common<'a> {
+    /// Registry id of the env (not empty).
+    pub env_id: &'a str,
+    /// Named counts that must be at least 1 (`num_envs`, `n_steps`, ...), in check order.
+    pub counts: &'a [(&'a str, u64)],
+    /// The learning rate (`> 0`).
+    pub learning_rate: f64,
+    /// The discount factor (in `[0, 1]`).
+    pub gamma: f64,
+    /// The entropy coefficient (`>= 0`).
+    pub ent_coef: f64,
+    /// The value-loss coefficient (`>= 0`).
+    pub vf_coef: f64,
+    /// The global gradient-norm limit (`> 0`), `None` when the config has no clipping.
+    pub max_grad_norm: Option<f64>,
+    /// Adam's epsilon (`> 0`), `None` when the config has none.
+    pub adam_eps: Option<f64>,
+}
+
+/// Checks the shared hyperparameters in this order: `env_id`, the counts, `learning_rate`,
+/// `gamma`, `ent_coef`, `vf_coef`, `max_grad_norm`, `adam_eps`; the error names the first
+/// bad field, its value and what was expected.
+pub fn check_common(c: &Common<'_>) -> Result<()> {
+    check_env_id(c.env_id)?;
+    for &(field, value) in c.counts {
+        check_at_least_one(field, value)?;
+    }
+    check_positive("learning_rate", c.learning_rate)?;
+    check_unit("gamma", c.gamma)?;
+    check_non_negative("ent_coef", c.ent_coef)?;
+    check_non_negative("vf_coef", c.vf_coef)?;
+    if let Some(g) = c.max_grad_norm {
+        check_positive("max_grad_norm", g)?;
+    }
+    if let Some(e) = c.adam_eps {
+        check_positive("adam_eps", e)?;
+    }
+    Ok(())
+}
+
+/// On resume: the checkpoint's normalisation state must be the one the config asks for
+/// (observation statistics present exactly when `normalize_observation`), so that a run
+/// never silently continues without, or with someone else's, statistics.
+pub(crate) fn check_resumed_normalizer(
+    path: &Path,
+    normalize_observation: bool,
+    normalizer: &Normalizer,
+) -> Result<()> {
+    let found = normalizer.obs_rms.is_some();
+    if found == normalize_observation {
+        Ok(())
+    } else {
+        Err(AgentsError::CheckpointMismatch {
+            path: path.to_path_buf(),
+            field: "normalize_observation",
+            expected: normalize_observation.to_string(),
+            found: found.to_string(),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -104,6 +184,96 @@ mod tests {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         kl: Option<f64>,
         inner: Inner,
+    }
+
+    #[test]
+    fn common_checks_name_the_first_bad_field() {
+        let ok = Common {
+            env_id: "CartPole-v1",
+            counts: &[("num_envs", 8), ("n_steps", 5)],
+            learning_rate: 7e-4,
+            gamma: 0.99,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: Some(0.5),
+            adam_eps: None,
+        };
+        check_common(&ok).unwrap();
+        let err = |c: Common<'_>| check_common(&c).unwrap_err().to_string();
+        let e = err(Common { env_id: "", ..ok });
+        assert!(e.contains("env_id") && e.contains("registry id"), "{e}");
+        let e = err(Common {
+            counts: &[("num_envs", 8), ("n_steps", 0)],
+            ..ok
+        });
+        assert!(e.contains("n_steps = 0") && e.contains("at least 1"), "{e}");
+        for (c, needle) in [
+            (
+                Common {
+                    learning_rate: 0.0,
+                    ..ok
+                },
+                "learning_rate = 0",
+            ),
+            (
+                Common {
+                    learning_rate: f64::INFINITY,
+                    ..ok
+                },
+                "learning_rate = inf",
+            ),
+            (Common { gamma: 1.5, ..ok }, "gamma = 1.5"),
+            (
+                Common {
+                    ent_coef: -0.1,
+                    ..ok
+                },
+                "ent_coef = -0.1",
+            ),
+            (
+                Common {
+                    vf_coef: -1.0,
+                    ..ok
+                },
+                "vf_coef = -1",
+            ),
+            (
+                Common {
+                    max_grad_norm: Some(0.0),
+                    ..ok
+                },
+                "max_grad_norm = 0",
+            ),
+            (
+                Common {
+                    adam_eps: Some(0.0),
+                    ..ok
+                },
+                "adam_eps = 0",
+            ),
+            // The first bad field in check order is the one reported.
+            (
+                Common {
+                    gamma: 2.0,
+                    learning_rate: -1.0,
+                    ..ok
+                },
+                "learning_rate = -1",
+            ),
+        ] {
+            let e = err(c);
+            assert!(
+                e.contains(needle) && e.contains("expected"),
+                "{needle}: {e}"
+            );
+        }
+        // Absent options are not checked.
+        check_common(&Common {
+            max_grad_norm: None,
+            adam_eps: None,
+            ..ok
+        })
+        .unwrap();
     }
 
     #[test]

@@ -123,6 +123,41 @@ mod tests {
         assert_eq!(c, AlgoConfig::A2c(a2c::A2cConfig::zoo_cartpole()));
     }
 
+    /// The actor-critic preset is the configuration the ignored 5-seed measurement runs
+    /// (`ActorCriticConfig::default()`, batch); switching its form through `set` or a
+    /// merged file gives the online form's settings, not the batch ones stepping online.
+    #[test]
+    fn actor_critic_preset_is_the_measured_batch_form_and_switches_to_online() {
+        use crate::actor_critic::{ActorCriticConfig, Mode};
+        let (c, src) = resolve(Algo::ActorCritic, "CartPole-v1").unwrap();
+        assert!(matches!(src, Source::Preset(p) if p.algo == "actor_critic"));
+        assert_eq!(c, AlgoConfig::ActorCritic(ActorCriticConfig::default()));
+        let online = AlgoConfig::ActorCritic(ActorCriticConfig::online());
+        let mut by_set = c.clone();
+        by_set.set("mode", "online").unwrap();
+        assert_eq!(by_set, online);
+        let mut by_file = c.clone();
+        by_file.merge_toml("mode = \"online\"\n").unwrap();
+        assert_eq!(by_file, online);
+        // Keys given with the switch (or after it) win; a no-op switch changes nothing.
+        let mut four = c.clone();
+        four.merge_toml("mode = \"online\"\nnum_envs = 4\n")
+            .unwrap();
+        four.set("mode", "online").unwrap();
+        four.set("critic_learning_rate", "3e-3").unwrap();
+        let AlgoConfig::ActorCritic(f) = &four else {
+            panic!("not actor_critic")
+        };
+        assert_eq!((f.mode, f.num_envs, f.num_steps), (Mode::Online, 4, 500));
+        assert_eq!((f.learning_rate, f.critic_learning_rate), (1e-4, 3e-3));
+        assert_eq!(f.max_grad_norm, None);
+        four.validate().unwrap();
+        // And back: the batch form again.
+        let mut back = online.clone();
+        back.set("mode", "batch").unwrap();
+        assert_eq!(back, c);
+    }
+
     #[test]
     fn missing_presets_fall_back_to_defaults_with_the_env_set() {
         let (c, src) = resolve(Algo::A2c, "MountainCar-v0").unwrap();

@@ -84,9 +84,7 @@ use rlforge_nn::Parameters;
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm};
 
 use crate::checkpoint;
-use crate::config::{
-    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
-};
+use crate::config::{Common, check_common, set_field};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
@@ -209,24 +207,20 @@ impl ReinforceConfig {
 
     /// Checks every field; run before any work.
     pub fn validate(&self) -> Result<()> {
-        if self.env_id.is_empty() {
-            return Err(invalid(
-                "env_id",
-                "\"\"",
-                "a registry id such as CartPole-v1",
-            ));
-        }
-        check_at_least_one("num_envs", self.num_envs as u64)?;
-        check_at_least_one("episodes_per_update", self.episodes_per_update as u64)?;
-        check_at_least_one("total_timesteps", self.total_timesteps)?;
-        check_positive("learning_rate", self.learning_rate)?;
-        check_positive("adam_eps", self.adam_eps)?;
-        check_unit("gamma", self.gamma)?;
-        check_non_negative("vf_coef", self.vf_coef)?;
-        check_non_negative("ent_coef", self.ent_coef)?;
-        if let Some(m) = self.max_grad_norm {
-            check_positive("max_grad_norm", m)?;
-        }
+        check_common(&Common {
+            env_id: &self.env_id,
+            counts: &[
+                ("num_envs", self.num_envs as u64),
+                ("episodes_per_update", self.episodes_per_update as u64),
+                ("total_timesteps", self.total_timesteps),
+            ],
+            learning_rate: self.learning_rate,
+            gamma: self.gamma,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            max_grad_norm: self.max_grad_norm,
+            adam_eps: Some(self.adam_eps),
+        })?;
         if self.normalize_advantage && self.baseline == Baseline::None {
             return Err(invalid(
                 "normalize_advantage",

@@ -2,6 +2,8 @@
 //! stop, failure propagation, the lecture grid world against the exact solvers, CartPole
 //! learning with two workers; measurements behind `#[ignore]`.
 
+mod common;
+
 use std::time::Instant;
 
 use rlforge_agents::a2c::{self, A2cConfig};
@@ -13,30 +15,20 @@ use rlforge_agents::{AgentsError, Result};
 use rlforge_core::Env;
 use rlforge_core::testing::{InfiniteEnv, NanEnv, NanTarget};
 use rlforge_core::wrappers::TimeLimit;
-use rlforge_envs::toy_text::{MdpEnv, ObsEncoding};
-use rlforge_mdp::GridWorld;
-use rlforge_mdp::grid::preset_source;
 use rlforge_nn::Parameters;
 
-fn strip(h: &[UpdateMetrics]) -> Vec<UpdateMetrics> {
-    h.iter().map(UpdateMetrics::deterministic_part).collect()
-}
+use std::sync::{Arc, Mutex};
 
-fn temp_dir(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("rlforge-a3c-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
+use rlforge_agents::checkpoint;
+use rlforge_agents::rollout::Normalizer;
+use rlforge_agents::train::{AgentView, Callback};
+use rlforge_envs::registry::{MakeOptions, make};
 
-fn stop_at(k: u64) -> impl FnMut(&UpdateMetrics) -> Control {
-    move |m: &UpdateMetrics| {
-        if m.update == k {
-            Control::Stop
-        } else {
-            Control::Continue
-        }
-    }
-}
+use common::{
+    Recorder, assert_bit_identical, assert_infinite_horizon, assert_matches_exact,
+    assert_resume_is_bit_identical, assert_statistics_of, infinite, infinite_horizon_value,
+    lecture_grid, lecture_grid_factory, mean_100_reached, stop_at, strip, temp_dir,
+};
 
 /// A3C's per-worker computation is A2C's: one worker of 8 envs reproduces A2C's run with
 /// 8 envs exactly (weights and every metric), checkpoint boundaries included, on a
@@ -71,6 +63,146 @@ fn one_worker_is_a2c_bit_for_bit() {
     }
 }
 
+/// Records the normalisation state the callback sees after each update.
+#[derive(Default)]
+struct Views(Vec<Normalizer>);
+
+impl Callback for Views {
+    fn on_update(&mut self, _: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+        self.0.push(agent.normalizer.clone());
+        Control::Continue
+    }
+}
+
+/// With observation normalisation too, one worker is A2C bit for bit: weights, metrics,
+/// the final statistics (boundary resets included) and the statistics the callback sees
+/// after every update (with and without a callback, which changes how the worker waits).
+#[test]
+fn one_worker_with_normalised_observations_is_a2c_bit_for_bit() {
+    let a2c_cfg = A2cConfig {
+        env_id: "Pendulum-v1".into(),
+        total_timesteps: 40 * 45,
+        checkpoint_every: 22,
+        normalize_observation: true,
+        ..A2cConfig::default()
+    };
+    let a3c_cfg = A3cConfig {
+        env_id: "Pendulum-v1".into(),
+        total_timesteps: 40 * 45,
+        workers: 1,
+        envs_per_worker: 8,
+        checkpoint_every: 22,
+        normalize_observation: true,
+        ..A3cConfig::default()
+    };
+    fn with(cb: &mut Views) -> RunOptions<'_> {
+        RunOptions {
+            callback: Some(cb),
+            ..RunOptions::default()
+        }
+    }
+    let (mut va, mut vb) = (Views::default(), Views::default());
+    let a = a2c::train_with(&a2c_cfg, 11, with(&mut va)).unwrap();
+    let b = a3c::train_with(&a3c_cfg, 11, with(&mut vb)).unwrap();
+    let c = a3c::train(&a3c_cfg, 11).unwrap();
+    assert_eq!(a.params_hash(), b.params_hash());
+    assert_eq!(a.params_hash(), c.params_hash());
+    assert_eq!(strip(&a.history), strip(&b.history));
+    assert_eq!(strip(&a.history), strip(&c.history));
+    assert_eq!(a.normalizer, b.normalizer);
+    assert_eq!(a.normalizer, c.normalizer);
+    assert_eq!(va.0.len(), 45);
+    assert_eq!(va.0, vb.0);
+    // Two boundaries reset the 8 envs: 45 * 40 + 3 * 8 observations in the statistics.
+    let rms = a.normalizer.obs_rms.as_ref().unwrap();
+    assert!(
+        (rms.count - (1800.0 + 24.0 + 1e-4)).abs() < 1e-6,
+        "{}",
+        rms.count
+    );
+    // Without normalisation the run is another one.
+    let plain = a3c::train(
+        &A3cConfig {
+            normalize_observation: false,
+            ..a3c_cfg.clone()
+        },
+        11,
+    )
+    .unwrap();
+    assert_ne!(plain.params_hash(), c.params_hash());
+}
+
+/// Two workers share one set of statistics: at the end they are those of every
+/// observation the workers saw (recorded by a wrapper, checked against a two-pass mean and
+/// variance), though most merges are increments of a worker that synced before another
+/// worker merged. One worker resumes bit-identically, statistics included; a checkpoint
+/// without statistics is refused by a run that normalises.
+#[test]
+fn shared_observation_statistics_are_those_seen_and_resume() {
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let factory = |_: usize| -> Result<Box<dyn Env>> {
+        let opts = MakeOptions {
+            disable_order_enforcing: true,
+            ..MakeOptions::default()
+        };
+        Ok(Box::new(Recorder::new(
+            make("CartPole-v1", &opts)?,
+            seen.clone(),
+        )))
+    };
+    let two = A3cConfig {
+        total_timesteps: 20 * 300,
+        workers: 2,
+        checkpoint_every: 100,
+        normalize_observation: true,
+        ..A3cConfig::default()
+    };
+    let run = a3c::train_with_stats(
+        &two,
+        3,
+        RunOptions {
+            env_factory: Some(&factory),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let rms = run.result.normalizer.obs_rms.as_ref().unwrap();
+    assert_statistics_of("a3c 2 workers", rms, &seen.lock().unwrap(), 4);
+    let stale: u64 = run.workers.iter().map(|w| w.staleness_sum).sum();
+    eprintln!("2 workers: staleness sum {stale}");
+
+    let dir = temp_dir("a3c-norm");
+    let path = dir.join("one.safetensors");
+    let one = A3cConfig {
+        total_timesteps: 20 * 24,
+        workers: 1,
+        checkpoint_every: 8,
+        checkpoint_path: Some(path.clone()),
+        normalize_observation: true,
+        ..A3cConfig::default()
+    };
+    let r = assert_resume_is_bit_identical("a3c normalised", &path, 8, |opts| {
+        a3c::train_with(&one, 9, opts).unwrap()
+    });
+    assert_eq!(r.resumed.normalizer, r.full.normalizer);
+    let ck = checkpoint::load::<A3cConfig>(&path).unwrap();
+    assert!(ck.state.normalizer.obs_rms.is_some());
+    let e = a3c::train_with(
+        &A3cConfig {
+            normalize_observation: false,
+            ..one
+        },
+        9,
+        RunOptions {
+            resume_from: Some(path),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("normalize_observation"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// With one worker: bit-identical run to run and at any env thread count, and a
 /// different seed gives a different run.
 #[test]
@@ -82,21 +214,13 @@ fn one_worker_is_deterministic_at_any_env_threads() {
         anneal_lr: true,
         ..A3cConfig::default()
     };
-    let a = a3c::train(&c, 3).unwrap();
-    let b = a3c::train(&c, 3).unwrap();
-    let threaded = a3c::train(
-        &A3cConfig {
-            env_threads: 2,
+    let a = assert_bit_identical("a3c", 3, |seed, env_threads| {
+        let c = A3cConfig {
+            env_threads,
             ..c.clone()
-        },
-        3,
-    )
-    .unwrap();
-    assert_eq!(a.params_hash(), b.params_hash());
-    assert_eq!(a.params_hash(), threaded.params_hash());
-    assert_eq!(strip(&a.history), strip(&b.history));
-    assert_eq!(strip(&a.history), strip(&threaded.history));
-    assert_ne!(a.params_hash(), a3c::train(&c, 4).unwrap().params_hash());
+        };
+        a3c::train(&c, seed).unwrap()
+    });
     // Linear annealing over the updates, as A2C / PPO.
     assert_eq!(a.history[0].learning_rate, c.learning_rate);
     let last = a.history.last().unwrap();
@@ -227,42 +351,24 @@ fn callback_sees_the_shared_policy() {
 /// (or with another worker count) completes the budget; mismatches are named.
 #[test]
 fn resume_is_bit_identical_with_one_worker() {
-    let dir = temp_dir("resume");
+    let dir = temp_dir("a3c-resume");
+    let one = dir.join("one.safetensors");
     let base = A3cConfig {
         total_timesteps: 20 * 24,
         workers: 1,
         checkpoint_every: 8,
-        checkpoint_path: Some(dir.join("one.safetensors")),
+        checkpoint_path: Some(one.clone()),
         ..A3cConfig::default()
     };
-    let full = a3c::train(
-        &A3cConfig {
-            checkpoint_path: Some(dir.join("full.safetensors")),
-            ..base.clone()
-        },
-        9,
-    )
-    .unwrap();
-    let mut cb = stop_at(8);
-    let part = a3c::train_with(
-        &base,
-        9,
-        RunOptions {
-            callback: Some(&mut cb),
-            ..RunOptions::default()
-        },
-    )
-    .unwrap();
-    assert!(part.stopped_early && part.updates == 8);
+    let r = assert_resume_is_bit_identical("a3c", &one, 8, |opts| {
+        a3c::train_with(&base, 9, opts).unwrap()
+    });
+    assert_eq!(r.resumed.updates, 24);
+    assert_eq!(r.resumed.global_step, r.full.global_step);
     let resume = || RunOptions {
         resume_from: base.checkpoint_path.clone(),
         ..RunOptions::default()
     };
-    let resumed = a3c::train_with(&base, 9, resume()).unwrap();
-    assert_eq!(resumed.updates, 24);
-    assert_eq!(resumed.global_step, full.global_step);
-    assert_eq!(resumed.params_hash(), full.params_hash());
-    assert_eq!(strip(&resumed.history), strip(&full.history[8..]));
 
     // Two workers, then resumed with two and with three: the budget is completed.
     let two = A3cConfig {
@@ -354,12 +460,6 @@ fn resume_is_bit_identical_with_one_worker() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn infinite(_: usize) -> Result<Box<dyn Env>> {
-    Ok(Box::new(
-        TimeLimit::new(InfiniteEnv::new(), 8).map_err(AgentsError::from)?,
-    ))
-}
-
 fn infinite_value(handle_timeout: bool) -> f64 {
     let mut config = A3cConfig {
         env_id: "InfiniteEnv".into(),
@@ -376,14 +476,7 @@ fn infinite_value(handle_timeout: bool) -> f64 {
         ..A3cConfig::default()
     };
     config.policy.hidden = vec![64];
-    let opts = RunOptions {
-        env_factory: Some(&infinite),
-        ..RunOptions::default()
-    };
-    let mut r = a3c::train_with(&config, 0, opts).unwrap();
-    let mut v = [0.0f32];
-    r.policy.values(&[0.0], 1, &mut v).unwrap();
-    v[0] as f64
+    infinite_horizon_value(|opts| a3c::train_with(&config, 0, opts).unwrap())
 }
 
 /// SB3's `test_infinite_horizon` with two workers: bootstrapping truncations from
@@ -391,18 +484,7 @@ fn infinite_value(handle_timeout: bool) -> f64 {
 /// issue #633) learns the mean truncated sum, far from 50.
 #[test]
 fn truncation_bootstrap_recovers_infinite_horizon_value() {
-    let expected = InfiniteEnv::value(0.98);
-    let good = infinite_value(true);
-    let bad = infinite_value(false);
-    eprintln!("a3c V(s0) with bootstrap {good}, without {bad}, expected {expected}");
-    assert!(
-        (good - expected).abs() < 1.0,
-        "V(s0) = {good}, expected {expected}"
-    );
-    assert!(
-        (bad - expected).abs() > 10.0,
-        "negative control V(s0) = {bad}"
-    );
+    assert_infinite_horizon("a3c", infinite_value);
 }
 
 /// A worker failing (here: worker 1's env emits a NaN reward, so its gradient diverges)
@@ -534,9 +616,7 @@ fn two_workers_learn_cartpole() {
     };
     let mut window: Vec<f64> = Vec::new();
     let mut cb = |m: &UpdateMetrics| {
-        window.extend(&m.episode_returns);
-        let k = window.len().saturating_sub(100);
-        if window.len() >= 100 && window[k..].iter().sum::<f64>() / 100.0 >= 475.0 {
+        if mean_100_reached(&mut window, m) {
             Control::Stop
         } else {
             Control::Continue
@@ -567,27 +647,6 @@ fn two_workers_learn_cartpole() {
 
 // --- The lecture's 3x4 grid world against the exact solvers -----------------------------
 
-/// The lecture's 3x4 world with every free cell a start cell (exploring starts).
-fn exploring_starts_grid() -> GridWorld {
-    let src = preset_source("lecture-3x4").unwrap();
-    let (header, map) = src.split_once("---\n").unwrap();
-    let text = format!("{header}---\n{}", map.replace('.', "S"));
-    GridWorld::parse(&text).unwrap()
-}
-
-fn grid_env() -> MdpEnv {
-    MdpEnv::from_grid(&exploring_starts_grid())
-        .unwrap()
-        .with_encoding(ObsEncoding::OneHot)
-        .unwrap()
-}
-
-fn grid_factory(_: usize) -> Result<Box<dyn Env>> {
-    Ok(Box::new(
-        TimeLimit::new(grid_env(), 100).map_err(AgentsError::from)?,
-    ))
-}
-
 fn grid_run(seed: u64, workers: usize) -> TrainResult {
     let mut config = A3cConfig {
         env_id: "lecture-3x4".into(),
@@ -602,31 +661,15 @@ fn grid_run(seed: u64, workers: usize) -> TrainResult {
     };
     config.policy.hidden = vec![64];
     let opts = RunOptions {
-        env_factory: Some(&grid_factory),
+        env_factory: Some(&lecture_grid_factory),
         ..RunOptions::default()
     };
     a3c::train_with(&config, seed, opts).unwrap()
 }
 
 fn grid_check(name: &str, mut result: TrainResult) {
-    let env = grid_env();
-    let r = compare_with_exact(&mut result.policy, &env, 1e-6).unwrap();
-    eprintln!(
-        "{name}: {} states compared ({} ties), mismatches {:?}, critic max error {:.4} at state {}",
-        r.compared.len(),
-        r.ties.len(),
-        r.greedy_mismatches,
-        r.critic_max_error,
-        r.critic_worst_state
-    );
-    assert!(r.compared.len() >= 8, "{name}: {:?}", r.compared);
-    assert!(r.greedy_matches(), "{name}: {:?}", r.greedy_mismatches);
-    assert!(
-        r.critic_max_error <= 0.05,
-        "{name}: critic {:?} vs exact {:?}",
-        r.critic,
-        r.exact_v
-    );
+    let r = compare_with_exact(&mut result.policy, &lecture_grid(), 1e-6).unwrap();
+    assert_matches_exact(name, &r);
 }
 
 /// Greedy policy = value iteration's where there are no ties; critic = exact V^π of the
@@ -642,14 +685,10 @@ fn two_workers_match_value_iteration_on_the_lecture_grid() {
 /// `(global_step, wall seconds)` (the wall time from the metrics' steps/s).
 fn threshold_crossing(history: &[UpdateMetrics]) -> Option<(u64, f64)> {
     let mut window: Vec<f64> = Vec::new();
-    for m in history {
-        window.extend(&m.episode_returns);
-        let k = window.len().saturating_sub(100);
-        if window.len() >= 100 && window[k..].iter().sum::<f64>() / 100.0 >= 475.0 {
-            return Some((m.global_step, m.global_step as f64 / m.fps));
-        }
-    }
-    None
+    history
+        .iter()
+        .find(|m| mean_100_reached(&mut window, m))
+        .map(|m| (m.global_step, m.global_step as f64 / m.fps))
 }
 
 /// Steps and wall time until the mean of the last 100 episodes reaches 475 on

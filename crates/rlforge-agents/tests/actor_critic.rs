@@ -2,11 +2,19 @@
 //! truncation, determinism, resume, continuous actions, the lecture's grid world against the
 //! exact solvers, and the ignored 5-seed CartPole measurement.
 
+mod common;
+
 use std::time::Instant;
 
 use rlforge_agents::actor_critic::{self, ActorCriticConfig, CriticTarget, Mode};
 use rlforge_agents::eval::evaluate;
 use rlforge_agents::train::{Control, RunOptions, TrainResult, UpdateMetrics};
+
+use common::{
+    assert_bit_identical, assert_infinite_horizon, assert_matches_exact,
+    assert_resume_is_bit_identical, infinite_horizon_value, lecture_grid, lecture_grid_factory,
+    mean_100_reached, temp_dir,
+};
 
 /// Steps until the mean of the last 100 finished training episodes first reaches 475
 /// (CartPole-v1's registry threshold), and the trained result (stopped there).
@@ -14,10 +22,7 @@ fn run_to_threshold(config: &ActorCriticConfig, seed: u64) -> (Option<u64>, Trai
     let mut first: Option<u64> = None;
     let mut window: Vec<f64> = Vec::new();
     let mut cb = |m: &UpdateMetrics| {
-        window.extend(&m.episode_returns);
-        let k = window.len().saturating_sub(100);
-        let recent = &window[k..];
-        if first.is_none() && recent.len() == 100 && recent.iter().sum::<f64>() / 100.0 >= 475.0 {
+        if first.is_none() && mean_100_reached(&mut window, m) {
             first = Some(m.global_step);
             // Stop at the threshold (the budget is the upper bound): the final evaluation
             // is of the policy that reached it.
@@ -91,13 +96,8 @@ fn measure_actor_critic_cartpole_five_seeds() {
 
 use rlforge_agents::{AgentsError, Result};
 use rlforge_core::Env;
-use rlforge_core::testing::{IdentityEnvBox, InfiniteEnv};
-use rlforge_core::wrappers::TimeLimit;
+use rlforge_core::testing::IdentityEnvBox;
 use rlforge_nn::Architecture;
-
-fn strip(h: &[UpdateMetrics]) -> Vec<UpdateMetrics> {
-    h.iter().map(UpdateMetrics::deterministic_part).collect()
-}
 
 fn eval_cartpole(r: &mut TrainResult) -> f64 {
     evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None)
@@ -141,25 +141,12 @@ fn shared_trunk_and_online_learn_cartpole() {
     assert!(e >= 100.0, "online eval mean {e}");
 }
 
-fn infinite(_: usize) -> Result<Box<dyn Env>> {
-    Ok(Box::new(
-        TimeLimit::new(InfiniteEnv::new(), 8).map_err(AgentsError::from)?,
-    ))
-}
-
 fn infinite_value(mut config: ActorCriticConfig, handle_timeout: bool) -> f64 {
     config.env_id = "InfiniteEnv".into();
     config.gamma = 0.98;
     config.handle_timeout_termination = handle_timeout;
     config.policy.hidden = vec![64];
-    let opts = RunOptions {
-        env_factory: Some(&infinite),
-        ..RunOptions::default()
-    };
-    let mut r = actor_critic::train_with(&config, 0, opts).unwrap();
-    let mut v = [0.0f32];
-    r.policy.values(&[0.0], 1, &mut v).unwrap();
-    v[0] as f64
+    infinite_horizon_value(|opts| actor_critic::train_with(&config, 0, opts).unwrap())
 }
 
 /// SB3's `test_infinite_horizon`: reward 1 forever under an 8-step time limit, γ = 0.98.
@@ -167,7 +154,6 @@ fn infinite_value(mut config: ActorCriticConfig, handle_timeout: bool) -> f64 {
 /// as terminations (SB3 issue #633) gives the truncated sums, about 4.4 on average.
 #[test]
 fn truncation_bootstrap_recovers_infinite_horizon_value() {
-    let expected = InfiniteEnv::value(0.98);
     let batch = ActorCriticConfig {
         total_timesteps: 40_000,
         num_envs: 4,
@@ -184,14 +170,7 @@ fn truncation_bootstrap_recovers_infinite_horizon_value() {
         ..ActorCriticConfig::online()
     };
     for (name, c) in [("batch", batch), ("monte_carlo", mc), ("online", online)] {
-        let good = infinite_value(c.clone(), true);
-        let bad = infinite_value(c, false);
-        eprintln!("{name}: V(s0) with bootstrap {good}, without {bad}, expected {expected}");
-        assert!((good - expected).abs() < 1.0, "{name}: V(s0) = {good}");
-        assert!(
-            (bad - expected).abs() > 10.0,
-            "{name}: negative control {bad}"
-        );
+        assert_infinite_horizon(name, |handle| infinite_value(c.clone(), handle));
     }
 }
 
@@ -216,31 +195,25 @@ fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
     let mut shared = small_batch();
     shared.critic_steps = 1;
     shared.policy.architecture = Architecture::Shared;
-    for c in [small_batch(), small_online(), shared] {
-        let a = actor_critic::train(&c, 7).unwrap();
-        let b = actor_critic::train(&c, 7).unwrap();
-        let threaded = actor_critic::train(
-            &ActorCriticConfig {
-                env_threads: 2,
+    for (name, c) in [
+        ("batch", small_batch()),
+        ("online", small_online()),
+        ("shared", shared),
+    ] {
+        let a = assert_bit_identical(name, 7, |seed, env_threads| {
+            let c = ActorCriticConfig {
+                env_threads,
                 ..c.clone()
-            },
-            7,
-        )
-        .unwrap();
-        assert_eq!(a.params_hash(), b.params_hash());
-        assert_eq!(a.params_hash(), threaded.params_hash());
-        assert_eq!(strip(&a.history), strip(&b.history));
-        assert_eq!(strip(&a.history), strip(&threaded.history));
+            };
+            actor_critic::train(&c, seed).unwrap()
+        });
         assert_eq!(a.global_step, c.total_timesteps);
-        let other = actor_critic::train(&c, 8).unwrap();
-        assert_ne!(a.params_hash(), other.params_hash());
     }
 }
 
 #[test]
 fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
-    let dir = std::env::temp_dir().join(format!("rlforge-ac-resume-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = temp_dir("ac-resume");
     let mut shared_online = small_online();
     shared_online.policy.architecture = Architecture::Shared;
     let cases = [("batch", small_batch()), ("online_shared", shared_online)];
@@ -251,36 +224,9 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
             checkpoint_path: Some(path.clone()),
             ..base
         };
-        let full = actor_critic::train(&base, 5).unwrap();
-        let mut stop_at_2 = |m: &UpdateMetrics| {
-            if m.update == 2 {
-                Control::Stop
-            } else {
-                Control::Continue
-            }
-        };
-        let part = actor_critic::train_with(
-            &base,
-            5,
-            RunOptions {
-                callback: Some(&mut stop_at_2),
-                ..RunOptions::default()
-            },
-        )
-        .unwrap();
-        assert!(part.stopped_early && part.updates == 2, "{name}");
-        let resumed = actor_critic::train_with(
-            &base,
-            5,
-            RunOptions {
-                resume_from: Some(path.clone()),
-                ..RunOptions::default()
-            },
-        )
-        .unwrap();
-        assert_eq!(resumed.updates, full.updates, "{name}");
-        assert_eq!(resumed.params_hash(), full.params_hash(), "{name}");
-        assert_eq!(strip(&resumed.history), strip(&full.history[2..]), "{name}");
+        assert_resume_is_bit_identical(name, &path, 2, |opts| {
+            actor_critic::train_with(&base, 5, opts).unwrap()
+        });
     }
     // A checkpoint of the other architecture is refused, naming the network.
     let e = actor_critic::train_with(
@@ -383,42 +329,173 @@ fn continuous_actions_learn_the_identity_env() {
 }
 
 // ---------------------------------------------------------------------------------------
+// Observation normalisation
+// ---------------------------------------------------------------------------------------
+
+use std::sync::{Arc, Mutex};
+
+use common::{Recorder, assert_statistics_of, stop_at};
+use rlforge_agents::actor_critic::CheckpointConfig;
+use rlforge_agents::checkpoint;
+use rlforge_agents::rollout::Normalizer;
+use rlforge_agents::train::{AgentView, Callback};
+use rlforge_envs::registry::{MakeOptions, make};
+
+/// Records the normalisation state the callback sees after each update, and stops after
+/// update `stop`.
+struct Views {
+    seen: Vec<Normalizer>,
+    stop: u64,
+}
+
+impl Callback for Views {
+    fn on_update(&mut self, m: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+        self.seen.push(agent.normalizer.clone());
+        if m.update == self.stop {
+            Control::Stop
+        } else {
+            Control::Continue
+        }
+    }
+}
+
+/// With `normalize_observation`: the statistics are those of every observation the agent
+/// saw (recorded by a wrapper, checked against a two-pass mean and variance), the
+/// checkpoint holds those seen up to its boundary (before the boundary's env reset), the
+/// callback sees the current ones, and resuming is bit-identical, statistics included.
+#[test]
+fn observation_normalisation_tracks_the_observations_and_resumes_bit_identically() {
+    let dir = temp_dir("ac-norm");
+    for (name, base) in [("batch", small_batch()), ("online", small_online())] {
+        let path = dir.join(format!("{name}.safetensors"));
+        let config = ActorCriticConfig {
+            normalize_observation: true,
+            checkpoint_every: 2,
+            checkpoint_path: Some(path.clone()),
+            ..base
+        };
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let factory = |_: usize| -> Result<Box<dyn Env>> {
+            let opts = MakeOptions {
+                disable_order_enforcing: true,
+                ..MakeOptions::default()
+            };
+            Ok(Box::new(Recorder::new(
+                make("CartPole-v1", &opts)?,
+                seen.clone(),
+            )))
+        };
+        let mut views = Views {
+            seen: Vec::new(),
+            stop: 2,
+        };
+        let part = actor_critic::train_with(
+            &config,
+            5,
+            RunOptions {
+                callback: Some(&mut views),
+                env_factory: Some(&factory),
+                ..RunOptions::default()
+            },
+        )
+        .unwrap();
+        assert_eq!(part.updates, 2, "{name}");
+        let all = seen.lock().unwrap().clone();
+        let rms = part.normalizer.obs_rms.as_ref().unwrap();
+        assert_statistics_of(name, rms, &all, 4);
+        assert_eq!(views.seen.last(), Some(&part.normalizer), "{name}");
+        assert_ne!(views.seen[0], views.seen[1], "{name}");
+        let ck = checkpoint::load::<CheckpointConfig>(&path).unwrap();
+        let before_reset = &all[..all.len() - config.num_envs * 4];
+        let saved = ck.state.normalizer.obs_rms.as_ref().unwrap();
+        assert_statistics_of(name, saved, before_reset, 4);
+
+        let r = assert_resume_is_bit_identical(name, &path, 2, |opts| {
+            actor_critic::train_with(&config, 5, opts).unwrap()
+        });
+        assert_eq!(r.resumed.normalizer, r.full.normalizer, "{name}");
+        // The statistics are used: the run differs from the unnormalised one.
+        let plain = ActorCriticConfig {
+            normalize_observation: false,
+            ..config.clone()
+        };
+        let p = actor_critic::train(&plain, 5).unwrap();
+        assert_ne!(p.params_hash(), r.full.params_hash(), "{name}");
+        assert!(p.normalizer.obs_rms.is_none());
+    }
+    // A checkpoint without statistics is refused by a run that normalises.
+    let plain_path = dir.join("plain.safetensors");
+    let plain = ActorCriticConfig {
+        checkpoint_every: 2,
+        checkpoint_path: Some(plain_path.clone()),
+        ..small_batch()
+    };
+    let mut cb = stop_at(2);
+    actor_critic::train_with(
+        &plain,
+        5,
+        RunOptions {
+            callback: Some(&mut cb),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let e = actor_critic::train_with(
+        &ActorCriticConfig {
+            normalize_observation: true,
+            ..plain
+        },
+        5,
+        RunOptions {
+            resume_from: Some(plain_path),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("normalize_observation"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Batch actor-critic with normalised observations learns CartPole-v1 like without (the
+/// policy is evaluated through the run's final statistics).
+#[test]
+fn batch_actor_critic_learns_cartpole_with_normalised_observations() {
+    let config = ActorCriticConfig {
+        total_timesteps: 150_000,
+        normalize_observation: true,
+        ..ActorCriticConfig::default()
+    };
+    let mut r = actor_critic::train(&config, 0).unwrap();
+    let e = evaluate(
+        &mut r.policy,
+        "CartPole-v1",
+        10,
+        true,
+        123,
+        Some(&r.normalizer),
+    )
+    .unwrap()
+    .mean;
+    eprintln!("batch 150k, normalised observations: eval mean {e}");
+    assert!(e >= 300.0, "batch actor-critic eval mean {e}");
+}
+
+// ---------------------------------------------------------------------------------------
 // The lecture's 3x4 grid world against the exact solvers
 // ---------------------------------------------------------------------------------------
 
 use rlforge_agents::tabular::{TabularReport, compare_with_exact};
-use rlforge_envs::toy_text::{MdpEnv, ObsEncoding};
-use rlforge_mdp::GridWorld;
-use rlforge_mdp::grid::preset_source;
-
-/// The lecture's 3x4 world with every free cell a start cell (exploring starts, so every
-/// state is visited; the optimal policy and V^π do not depend on the start distribution).
-fn grid_env() -> MdpEnv {
-    let src = preset_source("lecture-3x4").unwrap();
-    let (header, map) = src.split_once("---\n").unwrap();
-    let text = format!("{header}---\n{}", map.replace('.', "S"));
-    MdpEnv::from_grid(&GridWorld::parse(&text).unwrap())
-        .unwrap()
-        .with_encoding(ObsEncoding::OneHot)
-        .unwrap()
-}
-
-fn grid_factory(_: usize) -> Result<Box<dyn Env>> {
-    Ok(Box::new(
-        TimeLimit::new(grid_env(), 100).map_err(AgentsError::from)?,
-    ))
-}
 
 fn grid_run(mut config: ActorCriticConfig, seed: u64) -> TabularReport {
     config.env_id = "lecture-3x4".into();
     config.gamma = 0.9;
     config.policy.hidden = vec![64];
     let opts = RunOptions {
-        env_factory: Some(&grid_factory),
+        env_factory: Some(&lecture_grid_factory),
         ..RunOptions::default()
     };
     let mut r = actor_critic::train_with(&config, seed, opts).unwrap();
-    compare_with_exact(&mut r.policy, &grid_env(), 1e-6).unwrap()
+    compare_with_exact(&mut r.policy, &lecture_grid(), 1e-6).unwrap()
 }
 
 fn grid_batch() -> ActorCriticConfig {
@@ -432,28 +509,9 @@ fn grid_batch() -> ActorCriticConfig {
     }
 }
 
-fn check_grid(name: &str, r: &TabularReport) {
-    eprintln!(
-        "{name}: {} states compared ({} ties), mismatches {:?}, critic max error {:.4} at state {}",
-        r.compared.len(),
-        r.ties.len(),
-        r.greedy_mismatches,
-        r.critic_max_error,
-        r.critic_worst_state
-    );
-    assert!(r.compared.len() >= 8, "{name}: {:?}", r.compared);
-    assert!(r.greedy_matches(), "{name}: {:?}", r.greedy_mismatches);
-    assert!(
-        r.critic_max_error <= 0.05,
-        "{name}: critic {:?} vs exact {:?}",
-        r.critic,
-        r.exact_v
-    );
-}
-
 #[test]
 fn batch_actor_critic_matches_value_iteration_on_the_lecture_grid() {
-    check_grid("batch seed 0", &grid_run(grid_batch(), 0));
+    assert_matches_exact("batch seed 0", &grid_run(grid_batch(), 0));
 }
 
 /// Learning-curve printout for tuning (`AC_CURVE=batch|online`, `AC_STEPS`).

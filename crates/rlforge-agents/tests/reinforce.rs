@@ -2,6 +2,8 @@
 //! resume, truncation bootstrap, continuous actions, the lecture's grid world against the
 //! exact solvers, the gradient variance of the baselines, and (ignored) the 5-seed table.
 
+mod common;
+
 use std::time::Instant;
 
 use rlforge_agents::eval::{evaluate, evaluate_env};
@@ -13,10 +15,15 @@ use rlforge_agents::tabular::{compare_with_exact, observation};
 use rlforge_agents::train::{Control, RunOptions, UpdateMetrics, make_vector_env};
 use rlforge_core::Env;
 use rlforge_core::Rng;
-use rlforge_core::testing::{IdentityEnvBox, InfiniteEnv};
+use rlforge_core::testing::IdentityEnvBox;
 use rlforge_core::wrappers::TimeLimit;
 use rlforge_envs::toy_text::{MdpEnv, ObsEncoding};
 use rlforge_nn::Parameters;
+
+use common::{
+    assert_bit_identical, assert_infinite_horizon, assert_resume_is_bit_identical,
+    infinite_horizon_value, mean_100_reached, temp_dir,
+};
 
 /// Steps until the mean of the last 100 training episodes first reaches 475 (the
 /// CartPole-v1 registry threshold), if it does.
@@ -24,12 +31,8 @@ fn steps_to_threshold(config: &ReinforceConfig, seed: u64) -> (Option<u64>, f64,
     let mut window: Vec<f64> = Vec::new();
     let mut first: Option<u64> = None;
     let mut cb = |m: &UpdateMetrics| {
-        window.extend(&m.episode_returns);
-        if first.is_none() && window.len() >= 100 {
-            let last = &window[window.len() - 100..];
-            if last.iter().sum::<f64>() / 100.0 >= 475.0 {
-                first = Some(m.global_step);
-            }
+        if mean_100_reached(&mut window, m) && first.is_none() {
+            first = Some(m.global_step);
         }
         Control::Continue
     };
@@ -158,10 +161,6 @@ fn validation_names_field_and_value_before_any_work() {
     ReinforceConfig::default().validate().unwrap();
 }
 
-fn strip(h: &[UpdateMetrics]) -> Vec<UpdateMetrics> {
-    h.iter().map(UpdateMetrics::deterministic_part).collect()
-}
-
 /// 4 envs and 6 episodes per update, so some envs idle at the end of every batch.
 fn small() -> ReinforceConfig {
     ReinforceConfig {
@@ -179,30 +178,20 @@ fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
             baseline,
             ..small()
         };
-        let a = reinforce::train(&c, 7).unwrap();
-        let b = reinforce::train(&c, 7).unwrap();
-        let threaded = reinforce::train(
-            &ReinforceConfig {
-                env_threads: 2,
+        let a = assert_bit_identical(&format!("{baseline:?}"), 7, |seed, env_threads| {
+            let c = ReinforceConfig {
+                env_threads,
                 ..c.clone()
-            },
-            7,
-        )
-        .unwrap();
+            };
+            reinforce::train(&c, seed).unwrap()
+        });
         assert!(a.updates > 5);
-        assert_eq!(a.params_hash(), b.params_hash());
-        assert_eq!(a.params_hash(), threaded.params_hash());
-        assert_eq!(strip(&a.history), strip(&b.history));
-        assert_eq!(strip(&a.history), strip(&threaded.history));
-        let other = reinforce::train(&c, 8).unwrap();
-        assert_ne!(a.params_hash(), other.params_hash());
     }
 }
 
 #[test]
 fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
-    let dir = std::env::temp_dir().join(format!("rlforge-reinforce-resume-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = temp_dir("reinforce-resume");
     let path = dir.join("part.safetensors");
     let base = ReinforceConfig {
         checkpoint_every: 3,
@@ -210,37 +199,11 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
         checkpoint_path: Some(path.clone()),
         ..small()
     };
-    let full = reinforce::train(&base, 5).unwrap();
-    let mut stop_at_6 = |m: &UpdateMetrics| {
-        if m.update == 6 {
-            Control::Stop
-        } else {
-            Control::Continue
-        }
-    };
-    let part = reinforce::train_with(
-        &base,
-        5,
-        RunOptions {
-            callback: Some(&mut stop_at_6),
-            ..RunOptions::default()
-        },
-    )
-    .unwrap();
-    assert!(part.stopped_early && part.updates == 6);
-    let resumed = reinforce::train_with(
-        &base,
-        5,
-        RunOptions {
-            resume_from: Some(path.clone()),
-            ..RunOptions::default()
-        },
-    )
-    .unwrap();
-    assert_eq!(resumed.updates, full.updates);
+    let r = assert_resume_is_bit_identical("reinforce", &path, 6, |opts| {
+        reinforce::train_with(&base, 5, opts).unwrap()
+    });
+    let (full, resumed) = (r.full, r.resumed);
     assert_eq!(resumed.global_step, full.global_step);
-    assert_eq!(resumed.params_hash(), full.params_hash());
-    assert_eq!(strip(&resumed.history), strip(&full.history[6..]));
     assert_eq!(resumed.normalizer, full.normalizer);
     // A checkpoint of another architecture is refused, naming what differs.
     let mut wide = base.clone();
@@ -258,12 +221,6 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn infinite(_: usize) -> rlforge_agents::Result<Box<dyn Env>> {
-    Ok(Box::new(
-        TimeLimit::new(InfiniteEnv::new(), 8).map_err(rlforge_agents::AgentsError::from)?,
-    ))
-}
-
 /// V(s0) learned by the REINFORCE critic on InfiniteEnv (reward 1 forever) under an 8-step
 /// time limit, γ = 0.98.
 fn infinite_value(handle_timeout: bool) -> f64 {
@@ -278,14 +235,7 @@ fn infinite_value(handle_timeout: bool) -> f64 {
         ..ReinforceConfig::default()
     };
     config.policy.hidden = vec![64];
-    let opts = RunOptions {
-        env_factory: Some(&infinite),
-        ..RunOptions::default()
-    };
-    let mut r = reinforce::train_with(&config, 0, opts).unwrap();
-    let mut v = [0.0f32];
-    r.policy.values(&[0.0], 1, &mut v).unwrap();
-    v[0] as f64
+    infinite_horizon_value(|opts| reinforce::train_with(&config, 0, opts).unwrap())
 }
 
 /// SB3's `test_infinite_horizon`: bootstrapping the truncated Monte Carlo return from
@@ -293,18 +243,7 @@ fn infinite_value(handle_timeout: bool) -> f64 {
 /// mean truncated sum (about 4.4).
 #[test]
 fn truncation_bootstrap_recovers_infinite_horizon_value() {
-    let expected = InfiniteEnv::value(0.98);
-    let good = infinite_value(true);
-    let bad = infinite_value(false);
-    eprintln!("V(s0) with bootstrap {good}, without {bad}, expected {expected}");
-    assert!(
-        (good - expected).abs() < 1.0,
-        "V(s0) = {good}, expected {expected}"
-    );
-    assert!(
-        (bad - expected).abs() > 10.0,
-        "negative control V(s0) = {bad}"
-    );
+    assert_infinite_horizon("reinforce", infinite_value);
 }
 
 fn identity_box(_: usize) -> rlforge_agents::Result<Box<dyn Env>> {

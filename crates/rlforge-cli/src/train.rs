@@ -473,10 +473,11 @@ pub fn presets(args: PresetsArgs) -> anyhow::Result<ExitCode> {
         .max()
         .unwrap_or(3)
         .max(3);
-    let mut text = format!("{:<6} {:<w$}  source\n", "algo", "env");
+    let a = list.iter().map(|p| p.algo.len()).max().unwrap_or(4).max(4);
+    let mut text = format!("{:<a$} {:<w$}  source\n", "algo", "env");
     for p in &list {
         text.push_str(&format!(
-            "{:<6} {:<w$}  {}\n",
+            "{:<a$} {:<w$}  {}\n",
             p.algo,
             p.env_id,
             p.summary()

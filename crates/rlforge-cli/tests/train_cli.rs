@@ -455,3 +455,102 @@ fn presets_are_listed_and_show_the_zoo_settings() {
         rlforge_agents::a2c::A2cConfig::default().n_steps
     );
 }
+
+/// The actor-critic preset is the measured batch form (the ignored 5-seed test's
+/// `ActorCriticConfig::default()`); `--set mode=online` switches to the online form's own
+/// settings (`ActorCriticConfig::online()`: 1 env, an update per step, actor lr 1e-4, no
+/// clipping) instead of stepping online with the batch form's 8 envs and learning rates,
+/// and `--envs` still gives the online form several envs. The written config survives the
+/// round trip (no clipping stays none), and the runs complete.
+#[test]
+fn actor_critic_preset_is_batch_and_mode_online_switches_to_the_online_settings() {
+    use rlforge_agents::actor_critic::{ActorCriticConfig, Mode};
+    let o = rlforge(&["presets"]);
+    assert_ok(&o);
+    assert!(stdout(&o).contains("actor_critic"), "{}", stdout(&o));
+    let o = rlforge(&["presets", "--show", "actor_critic", "CartPole-v1"]);
+    assert_ok(&o);
+    let shown: ActorCriticConfig = toml::from_str(&stdout(&o)).unwrap();
+    assert_eq!(shown, ActorCriticConfig::default());
+
+    let d = scratch("ac-online");
+    let online = ActorCriticConfig::online();
+    for (extra, envs) in [(&[][..], 1usize), (&["--envs", "2"][..], 2)] {
+        let run = d.join(format!("run{envs}"));
+        let mut args = vec![
+            "train",
+            "actor_critic",
+            "CartPole-v1",
+            "--set",
+            "mode=online",
+            "--steps",
+            "1000",
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "1",
+            "--quiet",
+        ];
+        args.extend_from_slice(extra);
+        let run_s = s(&run);
+        args.extend(["--out", &run_s]);
+        let o = rlforge(&args);
+        assert_ok(&o);
+        let text = std::fs::read_to_string(run.join("config.toml")).unwrap();
+        let c: ActorCriticConfig = toml::from_str(&text).unwrap();
+        assert_eq!(c.mode, Mode::Online, "{text}");
+        assert_eq!(c.num_envs, envs, "{text}");
+        assert_eq!(
+            (c.num_steps, c.learning_rate, c.critic_learning_rate),
+            (
+                online.num_steps,
+                online.learning_rate,
+                online.critic_learning_rate
+            ),
+            "{text}"
+        );
+        assert_eq!((c.critic_steps, c.max_grad_norm), (1, None), "{text}");
+        assert_eq!(c.total_timesteps, 1000);
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+        assert_eq!(info["status"], "completed");
+        assert_eq!(info["global_step"], 1000);
+        assert_eq!(info["updates"], (1000 / (500 * envs)) as u64);
+    }
+    // Paused and resumed from its config.toml, the online run (no gradient clipping) ends
+    // bit-identical to an uninterrupted one: "no clipping" survives the file.
+    let (a, b) = (d.join("a"), d.join("b"));
+    let common = [
+        "train",
+        "actor_critic",
+        "CartPole-v1",
+        "--set",
+        "mode=online",
+        "--steps",
+        "4000",
+        "--checkpoint-every",
+        "2",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "--seed",
+        "4",
+        "--quiet",
+    ];
+    assert_ok(&rlforge(&[&common[..], &["--out", &s(&a)]].concat()));
+    let o = rlforge(
+        &[
+            &common[..],
+            &["--out", &s(&b), "--stop-after-steps", "2000"],
+        ]
+        .concat(),
+    );
+    assert_ok(&o);
+    assert!(stdout(&o).contains("paused at 2000"), "{}", stdout(&o));
+    assert_ok(&rlforge(&["resume", &s(&b), "--quiet"]));
+    let fa = std::fs::read(a.join("final.safetensors")).unwrap();
+    let fb = std::fs::read(b.join("final.safetensors")).unwrap();
+    assert!(fa == fb, "final.safetensors differ after resume");
+    let _ = std::fs::remove_dir_all(&d);
+}
