@@ -60,6 +60,21 @@ pub struct Args {
     seed: u64,
 }
 
+/// `BITS[b][j]` is bit `j` of the byte `b`.
+static BITS: [[i64; 8]; 256] = {
+    let mut t = [[0i64; 8]; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut j = 0;
+        while j < 8 {
+            t[b][j] = ((b >> j) & 1) as i64;
+            j += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
 /// Random actions for every env, drawn from one generator.
 struct Actions {
     rng: Rng,
@@ -89,11 +104,17 @@ impl Actions {
     fn next(&mut self) -> ActionsRef<'_> {
         match &self.space {
             Space::Discrete(d) if d.n() == 2 => {
-                // One u64 gives 64 binary actions.
+                // One u64 gives 64 binary actions, eight at a time from a table (this
+                // runs on the thread that steps the vector env, between steps: the
+                // shift-per-action loop took 7% of a 1-thread CartPoleVec run).
+                let start = d.start();
                 for chunk in self.discrete.chunks_mut(64) {
-                    let bits = self.rng.next_u64();
-                    for (j, a) in chunk.iter_mut().enumerate() {
-                        *a = d.start() + ((bits >> j) & 1) as i64;
+                    let bits = self.rng.next_u64().to_le_bytes();
+                    for (eight, &byte) in chunk.chunks_mut(8).zip(&bits) {
+                        let row = &BITS[usize::from(byte)][..eight.len()];
+                        for (a, &b) in eight.iter_mut().zip(row) {
+                            *a = start + b;
+                        }
                     }
                 }
                 ActionsRef::Discrete(&self.discrete)

@@ -125,6 +125,7 @@ fn has_avx512() -> bool {
         && std::arch::is_x86_feature_detected!("avx512f")
         && std::arch::is_x86_feature_detected!("avx512dq")
         && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512bw")
 }
 
 impl Kernel {
@@ -150,7 +151,7 @@ impl Kernel {
             Kernel::Avx512 => Err(CoreError::InvalidConfig {
                 field: "kernel",
                 value: "Avx512".into(),
-                expected: "a kernel this CPU supports (it lacks AVX-512 F/DQ/VL or FMA): Auto or Portable",
+                expected: "a kernel this CPU supports (it lacks AVX-512 F/DQ/VL/BW or FMA): Auto or Portable",
             }),
         }
     }
@@ -551,6 +552,39 @@ impl CartPoleVec {
     }
 }
 
+/// Packs `actions` into `packed` (`a as u8`) and returns the OR of all of them as `u64`
+/// (above 1 iff some action is not 0 or 1), vectorised with the kernel's instruction set.
+fn pack_actions(kernel: Resolved, actions: &[i64], packed: &mut [u8]) -> u64 {
+    #[inline(always)]
+    fn pack(actions: &[i64], packed: &mut [u8]) -> u64 {
+        let mut any = 0u64;
+        for (p, &a) in packed.iter_mut().zip(actions) {
+            any |= a as u64;
+            *p = a as u8;
+        }
+        any
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512bw,avx512vl,avx2")]
+    fn pack_avx512(actions: &[i64], packed: &mut [u8]) -> u64 {
+        pack(actions, packed)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn pack_avx2(actions: &[i64], packed: &mut [u8]) -> u64 {
+        pack(actions, packed)
+    }
+    match kernel {
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Resolved::Avx512` is only chosen when the CPU has AVX-512 F/DQ/VL/BW.
+        Resolved::Avx512 => unsafe { pack_avx512(actions, packed) },
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `Resolved::Avx2` is only chosen when the CPU has AVX2 and FMA.
+        Resolved::Avx2 => unsafe { pack_avx2(actions, packed) },
+        _ => pack(actions, packed),
+    }
+}
+
 /// Steps the envs of `l` with `actions` (checked: 0 or 1, one per env).
 fn step_lanes(cfg: &Config, l: LanesMut<'_>, actions: &[u8]) {
     match cfg.kernel {
@@ -915,12 +949,7 @@ impl VectorEnv for CartPoleVec {
         // into bytes: pool threads then read 1 byte per env written by this thread instead
         // of 8 (with 2 threads the worker's tasks took 20-35% longer than the caller's
         // while they read the caller's `i64`s, one cache-line transfer per 8 envs).
-        let mut any = 0u64;
-        for (p, &a) in self.packed.iter_mut().zip(actions) {
-            any |= a as u64;
-            *p = a as u8;
-        }
-        if any > 1 {
+        if pack_actions(self.cfg.kernel, actions, &mut self.packed) > 1 {
             let i = actions.iter().position(|&a| a != 0 && a != 1).unwrap_or(0);
             return Err(CoreError::InEnv {
                 index: i,
