@@ -1,7 +1,8 @@
 //! Criterion benches: rollout collection on CartPole-v1 (4 envs x 128 steps, 8 x 5); one
 //! PPO iteration (setup + rollout + 4 epochs x 4 minibatches) at CleanRL/PureJaxRL
 //! settings, one at rl-zoo's CartPole settings (8 x 32, 20 epochs of one batch), each also
-//! with the minibatch gradient split over two threads (`update_shards = 2`); 25 A2C
+//! with the minibatch gradient split over two threads by rows (`update_shards = 2`) and by
+//! network (`update_threads = 2`, the actor and the critic at once); 25 A2C
 //! updates at SB3/rl-zoo settings (8 x 5); and time to threshold: PPO on CartPole-v1 from
 //! the start of `train` to the first periodic evaluation (20 deterministic episodes every
 //! 10k steps, evaluation time included) with a mean of at least 475.
@@ -137,10 +138,17 @@ fn one_iteration(c: &mut Criterion) {
     for (name, base) in [("CleanRL 4x128 4x4", cleanrl), ("zoo 8x32 20x1", zoo)] {
         let two = PpoConfig {
             update_shards: 2,
-            ..base
+            ..base.clone()
         };
         c.bench_function(&format!("ppo iteration {name} 2 update shards"), |b| {
             b.iter(|| black_box(ppo::train(&two, 0).unwrap().global_step))
+        });
+        let threads = PpoConfig {
+            update_threads: 2,
+            ..base
+        };
+        c.bench_function(&format!("ppo iteration {name} 2 update threads"), |b| {
+            b.iter(|| black_box(ppo::train(&threads, 0).unwrap().global_step))
         });
     }
 }

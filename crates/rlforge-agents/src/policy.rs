@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use rlforge_core::{Action, ActionsRef, Rng, Space};
 use rlforge_nn::{
     Activation, ActorCritic, ActorCriticSpec, Architecture, Categorical, DiagGaussian, LogStdMode,
-    Parameters,
+    NetPart, Parameters,
 };
 
 use crate::error::{AgentsError, Result, invalid};
@@ -93,14 +93,8 @@ pub struct Policy {
     action_space: Space,
     obs_dim: usize,
     action_dim: usize,
-    /// Policy outputs of the latest `evaluate_actions` (kept for `backward`).
-    out: Vec<f32>,
-    /// Discrete actions of the latest `evaluate_actions`.
-    idx: Vec<usize>,
-    /// Continuous actions of the latest `evaluate_actions`.
-    acts: Vec<f32>,
-    d_out: Vec<f32>,
-    d_log_std: Vec<f32>,
+    /// Distribution scratch of the latest `act` / `evaluate_actions`.
+    head: Head,
     env_i64: Vec<i64>,
     env_f32: Vec<f32>,
     /// Action scratch of `predict`.
@@ -171,11 +165,7 @@ impl Policy {
             action_space: action_space.clone(),
             obs_dim,
             action_dim,
-            out: Vec::new(),
-            idx: Vec::new(),
-            acts: Vec::new(),
-            d_out: Vec::new(),
-            d_log_std: Vec::new(),
+            head: Head::default(),
             env_i64: Vec::new(),
             env_f32: Vec::new(),
             pred: Vec::new(),
@@ -190,6 +180,11 @@ impl Policy {
     /// The network, mutable (parameters, gradients, optimizer steps).
     pub fn net_mut(&mut self) -> &mut ActorCritic {
         &mut self.net
+    }
+
+    /// Whether the actor and the critic are separate networks (not a shared trunk).
+    pub fn has_separate_networks(&self) -> bool {
+        self.net.spec().architecture == Architecture::Separate
     }
 
     /// The observation space the policy was built for.
@@ -227,19 +222,51 @@ impl Policy {
     ) -> Result<()> {
         let (out, v) = self.net.forward(obs, batch)?;
         values[..batch].copy_from_slice(&v[..batch]);
-        self.out.clear();
-        self.out.extend_from_slice(out);
-        let out = &self.out;
+        self.head.out.clear();
+        self.head.out.extend_from_slice(out);
+        self.sample_head(batch, deterministic, rng, actions, log_probs)
+    }
+
+    /// [`Policy::act`] without the values: with separate networks only the actor runs
+    /// (same actions and log-probabilities, bit for bit; compute the values of the
+    /// observations later in one batch with [`Policy::values`]).
+    pub fn act_without_values(
+        &mut self,
+        obs: &[f32],
+        batch: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+        actions: &mut [f32],
+        log_probs: &mut [f32],
+    ) -> Result<()> {
+        let out = self.net.forward_policy(obs, batch)?;
+        self.head.out.clear();
+        self.head.out.extend_from_slice(out);
+        self.sample_head(batch, deterministic, rng, actions, log_probs)
+    }
+
+    /// Samples (or takes the mode of) the distribution of the outputs in `head.out`.
+    fn sample_head(
+        &mut self,
+        batch: usize,
+        deterministic: bool,
+        rng: &mut Rng,
+        actions: &mut [f32],
+        log_probs: &mut [f32],
+    ) -> Result<()> {
+        let h = &mut self.head;
+        h.cache.clear();
+        let out = &h.out;
         match &self.dist {
             Dist::Categorical { cat, .. } => {
-                self.idx.resize(batch, 0);
+                h.idx.resize(batch, 0);
                 if deterministic {
-                    cat.mode(out, &mut self.idx)?;
+                    cat.mode(out, &mut h.idx)?;
                 } else {
-                    cat.sample(out, rng, &mut self.idx)?;
+                    cat.sample(out, rng, &mut h.idx)?;
                 }
-                cat.log_prob(out, &self.idx, &mut log_probs[..batch])?;
-                for (a, &i) in actions.iter_mut().zip(&self.idx) {
+                cat.log_prob(out, &h.idx, &mut log_probs[..batch])?;
+                for (a, &i) in actions.iter_mut().zip(&h.idx) {
                     *a = i as f32;
                 }
             }
@@ -282,9 +309,10 @@ impl Policy {
         }
     }
 
-    /// The values `V(obs)` of `batch` observations.
+    /// The values `V(obs)` of `batch` observations (with separate networks only the
+    /// critic runs; each row's value depends on that row alone, whatever the batch).
     pub fn values(&mut self, obs: &[f32], batch: usize, out: &mut [f32]) -> Result<()> {
-        let (_, v) = self.net.forward(obs, batch)?;
+        let v = self.net.forward_value(obs, batch)?;
         out[..batch].copy_from_slice(&v[..batch]);
         Ok(())
     }
@@ -302,66 +330,46 @@ impl Policy {
     ) -> Result<()> {
         let (out, v) = self.net.forward(obs, batch)?;
         values[..batch].copy_from_slice(&v[..batch]);
-        self.out.clear();
-        self.out.extend_from_slice(out);
-        match &self.dist {
-            Dist::Categorical { cat, .. } => {
-                self.idx.clear();
-                self.idx
-                    .extend(actions[..batch].iter().map(|&a| a as usize));
-                cat.log_prob_entropy(
-                    &self.out,
-                    &self.idx,
-                    &mut log_prob[..batch],
-                    &mut entropy[..batch],
-                )?;
-            }
-            Dist::Gaussian { g, .. } => {
-                self.acts.clear();
-                self.acts
-                    .extend_from_slice(&actions[..batch * self.action_dim]);
-                let log_std = self.net.log_std();
-                g.log_prob(&self.out, log_std, &self.acts, &mut log_prob[..batch])?;
-                g.entropy(&self.out, log_std, &mut entropy[..batch])?;
-            }
-        }
-        Ok(())
+        self.head.out.clear();
+        self.head.out.extend_from_slice(out);
+        self.head.evaluate(
+            &self.dist,
+            self.net.log_std(),
+            actions,
+            batch,
+            self.action_dim,
+            log_prob,
+            entropy,
+        )
     }
 
     /// Accumulates into the network's gradients the gradient of
     /// `L = Σ_r d_logp[r] log π(a_r) + d_entropy[r] H_r + d_value[r] V_r` for the batch of the
     /// latest [`Policy::evaluate_actions`].
     pub fn backward(&mut self, d_logp: &[f32], d_entropy: &[f32], d_value: &[f32]) -> Result<()> {
-        self.d_out.resize(self.out.len(), 0.0);
-        match &self.dist {
-            Dist::Categorical { cat, .. } => {
-                cat.backward(
-                    &self.out,
-                    &self.idx,
-                    Some(d_logp),
-                    Some(d_entropy),
-                    &mut self.d_out,
-                )?;
-                self.net.backward(Some(&self.d_out), Some(d_value))?;
-            }
-            Dist::Gaussian { g, .. } => {
-                self.d_log_std.resize(g.dim(), 0.0);
-                g.backward(
-                    &self.out,
-                    self.net.log_std(),
-                    &self.acts,
-                    Some(d_logp),
-                    Some(d_entropy),
-                    &mut self.d_out,
-                    &mut self.d_log_std,
-                )?;
-                self.net.backward(Some(&self.d_out), Some(d_value))?;
-                for (g, d) in self.net.log_std_grad_mut().iter_mut().zip(&self.d_log_std) {
-                    *g += d;
-                }
-            }
-        }
+        self.head
+            .backward(&self.dist, self.net.log_std(), d_logp, d_entropy)?;
+        self.net.backward(Some(&self.head.d_out), Some(d_value))?;
+        self.head
+            .add_log_std_grad(&self.dist, self.net.log_std_grad_mut());
         Ok(())
+    }
+
+    /// The actor and the critic as two parts that can be worked on at the same time (e.g.
+    /// on two threads), for separate networks (`None` for a shared trunk). Their
+    /// evaluations and gradients have the same bits as [`Policy::evaluate_actions`] and
+    /// [`Policy::backward`].
+    pub fn split_mut(&mut self) -> Option<(ActorPart<'_>, CriticPart<'_>)> {
+        let (actor, critic) = self.net.split_mut()?;
+        Some((
+            ActorPart {
+                net: actor,
+                dist: &self.dist,
+                head: &mut self.head,
+                action_dim: self.action_dim,
+            },
+            CriticPart { net: critic },
+        ))
     }
 
     /// The env action for one observation (clipped to the space for `Box`).
@@ -400,6 +408,189 @@ impl Policy {
             s.log_std_dim,
             self.net.num_params()
         )
+    }
+}
+
+/// The distribution's side of an evaluation: the policy outputs it was computed from and
+/// the actions, kept for the backward pass, and the gradient scratch.
+#[derive(Clone, Debug, Default)]
+struct Head {
+    /// Policy outputs of the latest evaluation.
+    out: Vec<f32>,
+    /// Discrete actions of the latest evaluation.
+    idx: Vec<usize>,
+    /// Continuous actions of the latest evaluation.
+    acts: Vec<f32>,
+    d_out: Vec<f32>,
+    d_log_std: Vec<f32>,
+    /// Categorical log-softmax and softmax of the latest evaluation (for the backward).
+    cache: Vec<f32>,
+}
+
+impl Head {
+    /// Log-probabilities and entropies of `actions` under the outputs in `self.out`.
+    fn evaluate(
+        &mut self,
+        dist: &Dist,
+        log_std: &[f32],
+        actions: &[f32],
+        batch: usize,
+        action_dim: usize,
+        log_prob: &mut [f32],
+        entropy: &mut [f32],
+    ) -> Result<()> {
+        match dist {
+            Dist::Categorical { cat, .. } => {
+                self.idx.clear();
+                self.idx
+                    .extend(actions[..batch].iter().map(|&a| a as usize));
+                cat.log_prob_entropy_cached(
+                    &self.out,
+                    &self.idx,
+                    &mut log_prob[..batch],
+                    &mut entropy[..batch],
+                    &mut self.cache,
+                )?;
+            }
+            Dist::Gaussian { g, .. } => {
+                self.acts.clear();
+                self.acts.extend_from_slice(&actions[..batch * action_dim]);
+                g.log_prob(&self.out, log_std, &self.acts, &mut log_prob[..batch])?;
+                g.entropy(&self.out, log_std, &mut entropy[..batch])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// `d_out` (and `d_log_std` for a Gaussian) of `Σ d_logp log π + d_entropy H` for the
+    /// latest evaluation.
+    fn backward(
+        &mut self,
+        dist: &Dist,
+        log_std: &[f32],
+        d_logp: &[f32],
+        d_entropy: &[f32],
+    ) -> Result<()> {
+        self.d_out.resize(self.out.len(), 0.0);
+        match dist {
+            // The softmax of an evaluation is cached; after `act` it is recomputed.
+            Dist::Categorical { cat, .. } if self.cache.len() == 2 * self.out.len() => cat
+                .backward_cached(
+                    &self.cache,
+                    &self.idx,
+                    Some(d_logp),
+                    Some(d_entropy),
+                    &mut self.d_out,
+                )?,
+            Dist::Categorical { cat, .. } => cat.backward(
+                &self.out,
+                &self.idx,
+                Some(d_logp),
+                Some(d_entropy),
+                &mut self.d_out,
+            )?,
+            Dist::Gaussian { g, .. } => {
+                self.d_log_std.resize(g.dim(), 0.0);
+                g.backward(
+                    &self.out,
+                    log_std,
+                    &self.acts,
+                    Some(d_logp),
+                    Some(d_entropy),
+                    &mut self.d_out,
+                    &mut self.d_log_std,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds the Gaussian `d_log_std` of the latest backward into the log-std gradient.
+    fn add_log_std_grad(&self, dist: &Dist, log_std_grad: &mut [f32]) {
+        if let Dist::Gaussian { .. } = dist {
+            for (g, d) in log_std_grad.iter_mut().zip(&self.d_log_std) {
+                *g += d;
+            }
+        }
+    }
+}
+
+/// The actor of a [`Policy`] with separate networks, borrowed apart from the critic by
+/// [`Policy::split_mut`].
+#[derive(Debug)]
+pub struct ActorPart<'a> {
+    net: NetPart<'a>,
+    dist: &'a Dist,
+    head: &'a mut Head,
+    action_dim: usize,
+}
+
+impl<'a> ActorPart<'a> {
+    /// Log-probabilities and entropies of stored `actions` of `batch` observations (the
+    /// actor half of [`Policy::evaluate_actions`]).
+    pub fn evaluate_actions(
+        &mut self,
+        obs: &[f32],
+        actions: &[f32],
+        batch: usize,
+        log_prob: &mut [f32],
+        entropy: &mut [f32],
+    ) -> Result<()> {
+        let out = self.net.forward(obs, batch)?;
+        self.head.out.clear();
+        self.head.out.extend_from_slice(out);
+        self.head.evaluate(
+            self.dist,
+            self.net.log_std(),
+            actions,
+            batch,
+            self.action_dim,
+            log_prob,
+            entropy,
+        )
+    }
+
+    /// Accumulates the gradient of `Σ_r d_logp[r] log π(a_r) + d_entropy[r] H_r` for the
+    /// latest [`ActorPart::evaluate_actions`].
+    pub fn backward(&mut self, d_logp: &[f32], d_entropy: &[f32]) -> Result<()> {
+        self.head
+            .backward(self.dist, self.net.log_std(), d_logp, d_entropy)?;
+        self.net.backward(&self.head.d_out)?;
+        self.head
+            .add_log_std_grad(self.dist, self.net.log_std_grad_mut());
+        Ok(())
+    }
+
+    /// The actor network (parameters, gradients, log-std).
+    pub fn net(&mut self) -> &mut NetPart<'a> {
+        &mut self.net
+    }
+}
+
+/// The critic of a [`Policy`] with separate networks (see [`Policy::split_mut`]).
+#[derive(Debug)]
+pub struct CriticPart<'a> {
+    net: NetPart<'a>,
+}
+
+impl<'a> CriticPart<'a> {
+    /// The values of `batch` observations into `out` (the critic half of
+    /// [`Policy::evaluate_actions`]).
+    pub fn values(&mut self, obs: &[f32], batch: usize, out: &mut [f32]) -> Result<()> {
+        let v = self.net.forward(obs, batch)?;
+        out[..batch].copy_from_slice(&v[..batch]);
+        Ok(())
+    }
+
+    /// Accumulates the gradient of `Σ_r d_value[r] V_r` for the latest
+    /// [`CriticPart::values`].
+    pub fn backward(&mut self, d_value: &[f32]) -> Result<()> {
+        Ok(self.net.backward(d_value)?)
+    }
+
+    /// The critic network.
+    pub fn net(&mut self) -> &mut NetPart<'a> {
+        &mut self.net
     }
 }
 

@@ -9,6 +9,13 @@
 //! helper, tests. `train` is a pure function of `(config, seed)`: every draw comes from
 //! `Rng` streams derived from the seed, and the vector env is bit-identical at any thread
 //! count, so results are bit-identical run to run.
+//!
+//! With separate actor and critic networks the update runs as two jobs, one per network
+//! ([`PpoConfig::update_threads`]: in turn on the calling thread, or at the same time on
+//! two): the PPO loss splits into the actor's terms (surrogate, entropy) and the critic's
+//! (value loss), so each network's forward, backward and Adam step need only its own
+//! minibatch columns; only the global gradient norm joins them, as the two networks' sums
+//! of squares added in a fixed order.
 
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -17,17 +24,19 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::Rng;
-use rlforge_nn::Parameters;
-use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm};
+use rlforge_core::vector::pool::Pool;
+use rlforge_nn::optim::{
+    Adam, AdamConfig, AdamStep, AnyOptimizer, Optimizer, clip_coefficient, clip_grad_norm,
+    scale_grads, sum_of_squares,
+};
+use rlforge_nn::{Architecture, NnError, Parameters};
 
 use crate::checkpoint;
-use crate::config::{
-    check_at_least_one, check_non_negative, check_positive, check_unit, set_field,
-};
+use crate::config::{Common, check_common, check_positive, check_unit, set_field};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::explained_variance;
-use crate::policy::{Policy, PolicyConfig};
-use crate::rollout::{Collector, Minibatch, Normalizer};
+use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
+use crate::rollout::{Collector, Minibatch, Normalizer, RolloutBuffer};
 use crate::train::{
     Boundary, Control, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
     make_vector_env, notify,
@@ -95,6 +104,14 @@ pub struct PpoConfig {
     /// results depend on this number (the summation order does) but not on how the
     /// threads are scheduled; 2 uses the second core of a 2-core machine for the update.
     pub update_shards: usize,
+    /// Threads computing the update with separate actor and critic networks (1 or 2; with
+    /// `update_shards = 1`): with 2 the actor's and the critic's forward, loss terms,
+    /// backward and Adam step of every minibatch run at the same time on two threads (the
+    /// calling thread runs the actor and takes over the critic if the helper has not
+    /// started it). Each network's computation is the same whichever thread runs it and
+    /// the global gradient norm adds the two networks' sums in a fixed order, so results
+    /// do not depend on this number or on the threads' scheduling.
+    pub update_threads: usize,
     /// Checkpoint boundary every this many updates (0: never); envs are reset there.
     pub checkpoint_every: u64,
     /// Where checkpoints are written at each boundary (overwritten), if anywhere.
@@ -131,6 +148,7 @@ impl Default for PpoConfig {
             handle_timeout_termination: true,
             env_threads: 1,
             update_shards: 1,
+            update_threads: 1,
             checkpoint_every: 0,
             checkpoint_path: None,
             policy: PolicyConfig::default(),
@@ -203,26 +221,32 @@ impl PpoConfig {
 
     /// Checks every field and derives the batch sizes; run before any work.
     pub fn validate(&self) -> Result<PpoSizes> {
-        if self.env_id.is_empty() {
+        check_common(&Common {
+            env_id: &self.env_id,
+            counts: &[
+                ("num_envs", self.num_envs as u64),
+                ("num_steps", self.num_steps as u64),
+                ("num_minibatches", self.num_minibatches as u64),
+                ("update_epochs", self.update_epochs as u64),
+                ("update_shards", self.update_shards as u64),
+                ("update_threads", self.update_threads as u64),
+            ],
+            learning_rate: self.learning_rate,
+            gamma: self.gamma,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            max_grad_norm: Some(self.max_grad_norm),
+            adam_eps: Some(self.adam_eps),
+        })?;
+        if self.update_threads > 2 {
             return Err(invalid(
-                "env_id",
-                "\"\"",
-                "a registry id such as CartPole-v1",
+                "update_threads",
+                self.update_threads,
+                "1 or 2 (one thread per network: the actor and the critic)",
             ));
         }
-        check_at_least_one("num_envs", self.num_envs as u64)?;
-        check_at_least_one("num_steps", self.num_steps as u64)?;
-        check_at_least_one("num_minibatches", self.num_minibatches as u64)?;
-        check_at_least_one("update_epochs", self.update_epochs as u64)?;
-        check_at_least_one("update_shards", self.update_shards as u64)?;
-        check_positive("learning_rate", self.learning_rate)?;
-        check_unit("gamma", self.gamma)?;
         check_unit("gae_lambda", self.gae_lambda)?;
         check_positive("clip_coef", self.clip_coef)?;
-        check_non_negative("ent_coef", self.ent_coef)?;
-        check_non_negative("vf_coef", self.vf_coef)?;
-        check_positive("max_grad_norm", self.max_grad_norm)?;
-        check_positive("adam_eps", self.adam_eps)?;
         if let Some(kl) = self.target_kl {
             check_positive("target_kl", kl)?;
         }
@@ -361,6 +385,27 @@ pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result
     } else {
         Vec::new()
     };
+    // The network-parallel update (separate networks, one-pass minibatch gradient): a pool
+    // with one helper thread for `update_threads = 2`, none for 1 (both networks then run
+    // in turn on this thread, the same computation). A helper that cannot be started
+    // leaves the work on this thread, with the same results.
+    let split = config.update_shards == 1
+        && config.policy.architecture == Architecture::Separate
+        && matches!(optimizer, AnyOptimizer::Adam(_));
+    let mut pool = if split {
+        let spin = std::time::Duration::from_micros(100);
+        Some(
+            Pool::new(config.update_threads - 1, 2, spin)
+                .or_else(|_| Pool::new(0, 2, spin))
+                .map_err(|e| AgentsError::Io {
+                    path: PathBuf::from("<update thread>"),
+                    source: e,
+                })?,
+        )
+    } else {
+        None
+    };
+    let mut split_scratch = SplitScratch::default();
     let mut history = Vec::new();
     let mut stopped_early = false;
     let started = Instant::now();
@@ -403,41 +448,65 @@ pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result
         for (k, i) in inds.iter_mut().enumerate() {
             *i = k;
         }
-        let work = |s: &mut Shard| {
-            s.sums = shard_gradient(&mut s.policy, &s.mb, &mut s.scratch, &s.consts);
-        };
-        rlforge_nn::par::scope(&shards, &work, |fork| -> Result<()> {
-            for _epoch in 0..config.update_epochs {
-                rng.shuffle(&mut inds);
-                for chunk in inds.chunks_exact(minibatch_size) {
-                    mb.gather(&collector.buffer, chunk);
-                    let out = if fork.is_empty() {
-                        ppo_minibatch(&mut policy, &mb, &mut scratch, config, clip)?
-                    } else {
-                        sharded_minibatch(&mut policy, &mb, fork, config, clip)?
-                    };
-                    let (params, grads) = policy.net_mut().params_and_grads_mut();
-                    let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
-                    if !norm.is_finite() {
-                        return Err(AgentsError::Diverged {
-                            update,
-                            what: "gradient norm",
-                            value: norm as f64,
-                        });
+        if let Some(pool) = pool.as_mut() {
+            let stats = split_update(
+                &mut policy,
+                &mut optimizer,
+                &collector.buffer,
+                &mut inds,
+                &mut rng,
+                config,
+                minibatch_size,
+                clip,
+                update,
+                pool,
+                &mut split_scratch,
+            )?;
+            (m.policy_loss, m.value_loss, m.entropy, m.approx_kl) = (
+                stats.last.policy_loss,
+                stats.last.value_loss,
+                stats.last.entropy,
+                stats.last.approx_kl,
+            );
+            m.grad_norm = stats.grad_norm as f64;
+            (clipfracs, n_mb) = (stats.clipfracs, stats.minibatches);
+        } else {
+            let work = |s: &mut Shard| {
+                s.sums = shard_gradient(&mut s.policy, &s.mb, &mut s.scratch, &s.consts);
+            };
+            rlforge_nn::par::scope(&shards, &work, |fork| -> Result<()> {
+                for _epoch in 0..config.update_epochs {
+                    rng.shuffle(&mut inds);
+                    for chunk in inds.chunks_exact(minibatch_size) {
+                        mb.gather(&collector.buffer, chunk);
+                        let out = if fork.is_empty() {
+                            ppo_minibatch(&mut policy, &mb, &mut scratch, config, clip)?
+                        } else {
+                            sharded_minibatch(&mut policy, &mb, fork, config, clip)?
+                        };
+                        let (params, grads) = policy.net_mut().params_and_grads_mut();
+                        let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
+                        if !norm.is_finite() {
+                            return Err(AgentsError::Diverged {
+                                update,
+                                what: "gradient norm",
+                                value: norm as f64,
+                            });
+                        }
+                        optimizer.step(params, grads)?;
+                        clipfracs += out.clip_fraction;
+                        n_mb += 1;
+                        (m.policy_loss, m.value_loss, m.entropy, m.approx_kl) =
+                            (out.policy_loss, out.value_loss, out.entropy, out.approx_kl);
+                        m.grad_norm = norm as f64;
                     }
-                    optimizer.step(params, grads)?;
-                    clipfracs += out.clip_fraction;
-                    n_mb += 1;
-                    (m.policy_loss, m.value_loss, m.entropy, m.approx_kl) =
-                        (out.policy_loss, out.value_loss, out.entropy, out.approx_kl);
-                    m.grad_norm = norm as f64;
+                    if config.target_kl.is_some_and(|kl| m.approx_kl > kl) {
+                        break;
+                    }
                 }
-                if config.target_kl.is_some_and(|kl| m.approx_kl > kl) {
-                    break;
-                }
-            }
-            Ok(())
-        })?;
+                Ok(())
+            })?;
+        }
 
         // Logging.
         let b = &collector.buffer;
@@ -742,6 +811,364 @@ fn shard_gradient(
 }
 
 // ---------------------------------------------------------------------------------------
+// Network-parallel update
+// ---------------------------------------------------------------------------------------
+
+/// Reused buffers of the network-parallel update.
+#[derive(Debug, Default)]
+struct SplitScratch {
+    actor: ActorScratch,
+    critic: CriticScratch,
+}
+
+/// The actor's minibatch rows and loss terms.
+#[derive(Debug, Default)]
+struct ActorScratch {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    old_logp: Vec<f32>,
+    adv: Vec<f32>,
+    logp: Vec<f32>,
+    ent: Vec<f32>,
+    d_logp: Vec<f32>,
+    d_ent: Vec<f32>,
+}
+
+/// The critic's minibatch rows and loss terms.
+#[derive(Debug, Default)]
+struct CriticScratch {
+    obs: Vec<f32>,
+    old_v: Vec<f32>,
+    ret: Vec<f32>,
+    v: Vec<f32>,
+    d_v: Vec<f32>,
+}
+
+/// Row sums of the actor's minibatch statistics and its squared gradient norm.
+#[derive(Clone, Copy, Debug, Default)]
+struct ActorSums {
+    policy_loss: f64,
+    entropy: f64,
+    approx_kl: f64,
+    clip_fraction: f64,
+    /// Sum of squares of the network's and of the log-std's gradients.
+    sq: f64,
+    sq_log_std: f64,
+}
+
+/// Row sum of the critic's value loss and its squared gradient norm.
+#[derive(Clone, Copy, Debug, Default)]
+struct CriticSums {
+    value_loss: f64,
+    sq: f64,
+}
+
+/// What one run of the two jobs does: first the pending optimizer step of the previous
+/// minibatch (clip factor, Adam scalars), then the gradient of minibatch `rows`.
+#[derive(Clone, Copy, Debug)]
+struct RunInput<'b> {
+    step: Option<(Option<f32>, AdamStep)>,
+    rows: Option<&'b [usize]>,
+    buf: &'b RolloutBuffer,
+    consts: LossConsts,
+}
+
+/// The actor's side of the update: its network, its slices of the Adam moments (network,
+/// log-std) and its scratch.
+#[derive(Debug)]
+struct ActorJob<'p> {
+    part: ActorPart<'p>,
+    m: &'p mut [f32],
+    v: &'p mut [f32],
+    m_ls: &'p mut [f32],
+    v_ls: &'p mut [f32],
+    s: &'p mut ActorScratch,
+    out: Result<ActorSums>,
+}
+
+/// The critic's side of the update.
+#[derive(Debug)]
+struct CriticJob<'p> {
+    part: CriticPart<'p>,
+    m: &'p mut [f32],
+    v: &'p mut [f32],
+    s: &'p mut CriticScratch,
+    out: Result<CriticSums>,
+}
+
+impl ActorJob<'_> {
+    fn run(&mut self, inp: &RunInput<'_>) {
+        self.out = self.try_run(inp);
+    }
+
+    fn try_run(&mut self, inp: &RunInput<'_>) -> Result<ActorSums> {
+        if let Some((coef, step)) = inp.step {
+            let (p, g, lp, lg) = self.part.net().params_and_grads_mut();
+            if let Some(c) = coef {
+                scale_grads(g, c);
+                scale_grads(lg, c);
+            }
+            step.apply(p, g, self.m, self.v)?;
+            step.apply(lp, lg, self.m_ls, self.v_ls)?;
+        }
+        let Some(rows) = inp.rows else {
+            return Ok(ActorSums::default());
+        };
+        let (b, s) = (inp.buf, &mut *self.s);
+        let (od, ad, m) = (b.obs_dim, b.action_dim, rows.len());
+        s.obs.clear();
+        s.actions.clear();
+        s.old_logp.clear();
+        s.adv.clear();
+        for &i in rows {
+            s.obs.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
+            s.actions
+                .extend_from_slice(&b.actions[i * ad..(i + 1) * ad]);
+            s.old_logp.push(b.log_probs[i]);
+            s.adv.push(b.advantages[i]);
+        }
+        for v in [&mut s.logp, &mut s.ent, &mut s.d_logp, &mut s.d_ent] {
+            v.resize(m, 0.0);
+        }
+        let k = inp.consts.with_advantages(&s.adv);
+        self.part.net().zero_grad();
+        self.part
+            .evaluate_actions(&s.obs, &s.actions, m, &mut s.logp, &mut s.ent)?;
+        if k.norm_adv {
+            for a in &mut s.adv {
+                *a = (*a - k.adv_mean) / k.adv_denom;
+            }
+        }
+        // The actor's terms of `shard_gradient`, operation for operation.
+        let (inv_m, clip, ent_coef) = (k.inv_m, k.clip, k.ent_coef);
+        let mut out = ActorSums::default();
+        for i in 0..m {
+            let logratio = s.logp[i] - s.old_logp[i];
+            let ratio = logratio.exp();
+            out.approx_kl += ((ratio - 1.0) - logratio) as f64;
+            out.clip_fraction += f64::from(u8::from((ratio - 1.0).abs() > clip));
+            let a = s.adv[i];
+            let pg1 = -a * ratio;
+            let pg2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
+            out.policy_loss += pg1.max(pg2) as f64;
+            s.d_logp[i] = if pg2 > pg1 { 0.0 } else { -a * ratio * inv_m };
+            out.entropy += s.ent[i] as f64;
+            s.d_ent[i] = -ent_coef * inv_m;
+        }
+        self.part.backward(&s.d_logp, &s.d_ent)?;
+        let net = self.part.net();
+        out.sq = sum_of_squares(net.grads());
+        out.sq_log_std = sum_of_squares(net.log_std_grad());
+        Ok(out)
+    }
+}
+
+impl CriticJob<'_> {
+    fn run(&mut self, inp: &RunInput<'_>) {
+        self.out = self.try_run(inp);
+    }
+
+    fn try_run(&mut self, inp: &RunInput<'_>) -> Result<CriticSums> {
+        if let Some((coef, step)) = inp.step {
+            let (p, g, _, _) = self.part.net().params_and_grads_mut();
+            if let Some(c) = coef {
+                scale_grads(g, c);
+            }
+            step.apply(p, g, self.m, self.v)?;
+        }
+        let Some(rows) = inp.rows else {
+            return Ok(CriticSums::default());
+        };
+        let (b, s) = (inp.buf, &mut *self.s);
+        let (od, m) = (b.obs_dim, rows.len());
+        s.obs.clear();
+        s.old_v.clear();
+        s.ret.clear();
+        for &i in rows {
+            s.obs.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
+            s.old_v.push(b.values[i]);
+            s.ret.push(b.returns[i]);
+        }
+        s.v.resize(m, 0.0);
+        s.d_v.resize(m, 0.0);
+        self.part.net().zero_grad();
+        self.part.values(&s.obs, m, &mut s.v)?;
+        // The critic's terms of `shard_gradient`, operation for operation.
+        let k = &inp.consts;
+        let (inv_m, clip, vf_coef) = (k.inv_m, k.clip, k.vf_coef);
+        let mut out = CriticSums::default();
+        for i in 0..m {
+            let (v, ret, old) = (s.v[i], s.ret[i], s.old_v[i]);
+            let vu = (v - ret) * (v - ret);
+            if k.clip_vloss {
+                let dv = v - old;
+                let vc = old + dv.clamp(-clip, clip);
+                let vcl = (vc - ret) * (vc - ret);
+                out.value_loss += 0.5 * vu.max(vcl) as f64;
+                s.d_v[i] = if vcl > vu {
+                    if dv.abs() < clip {
+                        vf_coef * (vc - ret) * inv_m
+                    } else {
+                        0.0
+                    }
+                } else {
+                    vf_coef * (v - ret) * inv_m
+                };
+            } else {
+                out.value_loss += 0.5 * vu as f64;
+                s.d_v[i] = vf_coef * (v - ret) * inv_m;
+            }
+        }
+        self.part.backward(&s.d_v)?;
+        out.sq = sum_of_squares(self.part.net().grads());
+        Ok(out)
+    }
+}
+
+/// Locks a job (never contended: one run works on each job once, on one thread; a poisoned
+/// lock only means a job panicked, which the pool reports).
+fn guard<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// What [`split_update`] reports for the metrics.
+#[derive(Clone, Copy, Debug)]
+struct SplitStats {
+    /// Losses of the last minibatch.
+    last: MinibatchLosses,
+    /// Gradient norm (before clipping) of the last minibatch.
+    grad_norm: f32,
+    /// Sum of the minibatches' clip fractions.
+    clipfracs: f64,
+    minibatches: usize,
+}
+
+/// The epochs of one update with the actor and the critic as two jobs of `pool` (see
+/// [`PpoConfig::update_threads`]). Run `k` applies minibatch `k - 1`'s clipped Adam step to
+/// each network, then computes each network's gradient of minibatch `k` and its squared
+/// norm; between runs this thread forms the global norm `sqrt((actor + critic) + log_std)`,
+/// the clip factor and the next Adam scalars. Per network this is exactly the one-thread
+/// sequence zero-grad, forward, loss, backward, clip, Adam.
+fn split_update(
+    policy: &mut Policy,
+    optimizer: &mut AnyOptimizer,
+    buf: &RolloutBuffer,
+    inds: &mut [usize],
+    rng: &mut Rng,
+    config: &PpoConfig,
+    minibatch_size: usize,
+    clip: f32,
+    update: u64,
+    pool: &mut Pool,
+    scratch: &mut SplitScratch,
+) -> Result<SplitStats> {
+    let not_split = || {
+        invalid(
+            "policy.architecture",
+            "shared",
+            "separate networks and Adam for the network-parallel update",
+        )
+    };
+    let AnyOptimizer::Adam(adam) = optimizer else {
+        return Err(not_split());
+    };
+    let (mut actor, critic) = policy.split_mut().ok_or_else(not_split)?;
+    let (mut steps, m, v) = adam.split_mut();
+    let (ra, rl) = (actor.net().range(), actor.net().log_std_range());
+    // Flat layout: [actor | critic | log_std].
+    let (m_a, rest) = m.split_at_mut(ra.end);
+    let (m_c, m_ls) = rest.split_at_mut(rl.start - ra.end);
+    let (v_a, rest) = v.split_at_mut(ra.end);
+    let (v_c, v_ls) = rest.split_at_mut(rl.start - ra.end);
+    let (actor_job, critic_job) = (
+        Mutex::new(ActorJob {
+            part: actor,
+            m: m_a,
+            v: v_a,
+            m_ls,
+            v_ls,
+            s: &mut scratch.actor,
+            out: Ok(ActorSums::default()),
+        }),
+        Mutex::new(CriticJob {
+            part: critic,
+            m: m_c,
+            v: v_c,
+            s: &mut scratch.critic,
+            out: Ok(CriticSums::default()),
+        }),
+    );
+    let consts = LossConsts::new(config, minibatch_size, clip);
+    let mut run = |inp: RunInput<'_>| -> Result<(ActorSums, CriticSums)> {
+        pool.run(&|t| {
+            if t == 0 {
+                guard(&actor_job).run(&inp);
+            } else {
+                guard(&critic_job).run(&inp);
+            }
+        })
+        .map_err(|_| NnError::WorkerPanicked {
+            what: "PPO network-parallel update",
+        })?;
+        let a = std::mem::replace(&mut guard(&actor_job).out, Ok(ActorSums::default()));
+        let c = std::mem::replace(&mut guard(&critic_job).out, Ok(CriticSums::default()));
+        Ok((a?, c?))
+    };
+    let mut stats = SplitStats {
+        last: LossSums::default().mean(1),
+        grad_norm: 0.0,
+        clipfracs: 0.0,
+        minibatches: 0,
+    };
+    let mut pending = None;
+    for _epoch in 0..config.update_epochs {
+        rng.shuffle(inds);
+        for rows in inds.chunks_exact(minibatch_size) {
+            let (a, c) = run(RunInput {
+                step: pending.take(),
+                rows: Some(rows),
+                buf,
+                consts,
+            })?;
+            // The global norm over [actor | critic | log_std], in that order.
+            let norm = ((a.sq + c.sq) + a.sq_log_std).sqrt() as f32;
+            if !norm.is_finite() {
+                return Err(AgentsError::Diverged {
+                    update,
+                    what: "gradient norm",
+                    value: norm as f64,
+                });
+            }
+            pending = Some((
+                clip_coefficient(norm, config.max_grad_norm as f32),
+                steps.begin_step(),
+            ));
+            let sums = LossSums {
+                policy_loss: a.policy_loss,
+                value_loss: c.value_loss,
+                entropy: a.entropy,
+                approx_kl: a.approx_kl,
+                clip_fraction: a.clip_fraction,
+            };
+            stats.last = sums.mean(minibatch_size);
+            stats.grad_norm = norm;
+            stats.clipfracs += stats.last.clip_fraction;
+            stats.minibatches += 1;
+        }
+        if config.target_kl.is_some_and(|kl| stats.last.approx_kl > kl) {
+            break;
+        }
+    }
+    run(RunInput {
+        step: pending.take(),
+        rows: None,
+        buf,
+        consts,
+    })?;
+    Ok(stats)
+}
+
+// ---------------------------------------------------------------------------------------
 // Tests
 // ---------------------------------------------------------------------------------------
 
@@ -923,5 +1350,135 @@ mod tests {
                 grads[k]
             );
         }
+    }
+
+    /// The network-parallel update computes, per network, exactly the one-pass gradient
+    /// (bit for bit), and a run gives the same bits with one or two update threads.
+    #[test]
+    fn network_parallel_update_is_the_one_pass_update_at_any_thread_count() {
+        use crate::rollout::RolloutBuffer;
+        let obs_space = rlforge_core::Space::box_f32(&[-1.0; 4], &[1.0; 4]).unwrap();
+        let mut rng = Rng::seed_from_u64(5);
+        for act in [
+            rlforge_core::Space::discrete(2).unwrap(),
+            rlforge_core::Space::box_f32(&[-1.0; 2], &[1.0; 2]).unwrap(),
+        ] {
+            let p = Policy::new(&obs_space, &act, &PolicyConfig::default(), &mut rng).unwrap();
+            let ad = p.action_dim();
+            let n = 64;
+            let mut buf = RolloutBuffer::new(n, 1, 4, ad);
+            for i in 0..n {
+                for j in 0..4 {
+                    buf.obs[i * 4 + j] = ((i * 4 + j) as f32 * 0.31).sin();
+                }
+                for j in 0..ad {
+                    buf.actions[i * ad + j] = if ad == 1 {
+                        (i % 2) as f32
+                    } else {
+                        ((i + j) as f32 * 0.7).cos()
+                    };
+                }
+                buf.advantages[i] = (i as f32 * 0.7).cos();
+                buf.returns[i] = (i as f32 * 0.2).sin();
+                buf.log_probs[i] = -0.69 + 0.3 * (i as f32).sin();
+                buf.values[i] = 0.05 * (i as f32).cos();
+            }
+            let config = PpoConfig::default();
+            let (m, clip) = (16usize, 0.2f32);
+            // Reference: one pass, clip, Adam on the whole buffer, 2 epochs x 4 minibatches.
+            let mut q = p.clone();
+            let mut adam = Adam::new(AdamConfig::cleanrl(1e-3), q.net().num_params()).unwrap();
+            let mut inds: Vec<usize> = (0..n).collect();
+            let mut r1 = Rng::seed_from_u64(1);
+            let (mut mb, mut s) = (Minibatch::default(), Scratch::new(m));
+            let mut want = Vec::new();
+            for _ in 0..2 {
+                r1.shuffle(&mut inds);
+                for chunk in inds.chunks_exact(m) {
+                    mb.gather(&buf, chunk);
+                    let out = ppo_minibatch(&mut q, &mb, &mut s, &config, clip).unwrap();
+                    let grads = q.net().grads().to_vec();
+                    let (params, g) = q.net_mut().params_and_grads_mut();
+                    let norm = clip_grad_norm(g, config.max_grad_norm as f32);
+                    adam.step(params, g).unwrap();
+                    want.push((out, norm, grads));
+                }
+            }
+            for threads in [1usize, 2] {
+                let mut pq = p.clone();
+                let mut opt = AnyOptimizer::Adam(
+                    Adam::new(AdamConfig::cleanrl(1e-3), pq.net().num_params()).unwrap(),
+                );
+                let mut pool =
+                    Pool::new(threads - 1, 2, std::time::Duration::from_micros(50)).unwrap();
+                let mut inds: Vec<usize> = (0..n).collect();
+                let c = PpoConfig {
+                    update_epochs: 2,
+                    ..config.clone()
+                };
+                let stats = split_update(
+                    &mut pq,
+                    &mut opt,
+                    &buf,
+                    &mut inds,
+                    &mut Rng::seed_from_u64(1),
+                    &c,
+                    m,
+                    clip,
+                    1,
+                    &mut pool,
+                    &mut SplitScratch::default(),
+                )
+                .unwrap();
+                assert_eq!(stats.minibatches, 8);
+                let (last, norm, _) = &want[7];
+                assert_eq!(stats.last, *last, "{threads} threads, {act}");
+                // The norm sums the networks' squares separately: equal to rounding.
+                assert!(
+                    (stats.grad_norm - norm).abs() <= 1e-6 * norm,
+                    "{threads} threads"
+                );
+                let (a, b) = (pq.net().params(), q.net().params());
+                let same = a
+                    .iter()
+                    .zip(b)
+                    .filter(|(x, y)| x.to_bits() == y.to_bits())
+                    .count();
+                assert_eq!(same, a.len(), "{threads} threads, {act}: parameters differ");
+                let AnyOptimizer::Adam(o) = &opt else {
+                    unreachable!()
+                };
+                assert_eq!(o.steps(), adam.steps());
+                assert_eq!(o.exp_avg_sq(), adam.exp_avg_sq());
+            }
+        }
+        // Run to run and across thread counts, whole training runs agree bit for bit.
+        let c = PpoConfig {
+            total_timesteps: 2048,
+            ..PpoConfig::default()
+        };
+        let one = train(&c, 4).unwrap();
+        let two = train(
+            &PpoConfig {
+                update_threads: 2,
+                ..c.clone()
+            },
+            4,
+        )
+        .unwrap();
+        assert_eq!(one.params_hash(), two.params_hash());
+        let strip =
+            |h: &[UpdateMetrics]| h.iter().map(|m| m.deterministic_part()).collect::<Vec<_>>();
+        assert_eq!(strip(&one.history), strip(&two.history));
+        let bad = PpoConfig {
+            update_threads: 3,
+            ..PpoConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("update_threads")
+        );
     }
 }

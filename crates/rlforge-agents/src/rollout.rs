@@ -330,19 +330,33 @@ impl Collector {
         let (n, od, ad) = (b.num_envs, b.obs_dim, b.action_dim);
         self.episode_returns.clear();
         self.episode_lengths.clear();
+        // With separate networks the values do not influence the actions: the critic runs
+        // once over the whole rollout after it (same bits per row as step by step).
+        let batched_values = policy.has_separate_networks();
         for t in 0..b.num_steps {
             let r0 = t * n;
             // Rollout step: act in the current observations.
             b.obs[r0 * od..(r0 + n) * od].copy_from_slice(&self.next_obs);
-            policy.act(
-                &self.next_obs,
-                n,
-                false,
-                rng,
-                &mut b.actions[r0 * ad..(r0 + n) * ad],
-                &mut b.log_probs[r0..r0 + n],
-                &mut b.values[r0..r0 + n],
-            )?;
+            if batched_values {
+                policy.act_without_values(
+                    &self.next_obs,
+                    n,
+                    false,
+                    rng,
+                    &mut b.actions[r0 * ad..(r0 + n) * ad],
+                    &mut b.log_probs[r0..r0 + n],
+                )?;
+            } else {
+                policy.act(
+                    &self.next_obs,
+                    n,
+                    false,
+                    rng,
+                    &mut b.actions[r0 * ad..(r0 + n) * ad],
+                    &mut b.log_probs[r0..r0 + n],
+                    &mut b.values[r0..r0 + n],
+                )?;
+            }
             let actions = policy.env_actions(&b.actions[r0 * ad..(r0 + n) * ad]);
             venv.step(actions)?;
             let statuses = venv.statuses();
@@ -383,6 +397,9 @@ impl Collector {
             }
             self.normalizer
                 .observe_obs(venv.observations(), &mut self.next_obs);
+        }
+        if batched_values {
+            policy.values(&b.obs, b.num_steps * n, &mut b.values)?;
         }
         // Bootstrap values of running steps: the next row's value, or V(last obs).
         policy.values(&self.next_obs, n, &mut self.last_values)?;
@@ -475,6 +492,60 @@ mod tests {
             rms.update_scalar(g);
             let expect = (r / (rms.var[0] + 1e-8).sqrt()) as f32;
             assert_eq!(out[0], expect.clamp(-10.0, 10.0));
+        }
+    }
+
+    /// The values computed over the whole rollout at once are, bit for bit, those of the
+    /// step-by-step `act` (both for separate networks and, computed step by step, for a
+    /// shared trunk), and the actions and log-probabilities are unchanged.
+    #[test]
+    fn batched_rollout_values_equal_step_by_step_values() {
+        use rlforge_nn::Architecture;
+        for arch in [Architecture::Separate, Architecture::Shared] {
+            let mut venv = crate::train::make_vector_env("CartPole-v1", None, 3, 1).unwrap();
+            let mut rng = Rng::seed_from_u64(2);
+            let cfg = PolicyConfig {
+                architecture: arch,
+                ..PolicyConfig::default()
+            };
+            let mut policy = Policy::new(
+                venv.single_observation_space(),
+                venv.single_action_space(),
+                &cfg,
+                &mut rng,
+            )
+            .unwrap();
+            let norm = Normalizer::new(4, 3, false, false, 0.99);
+            let mut c = Collector::new(venv.as_ref(), 50, 1, norm).unwrap();
+            c.reset(venv.as_mut(), Some(3)).unwrap();
+            let mut r = Rng::seed_from_u64(7);
+            let r_before = r.clone();
+            c.collect(venv.as_mut(), &mut policy, &mut r).unwrap();
+            let b = &c.buffer;
+            let mut r2 = r_before;
+            let (mut a, mut lp, mut v) = ([0.0f32; 3], [0.0f32; 3], [0.0f32; 3]);
+            for t in 0..50 {
+                let rows = t * 3..t * 3 + 3;
+                policy
+                    .act(
+                        &b.obs[t * 12..t * 12 + 12],
+                        3,
+                        false,
+                        &mut r2,
+                        &mut a,
+                        &mut lp,
+                        &mut v,
+                    )
+                    .unwrap();
+                let bits = |x: &[f32]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&v), bits(&b.values[rows.clone()]), "{arch:?} step {t}");
+                assert_eq!(
+                    bits(&lp),
+                    bits(&b.log_probs[rows.clone()]),
+                    "{arch:?} step {t}"
+                );
+                assert_eq!(&a[..], &b.actions[rows], "{arch:?} step {t}");
+            }
         }
     }
 }

@@ -99,6 +99,24 @@ fn thread_cpu_secs() -> f64 {
         .map_or(f64::NAN, |ns| ns * 1e-9)
 }
 
+/// CPU time of the whole process (all threads, including finished ones) in seconds, from
+/// `/proc/self/stat` (`utime + stime`, 10 ms ticks; Linux; NaN elsewhere).
+fn process_cpu_secs() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            // Fields after the parenthesised command name; utime and stime are 14 and 15.
+            let rest = s.rsplit_once(')')?.1;
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let (u, st) = (
+                f.get(11)?.parse::<f64>().ok()?,
+                f.get(12)?.parse::<f64>().ok()?,
+            );
+            Some((u + st) / 100.0)
+        })
+        .unwrap_or(f64::NAN)
+}
+
 /// Training throughput (env steps per second of wall time, whole `train` call including
 /// setup) of the three benchmark settings of the performance goals, best of `reps` short
 /// runs. `cargo test --release -p rlforge-agents --test measure throughput -- --ignored --nocapture`
@@ -108,30 +126,40 @@ fn throughput() {
     use rlforge_agents::a2c::{self, A2cConfig};
     let reps = 3;
     // (wall steps/s, CPU-time steps/s), best of `reps`: on a loaded box the CPU-time
-    // figure is what the code costs, the wall figure what the other processes leave.
+    // figure is what the code costs, the wall figure what the other processes leave; the
+    // process figure counts the update helper thread too.
     let best = |f: &dyn Fn() -> u64| {
-        let (mut wall, mut cpu) = (0.0f64, 0.0f64);
+        let (mut wall, mut cpu, mut proc_cpu) = (0.0f64, 0.0f64, 0.0f64);
         for _ in 0..reps {
-            let (t, c) = (Instant::now(), thread_cpu_secs());
+            let (t, c, pc) = (Instant::now(), thread_cpu_secs(), process_cpu_secs());
             let steps = f() as f64;
             wall = wall.max(steps / t.elapsed().as_secs_f64());
             cpu = cpu.max(steps / (thread_cpu_secs() - c));
+            proc_cpu = proc_cpu.max(steps / (process_cpu_secs() - pc));
         }
-        format!("{wall:.0} steps/s wall, {cpu:.0} steps/s of thread CPU time")
+        format!(
+            "{wall:.0} steps/s wall, {cpu:.0} steps/s of thread CPU time, {proc_cpu:.0} of process CPU time"
+        )
     };
     // RLFORGE_UPDATE_SHARDS=2 splits each PPO minibatch gradient over two threads.
     let update_shards = std::env::var("RLFORGE_UPDATE_SHARDS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1);
+    // RLFORGE_UPDATE_THREADS=1|2 sets `update_threads` (default: the presets').
+    let threads = std::env::var("RLFORGE_UPDATE_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok());
     let zoo = PpoConfig {
         total_timesteps: 25_600,
         update_shards,
+        update_threads: threads.unwrap_or(PpoConfig::zoo_cartpole().update_threads),
         ..PpoConfig::zoo_cartpole()
     };
     let purejax = PpoConfig {
         total_timesteps: 102_400,
         update_shards,
+        update_threads: threads.unwrap_or(PpoConfig::default().update_threads),
         ..PpoConfig::default()
     };
     let a2c_cfg = A2cConfig {
@@ -203,15 +231,24 @@ impl Callback for EvalStop {
 /// Time to solve: wall time from the start of `train` to the first periodic evaluation (20
 /// deterministic episodes every 10k steps, evaluation time included) with a mean >= 475,
 /// PPO on CartPole-v1, 5 seeds, for the CleanRL/PureJaxRL and rl-zoo settings.
+/// (`RLFORGE_UPDATE_THREADS=2` for the two-thread update.)
 /// `cargo test --release -p rlforge-agents --test measure time_to_solve -- --ignored --nocapture`
 #[test]
 #[ignore]
 fn time_to_solve() {
+    // RLFORGE_UPDATE_THREADS=1|2 sets `update_threads` (same results, other timing).
+    let threads = std::env::var("RLFORGE_UPDATE_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok());
     let cleanrl = PpoConfig {
         total_timesteps: 200_000,
+        update_threads: threads.unwrap_or(PpoConfig::default().update_threads),
         ..PpoConfig::default()
     };
-    let zoo = PpoConfig::zoo_cartpole();
+    let zoo = PpoConfig {
+        update_threads: threads.unwrap_or(PpoConfig::zoo_cartpole().update_threads),
+        ..PpoConfig::zoo_cartpole()
+    };
     for (name, config) in [("cleanrl 4x128", cleanrl), ("zoo 8x32", zoo)] {
         let (mut secs, mut cpu) = (Vec::new(), Vec::new());
         for seed in 0..5u64 {

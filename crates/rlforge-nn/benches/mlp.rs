@@ -277,14 +277,52 @@ fn min_report() {
         best as f64 / reps as f64 / 1e3
     };
     let mut rng = Rng::seed_from_u64(1);
-    for b in [64usize, 2048] {
+    for b in [64usize, 128, 2048] {
         let mut s = PpoStep::new(b, &mut rng);
-        let reps = if b == 64 { 20 } else { 2 };
+        let reps = if b <= 128 { 20 } else { 2 };
         println!(
             "ppo_update/{b}: {:.1} us",
             min_us(Box::new(|| s.step()), reps)
         );
     }
+    // Parts of the batch-128 minibatch step.
+    let mut s = PpoStep::new(128, &mut rng);
+    let fwd = min_us(
+        Box::new(|| {
+            black_box(s.ac.forward(&s.obs, 128).unwrap());
+        }),
+        20,
+    );
+    let mut s2 = PpoStep::new(128, &mut rng);
+    s2.ac.forward(&s2.obs, 128).unwrap();
+    let d_logits = randn(256, &mut rng);
+    let d_v = randn(128, &mut rng);
+    let bwd = min_us(
+        Box::new(|| {
+            s2.ac.backward(Some(&d_logits), Some(&d_v)).unwrap();
+        }),
+        20,
+    );
+    let n = s.ac.num_params();
+    let mut params = randn(n, &mut rng);
+    let grads = randn(n, &mut rng);
+    let mut adam = Adam::new(AdamConfig::cleanrl(2.5e-4), n).unwrap();
+    let ad = min_us(
+        Box::new(|| {
+            adam.step(&mut params, &grads).unwrap();
+        }),
+        20,
+    );
+    let mut g2 = grads.clone();
+    let cl = min_us(
+        Box::new(|| {
+            black_box(clip_grad_norm(&mut g2, 1e9));
+        }),
+        20,
+    );
+    println!(
+        "batch 128 parts: actor-critic forward {fwd:.2} us, backward {bwd:.2} us, adam ({n} params) {ad:.2} us, grad norm {cl:.2} us"
+    );
     let mut ac = ActorCritic::new(ActorCriticSpec::default(), &mut rng).unwrap();
     let cat = Categorical::new(2).unwrap();
     let obs = randn(8 * 4, &mut rng);

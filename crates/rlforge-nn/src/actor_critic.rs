@@ -146,6 +146,8 @@ pub struct ActorCritic {
     offsets: Vec<usize>,
     params: Vec<f32>,
     grads: Vec<f32>,
+    /// Whether the latest forward ran every network (a backward needs that).
+    backward_ready: bool,
 }
 
 impl fmt::Debug for ActorCritic {
@@ -223,6 +225,7 @@ impl ActorCritic {
             offsets,
             params,
             grads: vec![0.0; total],
+            backward_ready: false,
         })
     }
 
@@ -288,24 +291,86 @@ impl ActorCritic {
             batch * self.spec.obs_dim,
             obs.len(),
         )?;
-        let p = &self.params;
-        let o = &self.offsets;
+        self.backward_ready = true;
+        run_forward(&mut self.nets, &self.params, &self.offsets, obs, batch)
+    }
+
+    /// The actor (with the log-std vector) and the critic as two independent parts, for
+    /// separate networks; `None` for a shared trunk.
+    pub fn split_mut(&mut self) -> Option<(NetPart<'_>, NetPart<'_>)> {
+        let o = self.offsets.clone();
+        let Nets::Separate { actor, critic } = &mut self.nets else {
+            return None;
+        };
+        let (pa, rest) = self.params.split_at_mut(o[1]);
+        let (pc, pl) = rest.split_at_mut(o[2] - o[1]);
+        let (ga, rest) = self.grads.split_at_mut(o[1]);
+        let (gc, gl) = rest.split_at_mut(o[2] - o[1]);
+        let (ls_start, end) = (o[2], o[2] + pl.len());
+        let (empty_p, empty_g): (&mut [f32], &mut [f32]) = (&mut [], &mut []);
+        Some((
+            NetPart {
+                kernel: actor,
+                params: pa,
+                grads: ga,
+                log_std: pl,
+                log_std_grad: gl,
+                range: o[0]..o[1],
+                log_std_range: ls_start..end,
+            },
+            NetPart {
+                kernel: critic,
+                params: pc,
+                grads: gc,
+                log_std: empty_p,
+                log_std_grad: empty_g,
+                range: o[1]..o[2],
+                log_std_range: end..end,
+            },
+        ))
+    }
+
+    /// The policy output alone (`[batch, policy_dim]`): with separate networks only the
+    /// actor runs (the critic's workspace is left as it was, so call [`ActorCritic::forward`]
+    /// before a backward); with a shared trunk this is [`ActorCritic::forward`]'s first
+    /// output. Bit-identical to it either way.
+    pub fn forward_policy(&mut self, obs: &[f32], batch: usize) -> Result<&[f32]> {
+        check_len(
+            "ActorCritic::forward_policy obs",
+            batch * self.spec.obs_dim,
+            obs.len(),
+        )?;
+        let (p, o) = (&self.params, &self.offsets);
         match &mut self.nets {
-            Nets::Separate { actor, critic } => {
-                actor.forward(&p[o[0]..o[1]], obs, batch)?;
-                critic.forward(&p[o[1]..o[2]], obs, batch)?;
-                Ok((actor.output(), critic.output()))
+            Nets::Separate { actor, .. } => {
+                self.backward_ready = false;
+                actor.forward(&p[o[0]..o[1]], obs, batch)
             }
-            Nets::Shared {
-                trunk,
-                policy,
-                value,
-                ..
-            } => {
-                let feat = trunk.forward(&p[o[0]..o[1]], obs, batch)?;
-                policy.forward(&p[o[1]..o[2]], feat, batch)?;
-                value.forward(&p[o[2]..o[3]], feat, batch)?;
-                Ok((policy.output(), value.output()))
+            nets => {
+                self.backward_ready = true;
+                Ok(run_forward(nets, p, o, obs, batch)?.0)
+            }
+        }
+    }
+
+    /// The values alone (`[batch]`): with separate networks only the critic runs (see
+    /// [`ActorCritic::forward_policy`]). Bit-identical to [`ActorCritic::forward`]'s values;
+    /// every row's value depends on that row alone, whatever the batch.
+    pub fn forward_value(&mut self, obs: &[f32], batch: usize) -> Result<&[f32]> {
+        check_len(
+            "ActorCritic::forward_value obs",
+            batch * self.spec.obs_dim,
+            obs.len(),
+        )?;
+        let (p, o) = (&self.params, &self.offsets);
+        match &mut self.nets {
+            Nets::Separate { critic, .. } => {
+                self.backward_ready = false;
+                critic.forward(&p[o[1]..o[2]], obs, batch)
+            }
+            nets => {
+                self.backward_ready = true;
+                Ok(run_forward(nets, p, o, obs, batch)?.1)
             }
         }
     }
@@ -316,7 +381,7 @@ impl ActorCritic {
     /// shared trunk receives the sum of both heads' input gradients.
     pub fn backward(&mut self, d_policy: Option<&[f32]>, d_value: Option<&[f32]>) -> Result<()> {
         let batch = self.batch();
-        if batch == 0 {
+        if batch == 0 || !self.backward_ready {
             return Err(NnError::BackwardBeforeForward {
                 what: "ActorCritic",
             });
@@ -378,6 +443,121 @@ impl ActorCritic {
             }
         }
         Ok(())
+    }
+}
+
+/// One network of a separate actor-critic, borrowed apart from the other by
+/// [`ActorCritic::split_mut`] so that the actor and the critic can be worked on at the same
+/// time (e.g. on two threads): its MLP with its workspace, its parameters and gradients
+/// and, for the actor, the log-std vector. Forward and backward run the same code as
+/// [`ActorCritic::forward`] / [`ActorCritic::backward`], so the bits are the same.
+pub struct NetPart<'a> {
+    kernel: &'a mut MlpKernel,
+    params: &'a mut [f32],
+    grads: &'a mut [f32],
+    log_std: &'a mut [f32],
+    log_std_grad: &'a mut [f32],
+    range: std::ops::Range<usize>,
+    log_std_range: std::ops::Range<usize>,
+}
+
+impl fmt::Debug for NetPart<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("NetPart")
+            .field("range", &self.range)
+            .field("log_std_range", &self.log_std_range)
+            .finish_non_exhaustive()
+    }
+}
+
+impl NetPart<'_> {
+    /// Forward pass over `batch` rows of `input`; the output (`[batch, out]`) is valid until
+    /// the next call.
+    pub fn forward(&mut self, input: &[f32], batch: usize) -> Result<&[f32]> {
+        self.kernel.forward(self.params, input, batch)
+    }
+
+    /// Adds the gradient for `grad_out = dL/d(output)` of the latest forward.
+    pub fn backward(&mut self, grad_out: &[f32]) -> Result<()> {
+        self.kernel
+            .backward(self.params, self.grads, grad_out, None)
+    }
+
+    /// Zeroes this part's gradients (network and log-std).
+    pub fn zero_grad(&mut self) {
+        self.grads.fill(0.0);
+        self.log_std_grad.fill(0.0);
+    }
+
+    /// The network's parameters.
+    pub fn params(&self) -> &[f32] {
+        self.params
+    }
+
+    /// The network's gradients.
+    pub fn grads(&self) -> &[f32] {
+        self.grads
+    }
+
+    /// The log-std vector (empty for the critic and for categorical actors).
+    pub fn log_std(&self) -> &[f32] {
+        self.log_std
+    }
+
+    /// The log-std gradient.
+    pub fn log_std_grad(&self) -> &[f32] {
+        self.log_std_grad
+    }
+
+    /// The log-std gradient, mutable (add a distribution's `d_log_std` here).
+    pub fn log_std_grad_mut(&mut self) -> &mut [f32] {
+        self.log_std_grad
+    }
+
+    /// Where the network's parameters sit in the whole flat buffer.
+    pub fn range(&self) -> std::ops::Range<usize> {
+        self.range.clone()
+    }
+
+    /// Where the log-std vector sits in the whole flat buffer (empty range if none).
+    pub fn log_std_range(&self) -> std::ops::Range<usize> {
+        self.log_std_range.clone()
+    }
+
+    /// `(params, grads, log_std, log_std_grad)`, mutable, for an optimizer step; marks the
+    /// cached weight transposes stale.
+    pub fn params_and_grads_mut(&mut self) -> (&mut [f32], &mut [f32], &mut [f32], &mut [f32]) {
+        self.kernel.invalidate_weights();
+        (self.params, self.grads, self.log_std, self.log_std_grad)
+    }
+}
+
+/// The forward pass of every network of `nets` over the flat parameters `p` (part
+/// offsets `o`): `(policy output, values)`.
+fn run_forward<'n>(
+    nets: &'n mut Nets,
+    p: &[f32],
+    o: &[usize],
+    obs: &[f32],
+    batch: usize,
+) -> Result<(&'n [f32], &'n [f32])> {
+    match nets {
+        Nets::Separate { actor, critic } => {
+            actor.forward(&p[o[0]..o[1]], obs, batch)?;
+            critic.forward(&p[o[1]..o[2]], obs, batch)?;
+            Ok((actor.output(), critic.output()))
+        }
+        Nets::Shared {
+            trunk,
+            policy,
+            value,
+            ..
+        } => {
+            let feat = trunk.forward(&p[o[0]..o[1]], obs, batch)?;
+            policy.forward(&p[o[1]..o[2]], feat, batch)?;
+            value.forward(&p[o[2]..o[3]], feat, batch)?;
+            Ok((policy.output(), value.output()))
+        }
     }
 }
 

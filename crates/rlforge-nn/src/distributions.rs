@@ -239,19 +239,94 @@ impl Categorical {
             d_logits.len(),
         )?;
         self.check_actions(actions)?;
-        let n = self.n;
         self.for_rows(logits, |r, lp, ps| {
-            let wl = d_logp.map_or(0.0, |d| d[r]);
-            let we = d_entropy.map_or(0.0, |d| d[r]);
-            let h = if we != 0.0 { entropy_row(lp, ps) } else { 0.0 };
-            let out = &mut d_logits[r * n..(r + 1) * n];
-            for (j, ((o, &l), &p)) in out.iter_mut().zip(lp).zip(ps).enumerate() {
-                let onehot = if j == actions[r] { 1.0 } else { 0.0 };
-                let de = if p > 0.0 { -p * (l + h) } else { 0.0 };
-                *o = wl * (onehot - p) + we * de;
-            }
+            backward_row(r, lp, ps, actions, d_logp, d_entropy, d_logits)
         });
         Ok(())
+    }
+
+    /// [`Categorical::log_prob_entropy`] that also keeps every row's log-softmax and
+    /// softmax in `cache` (resized to `2 * logits.len()`), for [`Categorical::backward_cached`].
+    pub fn log_prob_entropy_cached(
+        &self,
+        logits: &[f32],
+        actions: &[usize],
+        log_prob: &mut [f32],
+        entropy: &mut [f32],
+        cache: &mut Vec<f32>,
+    ) -> Result<()> {
+        let batch = self.batch(logits)?;
+        check_len("Categorical actions", batch, actions.len())?;
+        check_len("Categorical log_prob out", batch, log_prob.len())?;
+        check_len("Categorical entropy out", batch, entropy.len())?;
+        self.check_actions(actions)?;
+        let (n, len) = (self.n, logits.len());
+        cache.resize(2 * len, 0.0);
+        let (lps, ps) = cache.split_at_mut(len);
+        for (r, ((z, lp), p)) in logits
+            .chunks_exact(n)
+            .zip(lps.chunks_exact_mut(n))
+            .zip(ps.chunks_exact_mut(n))
+            .enumerate()
+        {
+            log_softmax_row(z, lp, p);
+            log_prob[r] = lp[actions[r]];
+            entropy[r] = entropy_row(lp, p);
+        }
+        Ok(())
+    }
+
+    /// [`Categorical::backward`] from the `cache` of [`Categorical::log_prob_entropy_cached`]
+    /// on the same logits (the same values, without recomputing the softmax).
+    pub fn backward_cached(
+        &self,
+        cache: &[f32],
+        actions: &[usize],
+        d_logp: Option<&[f32]>,
+        d_entropy: Option<&[f32]>,
+        d_logits: &mut [f32],
+    ) -> Result<()> {
+        let len = cache.len() / 2;
+        let batch = batch_of("Categorical cache (2 * batch * n)", len, self.n)?;
+        check_len("Categorical cache", 2 * len, cache.len())?;
+        check_len("Categorical actions", batch, actions.len())?;
+        if let Some(d) = d_logp {
+            check_len("Categorical::backward d_logp", batch, d.len())?;
+        }
+        if let Some(d) = d_entropy {
+            check_len("Categorical::backward d_entropy", batch, d.len())?;
+        }
+        check_len("Categorical::backward d_logits", len, d_logits.len())?;
+        self.check_actions(actions)?;
+        let (lps, ps) = cache.split_at(len);
+        let n = self.n;
+        for (r, (lp, p)) in lps.chunks_exact(n).zip(ps.chunks_exact(n)).enumerate() {
+            backward_row(r, lp, p, actions, d_logp, d_entropy, d_logits);
+        }
+        Ok(())
+    }
+}
+
+/// Row `r` of [`Categorical::backward`] from its log-softmax `lp` and softmax `ps`.
+#[inline]
+fn backward_row(
+    r: usize,
+    lp: &[f32],
+    ps: &[f32],
+    actions: &[usize],
+    d_logp: Option<&[f32]>,
+    d_entropy: Option<&[f32]>,
+    d_logits: &mut [f32],
+) {
+    let n = lp.len();
+    let wl = d_logp.map_or(0.0, |d| d[r]);
+    let we = d_entropy.map_or(0.0, |d| d[r]);
+    let h = if we != 0.0 { entropy_row(lp, ps) } else { 0.0 };
+    let out = &mut d_logits[r * n..(r + 1) * n];
+    for (j, ((o, &l), &p)) in out.iter_mut().zip(lp).zip(ps).enumerate() {
+        let onehot = if j == actions[r] { 1.0 } else { 0.0 };
+        let de = if p > 0.0 { -p * (l + h) } else { 0.0 };
+        *o = wl * (onehot - p) + we * de;
     }
 }
 
@@ -724,6 +799,19 @@ mod tests {
             ] {
                 let mut g = vec![0.0; batch * n];
                 cat.backward(&logits, &actions, dl, de, &mut g).unwrap();
+                // The cached pair gives the same bits as the uncached one.
+                let (mut lp3, mut h3, mut cache) = (vec![0.0; batch], vec![0.0; batch], vec![]);
+                cat.log_prob_entropy_cached(&logits, &actions, &mut lp3, &mut h3, &mut cache)
+                    .unwrap();
+                assert_eq!((&lp3, &h3), (&lp, &h));
+                let mut g3 = vec![0.0; batch * n];
+                cat.backward_cached(&cache, &actions, dl, de, &mut g3)
+                    .unwrap();
+                assert_eq!(g3, g);
+                assert!(
+                    cat.backward_cached(&cache[1..], &actions, dl, de, &mut g3)
+                        .is_err()
+                );
                 let zero = vec![0.0f32; batch];
                 let fd = fd_grad(&z64, 1e-6, |z| {
                     ref_cat_loss(z, n, &actions, dl.unwrap_or(&zero), de.unwrap_or(&zero))

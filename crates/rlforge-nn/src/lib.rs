@@ -7,7 +7,8 @@
 //!   `dL/d(input)` on request. Matmuls by `matrixmultiply::sgemm`; `tanh` by a branch-free
 //!   rational that vectorises ([`activation`]).
 //! - [`ActorCritic`]: separate actor and critic, or a shared trunk with policy and value
-//!   heads, in one flat buffer, optionally with a learnable log-std vector.
+//!   heads, in one flat buffer, optionally with a learnable log-std vector; separate
+//!   networks split into two [`NetPart`]s that can be trained on two threads at once.
 //! - [`Module`] / [`Parameters`]: the narrow interface algorithms use, so another backend
 //!   can be added behind a feature without touching them.
 //! - [`optim`]: Adam, RMSprop (PyTorch and SB3 TF-like), SGD on flat slices, matching
@@ -70,13 +71,14 @@ pub mod optim;
 pub mod par;
 
 pub use activation::Activation;
-pub use actor_critic::{ActorCritic, ActorCriticSpec, Architecture};
+pub use actor_critic::{ActorCritic, ActorCriticSpec, Architecture, NetPart};
 pub use distributions::{Categorical, DiagGaussian, LogStdMode};
 pub use error::{NnError, Result};
 pub use io::{load_safetensors, save_safetensors};
 pub use mlp::{LayerLayout, Mlp, MlpSpec};
 pub use module::{Module, Parameters, TensorSpec};
 pub use optim::{
-    Adam, AdamConfig, AnyOptimizer, LrSchedule, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle,
-    Sgd, SgdConfig, clip_grad_norm, linear_anneal,
+    Adam, AdamConfig, AdamStep, AdamSteps, AnyOptimizer, LrSchedule, Optimizer, RmsProp,
+    RmsPropConfig, RmsPropStyle, Sgd, SgdConfig, clip_coefficient, clip_grad_norm, linear_anneal,
+    scale_grads, sum_of_squares,
 };

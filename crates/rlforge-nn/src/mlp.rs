@@ -411,15 +411,33 @@ impl MlpKernel {
 }
 
 /// `dst` (`[cols, rows]`) = transpose of `src` (`[rows, cols]`), in 16×16 tiles so both sides
-/// stay within a few cache lines.
+/// stay within a few cache lines; full tiles by AVX register transposes when the CPU has
+/// AVX (a pure permutation: every path gives the same values).
 fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
     const T: usize = 16;
     let (src, dst) = (&src[..rows * cols], &mut dst[..rows * cols]);
+    #[cfg(target_arch = "x86_64")]
+    let avx = std::arch::is_x86_feature_detected!("avx");
     for r0 in (0..rows).step_by(T) {
         let r1 = (r0 + T).min(rows);
         for c0 in (0..cols).step_by(T) {
             let c1 = (c0 + T).min(cols);
             if r1 - r0 == T && c1 - c0 == T {
+                #[cfg(target_arch = "x86_64")]
+                if avx {
+                    // SAFETY: the CPU has AVX (checked above); rows r0..r0+16 and
+                    // columns c0..c0+16 of `src` (`rows * cols` values) and rows c0..c0+16,
+                    // columns r0..r0+16 of `dst` (`cols * rows` values) are in bounds.
+                    unsafe {
+                        transpose16_avx(
+                            src.as_ptr().add(r0 * cols + c0),
+                            cols,
+                            dst.as_mut_ptr().add(c0 * rows + r0),
+                            rows,
+                        );
+                    }
+                    continue;
+                }
                 // Full tile through a fixed-size buffer: no bounds checks in the shuffle.
                 let mut tile = [[0.0f32; T]; T];
                 for (r, row) in tile.iter_mut().enumerate() {
@@ -439,6 +457,66 @@ fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut [f32]) {
                     *d = src[r * cols + c];
                 }
             }
+        }
+    }
+}
+
+/// Transposes the 16×16 tile at `src` (row stride `ss`) into `dst` (row stride `ds`) as
+/// four 8×8 register transposes.
+///
+/// # Safety
+/// The CPU must support AVX; the 16 rows of 16 values at `src` and at `dst` must be
+/// readable / writable.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn transpose16_avx(src: *const f32, ss: usize, dst: *mut f32, ds: usize) {
+    for (bi, bj) in [(0, 0), (0, 8), (8, 0), (8, 8)] {
+        // SAFETY: block (bi, bj) of the tile is within the caller's 16×16 bounds, and the
+        // caller guarantees AVX.
+        unsafe { transpose8_avx(src.add(bi * ss + bj), ss, dst.add(bj * ds + bi), ds) };
+    }
+}
+
+/// The 8×8 register transpose (32-bit unpacks, 64-bit shuffles, 128-bit lane swaps).
+///
+/// # Safety
+/// As [`transpose16_avx`], for 8 rows of 8 values.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[allow(unused_unsafe)] // the intrinsics are safe in `target_feature` code on newer Rust
+unsafe fn transpose8_avx(src: *const f32, ss: usize, dst: *mut f32, ds: usize) {
+    use std::arch::x86_64::*;
+    // SAFETY: the caller guarantees AVX and the bounds of the 8 rows at `src` and `dst`.
+    unsafe {
+        let r: [__m256; 8] = std::array::from_fn(|i| _mm256_loadu_ps(src.add(i * ss)));
+        let t: [__m256; 8] = std::array::from_fn(|i| {
+            let (a, b) = (r[i / 2 * 2], r[i / 2 * 2 + 1]);
+            if i % 2 == 0 {
+                _mm256_unpacklo_ps(a, b)
+            } else {
+                _mm256_unpackhi_ps(a, b)
+            }
+        });
+        // u[k] (k < 4) and u[4 + k]: columns k and 4 + k ... of rows 0-3 / 4-7, per lane.
+        let u = [
+            _mm256_shuffle_ps::<0x44>(t[0], t[2]),
+            _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
+            _mm256_shuffle_ps::<0x44>(t[1], t[3]),
+            _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
+            _mm256_shuffle_ps::<0x44>(t[4], t[6]),
+            _mm256_shuffle_ps::<0xEE>(t[4], t[6]),
+            _mm256_shuffle_ps::<0x44>(t[5], t[7]),
+            _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
+        ];
+        for k in 0..4 {
+            _mm256_storeu_ps(
+                dst.add(k * ds),
+                _mm256_permute2f128_ps::<0x20>(u[k], u[4 + k]),
+            );
+            _mm256_storeu_ps(
+                dst.add((k + 4) * ds),
+                _mm256_permute2f128_ps::<0x31>(u[k], u[4 + k]),
+            );
         }
     }
 }
@@ -838,5 +916,31 @@ mod tests {
         }
         assert_eq!(next, net.num_params());
         assert_eq!(net.num_params(), spec(Activation::Tanh).num_params());
+    }
+
+    /// The register transpose equals the plain definition on full and partial tiles.
+    #[test]
+    fn transpose_matches_definition() {
+        for (rows, cols) in [
+            (16usize, 16usize),
+            (64, 64),
+            (64, 4),
+            (33, 48),
+            (2, 64),
+            (48, 17),
+        ] {
+            let src: Vec<f32> = (0..rows * cols).map(|i| i as f32 * 0.5 - 3.0).collect();
+            let mut dst = vec![0.0f32; rows * cols];
+            transpose(&src, rows, cols, &mut dst);
+            for r in 0..rows {
+                for c in 0..cols {
+                    assert_eq!(
+                        dst[c * rows + r],
+                        src[r * cols + c],
+                        "{rows}x{cols} at ({r}, {c})"
+                    );
+                }
+            }
+        }
     }
 }

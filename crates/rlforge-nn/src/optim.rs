@@ -160,40 +160,59 @@ impl Adam {
     }
 }
 
-impl Optimizer for Adam {
-    fn step(&mut self, params: &mut [f32], grads: &[f32]) -> Result<()> {
-        check_step_lengths(self.exp_avg.len(), params, grads)?;
-        let c = &self.config;
-        self.step += 1;
-        let t = self.step as f64;
+/// The step counter and hyperparameters of an [`Adam`], borrowed apart from its moments
+/// by [`Adam::split_mut`] (so the moments can be split between threads while the caller
+/// starts the steps).
+#[derive(Debug)]
+pub struct AdamSteps<'a> {
+    config: &'a AdamConfig,
+    step: &'a mut u64,
+}
+
+impl AdamSteps<'_> {
+    /// Starts step `t + 1` (increments the step count) and returns its scalars, to be
+    /// applied with [`AdamStep::apply`] to the whole buffer or to disjoint parts of it
+    /// (e.g. the actor's and the critic's parameters on two threads): the update is
+    /// elementwise, so any split gives the same bits as [`Optimizer::step`].
+    pub fn begin_step(&mut self) -> AdamStep {
+        let c = self.config;
+        *self.step += 1;
+        let t = *self.step as f64;
         // Scalars computed in f64 as in Python, then used as f32 scalars like torch's kernels.
         let bias_correction1 = 1.0 - c.beta1.powf(t);
         let bias_correction2_sqrt = (1.0 - c.beta2.powf(t)).sqrt();
-        let neg_step_size = (-(c.lr / bias_correction1)) as f32;
-        let bc2_sqrt = bias_correction2_sqrt as f32;
-        let w1 = (1.0 - c.beta1) as f32;
-        let beta2 = c.beta2 as f32;
-        let w2 = (1.0 - c.beta2) as f32;
-        let eps = c.eps as f32;
-        let wd = c.weight_decay as f32;
-        let sc = AdamScalars {
-            neg_step_size,
-            bc2_sqrt,
-            w1,
-            beta2,
-            w2,
-            eps,
-            wd,
-        };
-        let n = params.len();
-        adam_update(
-            params,
-            &grads[..n],
-            &mut self.exp_avg[..n],
-            &mut self.exp_avg_sq[..n],
-            &sc,
-        );
-        Ok(())
+        AdamStep {
+            neg_step_size: (-(c.lr / bias_correction1)) as f32,
+            bc2_sqrt: bias_correction2_sqrt as f32,
+            w1: (1.0 - c.beta1) as f32,
+            beta2: c.beta2 as f32,
+            w2: (1.0 - c.beta2) as f32,
+            eps: c.eps as f32,
+            wd: c.weight_decay as f32,
+        }
+    }
+}
+
+impl Adam {
+    /// The step counter (see [`AdamSteps::begin_step`]) and the moment buffers `(m, v)`,
+    /// mutable, to split alongside the parameters for [`AdamStep::apply`].
+    pub fn split_mut(&mut self) -> (AdamSteps<'_>, &mut [f32], &mut [f32]) {
+        (
+            AdamSteps {
+                config: &self.config,
+                step: &mut self.step,
+            },
+            &mut self.exp_avg,
+            &mut self.exp_avg_sq,
+        )
+    }
+}
+
+impl Optimizer for Adam {
+    fn step(&mut self, params: &mut [f32], grads: &[f32]) -> Result<()> {
+        check_step_lengths(self.exp_avg.len(), params, grads)?;
+        let (mut steps, m, v) = self.split_mut();
+        steps.begin_step().apply(params, grads, m, v)
     }
 
     fn lr(&self) -> f64 {
@@ -209,9 +228,9 @@ impl Optimizer for Adam {
     }
 }
 
-/// The per-step scalars of [`Adam::step`].
-#[derive(Debug)]
-struct AdamScalars {
+/// The scalars of one Adam step ([`AdamSteps::begin_step`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamStep {
     neg_step_size: f32,
     bc2_sqrt: f32,
     w1: f32,
@@ -221,7 +240,26 @@ struct AdamScalars {
     wd: f32,
 }
 
-multiversion!(fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], sc: &AdamScalars) => adam_update_impl);
+impl AdamStep {
+    /// Applies the step to `params` with `grads` and the matching slices of the moments
+    /// (all four the same length, else [`NnError::Length`] and nothing changes).
+    pub fn apply(
+        &self,
+        params: &mut [f32],
+        grads: &[f32],
+        exp_avg: &mut [f32],
+        exp_avg_sq: &mut [f32],
+    ) -> Result<()> {
+        let n = params.len();
+        check_len("Adam step grads", n, grads.len())?;
+        check_len("Adam step exp_avg", n, exp_avg.len())?;
+        check_len("Adam step exp_avg_sq", n, exp_avg_sq.len())?;
+        adam_update(params, grads, exp_avg, exp_avg_sq, self);
+        Ok(())
+    }
+}
+
+multiversion!(fn adam_update(params: &mut [f32], grads: &[f32], m: &mut [f32], v: &mut [f32], sc: &AdamStep) => adam_update_impl);
 
 #[inline(always)]
 fn adam_update_impl(
@@ -229,7 +267,7 @@ fn adam_update_impl(
     grads: &[f32],
     m: &mut [f32],
     v: &mut [f32],
-    sc: &AdamScalars,
+    sc: &AdamStep,
 ) {
     let n = params.len();
     let (grads, m, v) = (&grads[..n], &mut m[..n], &mut v[..n]);
@@ -606,9 +644,31 @@ impl Optimizer for AnyOptimizer {
 /// The Euclidean norm of the whole flat gradient (squares accumulated in f64 in 8 lanes, in
 /// a fixed order, so the result does not depend on the CPU's vector width).
 pub fn global_norm(grads: &[f32]) -> f32 {
+    sum_of_squares(grads).sqrt() as f32
+}
+
+/// The sum of squares behind [`global_norm`] (f64, 8 lanes, fixed order), for a norm
+/// over several buffers: add the parts' sums in a fixed order, then take `sqrt() as f32`.
+pub fn sum_of_squares(xs: &[f32]) -> f64 {
     let mut out = 0.0f64;
-    sum_squares(grads, &mut out);
-    out.sqrt() as f32
+    sum_squares(xs, &mut out);
+    out
+}
+
+/// The factor [`clip_grad_norm`] multiplies the gradients by for a global norm `total`:
+/// `Some(max_norm / (total + 1e-6))` when that is below 1, `None` when nothing is to be
+/// scaled (also for a non-finite `total`, which the caller should treat as divergence).
+pub fn clip_coefficient(total: f32, max_norm: f32) -> Option<f32> {
+    if !total.is_finite() {
+        return None;
+    }
+    let coef = max_norm / (total + 1e-6);
+    (coef < 1.0).then_some(coef)
+}
+
+/// Multiplies every value by `coef` (the scaling step of [`clip_grad_norm`]).
+pub fn scale_grads(xs: &mut [f32], coef: f32) {
+    scale_in_place(xs, coef);
 }
 
 multiversion!(fn sum_squares(xs: &[f32], out: &mut f64) => sum_squares_impl);
@@ -653,11 +713,7 @@ fn scale_in_place_impl(xs: &mut [f32], coef: f32) {
 /// multiply everything by NaN).
 pub fn clip_grad_norm(grads: &mut [f32], max_norm: f32) -> f32 {
     let total = global_norm(grads);
-    if !total.is_finite() {
-        return total;
-    }
-    let coef = max_norm / (total + 1e-6);
-    if coef < 1.0 {
+    if let Some(coef) = clip_coefficient(total, max_norm) {
         scale_in_place(grads, coef);
     }
     total
