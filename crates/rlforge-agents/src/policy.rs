@@ -28,8 +28,13 @@ pub struct PolicyConfig {
     pub activation: Activation,
     /// `"separate"` actor and critic, or a `"shared"` trunk with two heads.
     pub architecture: Architecture,
-    /// Initial log-std of Gaussian policies.
+    /// Initial log-std of Gaussian policies (state-independent only).
     pub log_std_init: f32,
+    /// Where a Gaussian policy's log-std comes from: `"state_independent"` (one learned
+    /// vector, CleanRL's and SB3's default) or `"state_dependent"` (a second output of the
+    /// policy head, so the spread can differ between states; it starts near 0, as the head's
+    /// bias is 0 and its weights have gain 0.01). Ignored for discrete actions.
+    pub log_std: LogStdMode,
 }
 
 impl Default for PolicyConfig {
@@ -39,6 +44,7 @@ impl Default for PolicyConfig {
             activation: Activation::Tanh,
             architecture: Architecture::Separate,
             log_std_init: 0.0,
+            log_std: LogStdMode::StateIndependent,
         }
     }
 }
@@ -58,6 +64,13 @@ impl PolicyConfig {
                 "policy.hidden",
                 "[]",
                 "at least one hidden layer for a shared trunk",
+            ));
+        }
+        if self.log_std == LogStdMode::StateDependent && self.log_std_init != 0.0 {
+            return Err(invalid(
+                "policy.log_std_init",
+                self.log_std_init,
+                "0 with policy.log_std = \"state_dependent\" (the log-std is a head output)",
             ));
         }
         if !self.log_std_init.is_finite() {
@@ -127,14 +140,16 @@ impl Policy {
             }
             Space::Box(b) => {
                 let dim = b.len();
+                let g = DiagGaussian::new(dim, config.log_std)?;
+                let (policy_dim, log_std_dim) = (g.output_dim(), g.log_std_len());
                 (
                     Dist::Gaussian {
-                        g: DiagGaussian::new(dim, LogStdMode::StateIndependent)?,
+                        g,
                         low: b.low().iter().map(|&x| x as f32).collect(),
                         high: b.high().iter().map(|&x| x as f32).collect(),
                     },
-                    dim,
-                    dim,
+                    policy_dim,
+                    log_std_dim,
                     dim,
                 )
             }
@@ -490,7 +505,7 @@ impl Head {
                 &mut self.d_out,
             )?,
             Dist::Gaussian { g, .. } => {
-                self.d_log_std.resize(g.dim(), 0.0);
+                self.d_log_std.resize(g.log_std_len(), 0.0);
                 g.backward(
                     &self.out,
                     log_std,
@@ -656,7 +671,48 @@ mod tests {
             let mut p = Policy::new(&obs_space, &cont, &cfg, &mut rng).unwrap();
             p.net_mut().log_std_mut().copy_from_slice(&[0.2, -0.3]);
             fd_check(&mut p, &obs, &[0.5, -0.2, 1.5, 0.1, -0.7, 0.9, 0.0, 2.5], 4);
+            // State-dependent log-std: the head has 2 outputs per action dimension.
+            let sd = PolicyConfig {
+                log_std: LogStdMode::StateDependent,
+                ..cfg.clone()
+            };
+            let mut p = Policy::new(&obs_space, &cont, &sd, &mut rng).unwrap();
+            assert_eq!(p.net().log_std().len(), 0);
+            for x in p.net_mut().params_mut() {
+                *x *= 1.5;
+            }
+            fd_check(&mut p, &obs, &[0.5, -0.2, 1.5, 0.1, -0.7, 0.9, 0.0, 2.5], 4);
         }
+    }
+
+    #[test]
+    fn state_dependent_log_std_varies_with_the_state_and_is_validated() {
+        let obs_space = Space::box_f32(&[-1.0; 2], &[1.0; 2]).unwrap();
+        let cont = Space::box_f32(&[-1.0], &[1.0]).unwrap();
+        let cfg = PolicyConfig {
+            log_std: LogStdMode::StateDependent,
+            ..PolicyConfig::default()
+        };
+        let mut rng = Rng::seed_from_u64(5);
+        let mut p = Policy::new(&obs_space, &cont, &cfg, &mut rng).unwrap();
+        for x in p.net_mut().params_mut() {
+            *x *= 4.0;
+        }
+        // Same action, two states: the entropies differ only through the log-std output.
+        let obs = [0.9f32, -0.4, -0.8, 0.3];
+        let (mut lp, mut h, mut v) = (vec![0.0; 2], vec![0.0; 2], vec![0.0; 2]);
+        p.evaluate_actions(&obs, &[0.1, 0.1], 2, &mut lp, &mut h, &mut v)
+            .unwrap();
+        assert!((h[0] - h[1]).abs() > 1e-3, "entropies {h:?}");
+        let bad = PolicyConfig {
+            log_std_init: -0.5,
+            ..cfg
+        };
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("policy.log_std_init") && e.contains("state_dependent"),
+            "{e}"
+        );
     }
 
     #[test]
