@@ -624,7 +624,60 @@ struct LossConsts {
     clip_vloss: bool,
 }
 
+/// One row's clipped-surrogate terms, shared by `shard_gradient` and the actor job.
+struct PolicyRow {
+    approx_kl: f64,
+    clipped: f64,
+    loss: f64,
+    d_logp: f32,
+}
+
 impl LossConsts {
+    /// The policy terms of one row with new and old log-probabilities and advantage `a`.
+    #[inline(always)]
+    fn policy_row(&self, logp: f32, old_logp: f32, a: f32) -> PolicyRow {
+        let clip = self.clip;
+        let logratio = logp - old_logp;
+        let ratio = logratio.exp();
+        let pg1 = -a * ratio;
+        let pg2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
+        PolicyRow {
+            approx_kl: ((ratio - 1.0) - logratio) as f64,
+            clipped: f64::from(u8::from((ratio - 1.0).abs() > clip)),
+            loss: pg1.max(pg2) as f64,
+            // d max(pg1, pg2)/d log π: pg2 > pg1 only where the clamp is active (gradient 0).
+            d_logp: if pg2 > pg1 {
+                0.0
+            } else {
+                -a * ratio * self.inv_m
+            },
+        }
+    }
+
+    /// `(value loss, d_v)` of one row (value `v`, return `ret`, rollout value `old`),
+    /// shared by `shard_gradient` and the critic job.
+    #[inline(always)]
+    fn value_row(&self, v: f32, ret: f32, old: f32) -> (f64, f32) {
+        let (inv_m, clip, vf_coef) = (self.inv_m, self.clip, self.vf_coef);
+        let vu = (v - ret) * (v - ret);
+        if !self.clip_vloss {
+            return (0.5 * vu as f64, vf_coef * (v - ret) * inv_m);
+        }
+        let dv = v - old;
+        let vc = old + dv.clamp(-clip, clip);
+        let vcl = (vc - ret) * (vc - ret);
+        let d_v = if vcl > vu {
+            if dv.abs() < clip {
+                vf_coef * (vc - ret) * inv_m
+            } else {
+                0.0
+            }
+        } else {
+            vf_coef * (v - ret) * inv_m
+        };
+        (0.5 * vu.max(vcl) as f64, d_v)
+    }
+
     fn new(config: &PpoConfig, m: usize, clip: f32) -> Self {
         Self {
             adv_mean: 0.0,
@@ -770,41 +823,19 @@ fn shard_gradient(
             *a = (*a - k.adv_mean) / k.adv_denom;
         }
     }
-    let (inv_m, clip, ent_coef, vf_coef) = (k.inv_m, k.clip, k.ent_coef, k.vf_coef);
+    let inv_m = k.inv_m;
     let mut out = LossSums::default();
     for i in 0..m {
-        let logratio = s.logp[i] - mb.log_probs[i];
-        let ratio = logratio.exp();
-        out.approx_kl += ((ratio - 1.0) - logratio) as f64;
-        out.clip_fraction += f64::from(u8::from((ratio - 1.0).abs() > clip));
-        let a = s.adv[i];
-        let pg1 = -a * ratio;
-        let pg2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
-        out.policy_loss += pg1.max(pg2) as f64;
-        // d max(pg1, pg2)/d log π: pg2 > pg1 only where the clamp is active (gradient 0).
-        s.d_logp[i] = if pg2 > pg1 { 0.0 } else { -a * ratio * inv_m };
+        let p = k.policy_row(s.logp[i], mb.log_probs[i], s.adv[i]);
+        out.approx_kl += p.approx_kl;
+        out.clip_fraction += p.clipped;
+        out.policy_loss += p.loss;
+        s.d_logp[i] = p.d_logp;
         out.entropy += s.ent[i] as f64;
-        s.d_ent[i] = -ent_coef * inv_m;
-        let (v, ret, old) = (s.v[i], mb.returns[i], mb.values[i]);
-        let vu = (v - ret) * (v - ret);
-        if k.clip_vloss {
-            let dv = v - old;
-            let vc = old + dv.clamp(-clip, clip);
-            let vcl = (vc - ret) * (vc - ret);
-            out.value_loss += 0.5 * vu.max(vcl) as f64;
-            s.d_v[i] = if vcl > vu {
-                if dv.abs() < clip {
-                    vf_coef * (vc - ret) * inv_m
-                } else {
-                    0.0
-                }
-            } else {
-                vf_coef * (v - ret) * inv_m
-            };
-        } else {
-            out.value_loss += 0.5 * vu as f64;
-            s.d_v[i] = vf_coef * (v - ret) * inv_m;
-        }
+        s.d_ent[i] = -k.ent_coef * inv_m;
+        let (loss, d_v) = k.value_row(s.v[i], mb.returns[i], mb.values[i]);
+        out.value_loss += loss;
+        s.d_v[i] = d_v;
     }
     policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
     Ok(out)
@@ -940,20 +971,15 @@ impl ActorJob<'_> {
             }
         }
         // The actor's terms of `shard_gradient`, operation for operation.
-        let (inv_m, clip, ent_coef) = (k.inv_m, k.clip, k.ent_coef);
         let mut out = ActorSums::default();
         for i in 0..m {
-            let logratio = s.logp[i] - s.old_logp[i];
-            let ratio = logratio.exp();
-            out.approx_kl += ((ratio - 1.0) - logratio) as f64;
-            out.clip_fraction += f64::from(u8::from((ratio - 1.0).abs() > clip));
-            let a = s.adv[i];
-            let pg1 = -a * ratio;
-            let pg2 = -a * ratio.clamp(1.0 - clip, 1.0 + clip);
-            out.policy_loss += pg1.max(pg2) as f64;
-            s.d_logp[i] = if pg2 > pg1 { 0.0 } else { -a * ratio * inv_m };
+            let p = k.policy_row(s.logp[i], s.old_logp[i], s.adv[i]);
+            out.approx_kl += p.approx_kl;
+            out.clip_fraction += p.clipped;
+            out.policy_loss += p.loss;
+            s.d_logp[i] = p.d_logp;
             out.entropy += s.ent[i] as f64;
-            s.d_ent[i] = -ent_coef * inv_m;
+            s.d_ent[i] = -k.ent_coef * k.inv_m;
         }
         self.part.backward(&s.d_logp, &s.d_ent)?;
         let net = self.part.net();
@@ -995,29 +1021,11 @@ impl CriticJob<'_> {
         self.part.values(&s.obs, m, &mut s.v)?;
         // The critic's terms of `shard_gradient`, operation for operation.
         let k = &inp.consts;
-        let (inv_m, clip, vf_coef) = (k.inv_m, k.clip, k.vf_coef);
         let mut out = CriticSums::default();
         for i in 0..m {
-            let (v, ret, old) = (s.v[i], s.ret[i], s.old_v[i]);
-            let vu = (v - ret) * (v - ret);
-            if k.clip_vloss {
-                let dv = v - old;
-                let vc = old + dv.clamp(-clip, clip);
-                let vcl = (vc - ret) * (vc - ret);
-                out.value_loss += 0.5 * vu.max(vcl) as f64;
-                s.d_v[i] = if vcl > vu {
-                    if dv.abs() < clip {
-                        vf_coef * (vc - ret) * inv_m
-                    } else {
-                        0.0
-                    }
-                } else {
-                    vf_coef * (v - ret) * inv_m
-                };
-            } else {
-                out.value_loss += 0.5 * vu as f64;
-                s.d_v[i] = vf_coef * (v - ret) * inv_m;
-            }
+            let (loss, d_v) = k.value_row(s.v[i], s.ret[i], s.old_v[i]);
+            out.value_loss += loss;
+            s.d_v[i] = d_v;
         }
         self.part.backward(&s.d_v)?;
         out.sq = sum_of_squares(self.part.net().grads());
