@@ -26,8 +26,14 @@
 //! same passes calling `f64::sin`/`f64::cos` ([`Kernel::Portable`], the certified kernel
 //! with Dekker's products on the baseline target, is slower than libm there).
 //! With `threads > 1` the blocks are split into one contiguous task per thread (at least
-//! 128 envs each) run on a persistent pool: each thread claims its own task first and then
-//! takes any task nobody has claimed yet, idle workers spin 50 µs and then park. Actions
+//! 128 envs each) run on a [`Gang`], a persistent pool whose job (step the lanes of task
+//! `t`) is fixed when the env is built, so that a step costs each worker one cache line
+//! written by the caller (the epoch) and one written back (its task's stamp): each thread
+//! claims its own task first and then takes any task nobody has claimed yet, idle workers
+//! spin 50 µs and then park. Against the per-step closure of core's `Pool` (which a
+//! worker reaches through a chain of lines on the caller's stack), this measured a
+//! geometric mean of 1.047× over 24 alternating pairs of `rlforge bench-env CartPole-v1
+//! --num-envs 1024 --threads 2 --steps 10000`. Actions
 //! are checked and packed into bytes by the calling thread first, so the pool threads read
 //! 1 byte per env that crossed cores, not 8. Envs are
 //! independent and each has its own generator, so results do not depend on the thread
@@ -43,7 +49,7 @@ use rlforge_core::{ActionsRef, AutoresetMode, CoreError, Info, Rng, Space, Statu
 
 use crate::cartpole::{CartPole, CartPoleParams, KinematicsIntegrator};
 
-use rlforge_core::vector::pool::Pool;
+use rlforge_core::vector::pool::{Gang, Job};
 
 /// Gymnasium's reset range `U(-0.05, 0.05)` for each state variable.
 const RESET_LOW: f64 = -0.05;
@@ -235,27 +241,6 @@ impl Lanes {
         }
     }
 
-    fn all(&mut self) -> LanesMut<'_> {
-        LanesMut {
-            x: &mut self.x,
-            x_dot: &mut self.x_dot,
-            theta: &mut self.theta,
-            theta_dot: &mut self.theta_dot,
-            elapsed: &mut self.elapsed,
-            rngs: &mut self.rngs,
-            obs: &mut self.obs,
-            rewards: &mut self.rewards,
-            statuses: &mut self.statuses,
-            autoreset: &mut self.autoreset,
-            was_reset: &mut self.was_reset,
-            final_obs: &mut self.final_obs,
-            final_mask: &mut self.final_mask,
-            ep_return: &mut self.ep_return,
-            done_return: &mut self.done_return,
-            done_length: &mut self.done_length,
-        }
-    }
-
     fn raw(&mut self) -> RawLanes {
         RawLanes {
             n: self.x.len(),
@@ -325,7 +310,26 @@ impl<'a> LanesMut<'a> {
     }
 }
 
-/// Raw pointers to the lanes, for handing disjoint ranges to pool threads.
+/// Shared views of the lanes the accessors read.
+struct LanesRef<'a> {
+    x: &'a [f64],
+    x_dot: &'a [f64],
+    theta: &'a [f64],
+    theta_dot: &'a [f64],
+    obs: &'a [f32],
+    rewards: &'a [f64],
+    statuses: &'a [Status],
+    final_obs: &'a [f32],
+    final_mask: &'a [bool],
+    was_reset: &'a [bool],
+    done_return: &'a [f64],
+    done_length: &'a [u64],
+}
+
+/// Raw pointers to the lanes. Taken once from the [`Lanes`] at construction; from then on
+/// every access, on the calling thread or a worker, goes through them (so no reference
+/// derived from the `Vec`s invalidates the pointers the workers hold).
+#[derive(Clone, Copy, Debug)]
 struct RawLanes {
     n: usize,
     x: *mut f64,
@@ -346,9 +350,11 @@ struct RawLanes {
     done_length: *mut u64,
 }
 
-// SAFETY: a `RawLanes` is only used inside `CartPoleVec::step`, while the `&mut Lanes` it
-// came from is borrowed, and each thread turns only its own task's range into slices.
+// SAFETY: the lanes are only written by `CartPoleVec`'s `&mut self` methods, during which
+// each thread turns only its own task's range into slices (see `CartPoleVec::step`).
 unsafe impl Sync for RawLanes {}
+// SAFETY: as above; the buffers are owned by the `CartPoleVec` and outlive its workers.
+unsafe impl Send for RawLanes {}
 
 impl RawLanes {
     /// The lanes of envs `r`.
@@ -389,18 +395,61 @@ impl RawLanes {
 /// See the [module docs](self).
 #[derive(Debug)]
 pub struct CartPoleVec {
+    /// Worker threads (with `threads > 1`); declared first, so they exit before the
+    /// buffers they point into are freed.
+    gang: Option<Gang>,
     cfg: Config,
-    lanes: Lanes,
+    /// Every access to the lanes goes through these pointers (see [`RawLanes`]).
+    raw: RawLanes,
+    /// Owns the buffers `raw` points into; not touched after construction.
+    _lanes: Lanes,
+    /// The last step's actions, checked and packed into bytes (`num_envs` of them), written
+    /// by the calling thread before each batch: a pointer into `_packed`.
+    packed: *mut u8,
+    _packed: Vec<u8>,
     infos: Vec<Info>,
-    /// Env ranges of the pool's tasks (one task without a pool).
-    tasks: Vec<Range<usize>>,
-    /// The last step's actions, checked and packed into bytes.
-    packed: Vec<u8>,
-    pool: Option<Pool>,
     threads: usize,
     observation_space: Space,
     action_space: Space,
     ready: bool,
+}
+
+// SAFETY: the raw pointers point into buffers this value owns; workers use them only while
+// a `&mut self` method runs `Gang::run`.
+unsafe impl Send for CartPoleVec {}
+// SAFETY: `&self` methods only read the lanes, and nothing writes them meanwhile (writes
+// need `&mut self`).
+unsafe impl Sync for CartPoleVec {}
+
+/// The job the workers run: step the envs of one task.
+struct StepJob {
+    cfg: Config,
+    raw: RawLanes,
+    packed: *const u8,
+    tasks: Vec<Range<usize>>,
+}
+
+// SAFETY: see `CartPoleVec::step`: a task's lanes and actions are touched only by the thread
+// that claimed it, while the caller's `step` waits for the batch.
+unsafe impl Send for StepJob {}
+// SAFETY: as above.
+unsafe impl Sync for StepJob {}
+
+impl StepJob {
+    fn run(&self, t: usize) {
+        let r = self.tasks[t].clone();
+        // SAFETY: the tasks' ranges are disjoint and within the lanes, each is claimed by
+        // one thread per batch, and the batch runs only inside `CartPoleVec::step` (a
+        // `Gang` claim proves its `run` is live), after the caller packed the actions and
+        // while it touches neither the lanes nor the actions.
+        let (lanes, actions) = unsafe {
+            (
+                self.raw.range(r.clone()),
+                std::slice::from_raw_parts(self.packed.add(r.start), r.len()),
+            )
+        };
+        step_lanes(&self.cfg, lanes, actions);
+    }
 }
 
 impl CartPoleVec {
@@ -479,9 +528,20 @@ impl CartPoleVec {
                 (b0 * BLOCK).min(num_envs)..(b1 * BLOCK).min(num_envs)
             })
             .collect();
-        let pool = if n_tasks > 1 {
+        let mut lanes = Lanes::new(num_envs);
+        let raw = lanes.raw();
+        let mut packed_buf = vec![0u8; num_envs];
+        let packed = packed_buf.as_mut_ptr();
+        let gang = if n_tasks > 1 {
+            let job = StepJob {
+                cfg,
+                raw,
+                packed,
+                tasks,
+            };
+            let job: Job = Box::new(move |t| job.run(t));
             Some(
-                Pool::new(threads - 1, n_tasks, SPIN).map_err(|e| CoreError::Worker {
+                Gang::new(threads - 1, n_tasks, SPIN, job).map_err(|e| CoreError::Worker {
                     chunk: 0,
                     reason: format!("could not spawn worker threads: {e}"),
                 })?,
@@ -490,12 +550,13 @@ impl CartPoleVec {
             None
         };
         Ok(Self {
+            gang,
             cfg,
-            lanes: Lanes::new(num_envs),
+            raw,
+            _lanes: lanes,
+            packed,
+            _packed: packed_buf,
             infos: vec![Info::new(); num_envs],
-            tasks,
-            packed: vec![0; num_envs],
-            pool,
             threads,
             observation_space: rlforge_core::Env::observation_space(&proto).clone(),
             action_space: rlforge_core::Env::action_space(&proto).clone(),
@@ -520,6 +581,36 @@ impl CartPoleVec {
         }
     }
 
+    /// Every env's lanes, for writing.
+    fn lanes_mut(&mut self) -> LanesMut<'_> {
+        // SAFETY: `&mut self`: no worker runs and nothing else reads the lanes.
+        unsafe { self.raw.range(0..self.raw.n) }
+    }
+
+    /// Every env's lanes, for reading.
+    fn lanes(&self) -> LanesRef<'_> {
+        let r = &self.raw;
+        let n = r.n;
+        // SAFETY: in bounds; writes need `&mut self`, so none happens while this lives.
+        unsafe {
+            use std::slice::from_raw_parts as mk;
+            LanesRef {
+                x: mk(r.x, n),
+                x_dot: mk(r.x_dot, n),
+                theta: mk(r.theta, n),
+                theta_dot: mk(r.theta_dot, n),
+                obs: mk(r.obs, n * 4),
+                rewards: mk(r.rewards, n),
+                statuses: mk(r.statuses, n),
+                final_obs: mk(r.final_obs, n * 4),
+                final_mask: mk(r.final_mask, n),
+                was_reset: mk(r.was_reset, n),
+                done_return: mk(r.done_return, n),
+                done_length: mk(r.done_length, n),
+            }
+        }
+    }
+
     /// Overwrites env `i`'s float64 state `[x, x_dot, theta, theta_dot]` and observation row,
     /// like assigning Gymnasium's `env.unwrapped.state`; step counters and a pending
     /// `NextStep` reset are kept.
@@ -532,7 +623,7 @@ impl CartPoleVec {
                 expected: "an env index below num_envs",
             });
         }
-        let l = &mut self.lanes;
+        let l = self.lanes_mut();
         [l.x[i], l.x_dot[i], l.theta[i], l.theta_dot[i]] = state;
         for (o, v) in l.obs[i * 4..i * 4 + 4].iter_mut().zip(state) {
             *o = v as f32;
@@ -542,7 +633,7 @@ impl CartPoleVec {
 
     /// Env `i`'s float64 state `[x, x_dot, theta, theta_dot]` (Gymnasium's `state`).
     pub fn state(&self, i: usize) -> Option<[f64; 4]> {
-        let l = &self.lanes;
+        let l = self.lanes();
         Some([
             *l.x.get(i)?,
             *l.x_dot.get(i)?,
@@ -888,7 +979,7 @@ fn physics<const SEMI_IMPLICIT: bool>(
 
 impl VectorEnv for CartPoleVec {
     fn num_envs(&self) -> usize {
-        self.lanes.x.len()
+        self.raw.n
     }
     fn single_observation_space(&self) -> &Space {
         &self.observation_space
@@ -910,14 +1001,14 @@ impl VectorEnv for CartPoleVec {
         }
     }
     fn reset(&mut self, seed: Option<u64>) -> rlforge_core::error::Result<()> {
-        let mut l = self.lanes.all();
+        let mut l = self.lanes_mut();
         for i in 0..l.len() {
             if let Some(s) = seed {
                 l.rngs[i] = Rng::seed_from_u64(s.wrapping_add(i as u64));
             }
             l.reset_env(i);
         }
-        let l = &mut self.lanes;
+        let l = self.lanes_mut();
         l.rewards.fill(0.0);
         l.statuses.fill(Status::Running);
         l.autoreset.fill(false);
@@ -949,7 +1040,9 @@ impl VectorEnv for CartPoleVec {
         // into bytes: pool threads then read 1 byte per env written by this thread instead
         // of 8 (with 2 threads the worker's tasks took 20-35% longer than the caller's
         // while they read the caller's `i64`s, one cache-line transfer per 8 envs).
-        if pack_actions(self.cfg.kernel, actions, &mut self.packed) > 1 {
+        // SAFETY: `packed` points to `num_envs` bytes owned by `self`; no worker runs now.
+        let packed = unsafe { std::slice::from_raw_parts_mut(self.packed, n) };
+        if pack_actions(self.cfg.kernel, actions, packed) > 1 {
             let i = actions.iter().position(|&a| a != 0 && a != 1).unwrap_or(0);
             return Err(CoreError::InEnv {
                 index: i,
@@ -959,22 +1052,17 @@ impl VectorEnv for CartPoleVec {
                 }),
             });
         }
-        let cfg = self.cfg;
-        match &mut self.pool {
-            None => step_lanes(&cfg, self.lanes.all(), &self.packed),
-            Some(pool) => {
-                let raw = self.lanes.raw();
-                let tasks = &self.tasks;
-                let actions = &self.packed;
-                let run = pool.run(&|t| {
-                    let r = tasks[t].clone();
-                    // SAFETY: the tasks' ranges are disjoint and within the lanes, the pool
-                    // runs each task once per batch and returns after all of them, and
-                    // `self.lanes` is mutably borrowed (untouched) meanwhile.
-                    let lanes = unsafe { raw.range(r.clone()) };
-                    step_lanes(&cfg, lanes, &actions[r]);
-                });
-                if let Err(t) = run {
+        match &mut self.gang {
+            None => {
+                let cfg = self.cfg;
+                // SAFETY: as above.
+                let actions = unsafe { std::slice::from_raw_parts(self.packed, n) };
+                step_lanes(&cfg, self.lanes_mut(), actions);
+            }
+            Some(gang) => {
+                // The workers step their tasks through the same pointers (`StepJob::run`);
+                // `&mut self` keeps every other access out until `run` returns.
+                if let Err(t) = gang.run() {
                     self.ready = false;
                     return Err(CoreError::Worker {
                         chunk: t,
@@ -987,22 +1075,22 @@ impl VectorEnv for CartPoleVec {
     }
 
     fn observations(&self) -> &[f32] {
-        &self.lanes.obs
+        self.lanes().obs
     }
     fn rewards(&self) -> &[f64] {
-        &self.lanes.rewards
+        self.lanes().rewards
     }
     fn statuses(&self) -> &[Status] {
-        &self.lanes.statuses
+        self.lanes().statuses
     }
     fn final_observations(&self) -> &[f32] {
-        &self.lanes.final_obs
+        self.lanes().final_obs
     }
     fn final_mask(&self) -> &[bool] {
-        &self.lanes.final_mask
+        self.lanes().final_mask
     }
     fn reset_mask(&self) -> &[bool] {
-        &self.lanes.was_reset
+        self.lanes().was_reset
     }
     fn infos(&self) -> &[Info] {
         &self.infos
@@ -1011,10 +1099,10 @@ impl VectorEnv for CartPoleVec {
         &self.infos
     }
     fn episode_returns(&self) -> &[f64] {
-        &self.lanes.done_return
+        self.lanes().done_return
     }
     fn episode_lengths(&self) -> &[u64] {
-        &self.lanes.done_length
+        self.lanes().done_length
     }
 }
 

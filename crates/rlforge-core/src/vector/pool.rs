@@ -17,8 +17,8 @@
 //! epoch) is alive while the claimed task runs. A failed claim touches only atomics.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::{self, JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
@@ -262,6 +262,252 @@ impl Drop for Pool {
     }
 }
 
+/// A value on its own cache line.
+#[repr(align(64))]
+struct Line<T>(T);
+
+/// A persistent fork-join pool whose job is fixed at construction: [`Gang::run`] only
+/// publishes a new epoch, and each thread calls the job for its own tasks (then steals any
+/// task nobody has claimed). For lock-step batches of a few microseconds, where [`Pool`]'s
+/// per-batch closure costs a chain of cache-line transfers between cores before a worker
+/// can start (the batch on the caller's stack, the closure, the data it points to) and
+/// after it ends (a shared counter, the caller's `Thread` handle).
+///
+/// A `Gang` costs, per batch and worker, one line the caller writes (the epoch) and one
+/// the worker writes (its task's stamp), and no syscall while the threads spin.
+///
+/// # Protocol
+/// Task `t`'s stamp is `2e - 1` while batch `e` runs it and `2e` once it is done. A thread
+/// claims `t` in batch `e` by a compare-exchange from `2(e - 1)`, after a plain load shows
+/// that value (so that a thread checking another's task does not take its line away);
+/// `run` returns once every stamp is `2e`. A claim therefore proves batch `e` is unfinished,
+/// so the job runs only while `run` (and whatever borrow its caller holds) is live. Parking
+/// on either side uses a flag published before the last check (sequentially consistent on
+/// both sides), so an `unpark` is sent only to a thread that may be parked.
+pub struct Gang {
+    shared: Arc<GangShared>,
+    handles: Vec<JoinHandle<()>>,
+    threads: Vec<Thread>,
+    epoch: u64,
+}
+
+/// The job of a [`Gang`]: called with a task index.
+pub type Job = Box<dyn Fn(usize) + Send + Sync>;
+
+struct GangShared {
+    /// The running (or last) batch; `u64::MAX` asks workers to exit. Written by the caller.
+    epoch: Line<AtomicU64>,
+    /// Per task: `2e - 1` while batch `e` runs it, `2e` when done.
+    stamps: Box<[Line<AtomicU64>]>,
+    /// Per worker: set while it may be parked.
+    parked: Box<[Line<AtomicBool>]>,
+    /// Set while the caller may be parked waiting for tasks.
+    caller_parked: Line<AtomicBool>,
+    /// The thread to wake when `caller_parked` is set.
+    caller: Mutex<Option<Thread>>,
+    /// `task + 1` of a task that panicked in the running batch (0: none).
+    panicked: AtomicUsize,
+    job: Job,
+    participants: usize,
+    spin: Duration,
+    started: AtomicUsize,
+}
+
+impl GangShared {
+    fn tasks(&self) -> usize {
+        self.stamps.len()
+    }
+
+    /// Claims and runs, in batch `e`, first participant `p`'s own tasks, then any other.
+    #[inline]
+    fn work(&self, p: usize, e: u64) {
+        let n = self.tasks();
+        let own = p * n / self.participants..(p + 1) * n / self.participants;
+        let order = own.clone().chain(own.end..n).chain(0..own.start);
+        let (free, running, done) = (2 * (e - 1), 2 * e - 1, 2 * e);
+        for t in order {
+            let stamp = &self.stamps[t].0;
+            if stamp.load(Ordering::Relaxed) != free
+                || stamp
+                    .compare_exchange(free, running, Ordering::AcqRel, Ordering::Relaxed)
+                    .is_err()
+            {
+                continue;
+            }
+            if catch_unwind(AssertUnwindSafe(|| (self.job)(t))).is_err() {
+                self.panicked.store(t + 1, Ordering::Relaxed);
+            }
+            stamp.store(done, Ordering::SeqCst);
+            if self.caller_parked.0.load(Ordering::SeqCst)
+                && let Some(th) = self
+                    .caller
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .as_ref()
+            {
+                th.unpark();
+            }
+        }
+    }
+
+    fn all_done(&self, e: u64) -> bool {
+        self.stamps
+            .iter()
+            .all(|s| s.0.load(Ordering::SeqCst) == 2 * e)
+    }
+}
+
+/// Spins until `ready()` or for `budget`; whether `ready()` held.
+#[inline]
+fn spin_for(budget: Duration, mut ready: impl FnMut() -> bool) -> bool {
+    if ready() {
+        return true;
+    }
+    let start = Instant::now();
+    loop {
+        for _ in 0..64 {
+            std::hint::spin_loop();
+            if ready() {
+                return true;
+            }
+        }
+        if start.elapsed() >= budget {
+            return false;
+        }
+    }
+}
+
+impl std::fmt::Debug for Gang {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Gang")
+            .field("workers", &self.handles.len())
+            .field("tasks", &self.shared.tasks())
+            .finish()
+    }
+}
+
+impl Gang {
+    /// A gang running `job` on `tasks >= 1` tasks per batch, on the caller plus `workers`
+    /// threads that spin `spin` for the next batch before they park.
+    pub fn new(workers: usize, tasks: usize, spin: Duration, job: Job) -> std::io::Result<Self> {
+        let shared = Arc::new(GangShared {
+            epoch: Line(AtomicU64::new(0)),
+            stamps: (0..tasks.max(1)).map(|_| Line(AtomicU64::new(0))).collect(),
+            parked: (0..workers).map(|_| Line(AtomicBool::new(false))).collect(),
+            caller_parked: Line(AtomicBool::new(false)),
+            caller: Mutex::new(None),
+            panicked: AtomicUsize::new(0),
+            job,
+            participants: workers + 1,
+            spin,
+            started: AtomicUsize::new(0),
+        });
+        let mut gang = Gang {
+            shared,
+            handles: Vec::with_capacity(workers),
+            threads: Vec::with_capacity(workers),
+            epoch: 0,
+        };
+        let creator = thread::current();
+        for k in 1..=workers {
+            let shared = Arc::clone(&gang.shared);
+            let creator = creator.clone();
+            let h = thread::Builder::new()
+                .name(format!("rlforge-gang-{k}"))
+                .spawn(move || {
+                    shared.started.fetch_add(1, Ordering::AcqRel);
+                    creator.unpark();
+                    drop(creator);
+                    gang_worker(&shared, k)
+                })?;
+            gang.threads.push(h.thread().clone());
+            gang.handles.push(h);
+        }
+        while gang.shared.started.load(Ordering::Acquire) < workers {
+            thread::park();
+        }
+        Ok(gang)
+    }
+
+    /// Number of extra threads.
+    pub fn workers(&self) -> usize {
+        self.handles.len()
+    }
+
+    /// Runs the job once for every task; `Err(t)` if task `t` panicked (every other task
+    /// still ran).
+    pub fn run(&mut self) -> Result<(), usize> {
+        let s = &*self.shared;
+        if self.handles.is_empty() {
+            let mut failed = None;
+            for t in 0..s.tasks() {
+                if catch_unwind(AssertUnwindSafe(|| (s.job)(t))).is_err() && failed.is_none() {
+                    failed = Some(t);
+                }
+            }
+            return failed.map_or(Ok(()), Err);
+        }
+        self.epoch += 1;
+        let e = self.epoch;
+        s.panicked.store(0, Ordering::Relaxed);
+        s.epoch.0.store(e, Ordering::SeqCst);
+        for (k, th) in self.threads.iter().enumerate() {
+            if s.parked[k].0.load(Ordering::SeqCst) {
+                th.unpark();
+            }
+        }
+        s.work(0, e);
+        let done = |e| {
+            s.stamps
+                .iter()
+                .all(|st| st.0.load(Ordering::Acquire) == 2 * e)
+        };
+        if !spin_for(s.spin, || done(e)) {
+            *s.caller.lock().unwrap_or_else(|e| e.into_inner()) = Some(thread::current());
+            s.caller_parked.0.store(true, Ordering::SeqCst);
+            while !s.all_done(e) {
+                thread::park();
+            }
+            s.caller_parked.0.store(false, Ordering::Relaxed);
+        }
+        match s.panicked.load(Ordering::Relaxed) {
+            0 => Ok(()),
+            t => Err(t - 1),
+        }
+    }
+}
+
+fn gang_worker(s: &GangShared, p: usize) {
+    let mut seen = 0u64;
+    loop {
+        if !spin_for(s.spin, || s.epoch.0.load(Ordering::Acquire) != seen) {
+            s.parked[p - 1].0.store(true, Ordering::SeqCst);
+            while s.epoch.0.load(Ordering::SeqCst) == seen {
+                thread::park();
+            }
+            s.parked[p - 1].0.store(false, Ordering::Relaxed);
+        }
+        let e = s.epoch.0.load(Ordering::Acquire);
+        if e == u64::MAX {
+            return;
+        }
+        seen = e;
+        s.work(p, e);
+    }
+}
+
+impl Drop for Gang {
+    fn drop(&mut self) {
+        self.shared.epoch.0.store(u64::MAX, Ordering::SeqCst);
+        for t in &self.threads {
+            t.unpark();
+        }
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -310,5 +556,40 @@ mod tests {
         assert_eq!(pool.run(&|_| {}), Ok(()));
         let mut alone = Pool::new(0, 3, Duration::ZERO).unwrap();
         assert_eq!(alone.run(&|k| assert!(k != 1)), Err(1));
+    }
+
+    #[test]
+    fn gang_runs_every_task_once_per_batch() {
+        for (workers, tasks, spin) in [(1, 2, 20), (2, 7, 20), (3, 2, 20), (1, 3, 0), (0, 4, 0)] {
+            let counts: Arc<Vec<AtomicU64>> =
+                Arc::new((0..tasks).map(|_| AtomicU64::new(0)).collect());
+            let c = Arc::clone(&counts);
+            let job: Job = Box::new(move |k| {
+                if spin == 0 {
+                    std::thread::sleep(Duration::from_micros(30));
+                }
+                c[k].fetch_add(1, Ordering::Relaxed);
+            });
+            let mut gang = Gang::new(workers, tasks, Duration::from_micros(spin), job).unwrap();
+            for _ in 0..300 {
+                gang.run().unwrap();
+            }
+            drop(gang);
+            for c in counts.iter() {
+                assert_eq!(c.load(Ordering::Relaxed), 300);
+            }
+        }
+    }
+
+    #[test]
+    fn gang_reports_panics_and_survives() {
+        let job: Job = Box::new(|k| {
+            if k == 1 {
+                panic!("task 1 panics");
+            }
+        });
+        let mut gang = Gang::new(1, 3, Duration::from_micros(10), job).unwrap();
+        assert_eq!(gang.run(), Err(1));
+        assert_eq!(gang.run(), Err(1));
     }
 }
