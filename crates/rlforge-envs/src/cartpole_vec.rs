@@ -25,8 +25,9 @@
 //! never contracts `a * b + c` by itself) and otherwise [`Kernel::Libm`], the
 //! same passes calling `f64::sin`/`f64::cos` ([`Kernel::Portable`], the certified kernel
 //! with Dekker's products on the baseline target, is slower than libm there).
-//! With `threads > 1` the blocks are split into one contiguous task per thread (at least
-//! 128 envs each) run on a [`Gang`], a persistent pool whose job (step the lanes of task
+//! With `threads > 1` the envs are split into one contiguous task per thread (at least
+//! 128 envs each; the calling thread's share adapts to how long the workers take, see the
+//! private `Balance`) run on a [`Gang`], a persistent pool whose job (step the lanes of task
 //! `t`) is fixed when the env is built, so that a step costs each worker one cache line
 //! written by the caller (the epoch) and one written back (its task's stamp): each thread
 //! claims its own task first and then takes any task nobody has claimed yet, idle workers
@@ -42,6 +43,8 @@
 mod sincos;
 
 use std::ops::Range;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use rlforge_core::error::check_len;
@@ -63,6 +66,68 @@ const MIN_TASK: usize = 128;
 
 /// How long an idle worker spins for the next step before it parks.
 const SPIN: Duration = Duration::from_micros(50);
+
+/// Envs the caller's share moves by, at most once per [`BALANCE_WINDOW`] steps.
+const SPLIT_STEP: usize = 8;
+
+/// Steps over which [`Balance`] counts how often the caller waited.
+const BALANCE_WINDOW: u32 = 64;
+
+/// Balances the caller's share of the envs against the workers'.
+///
+/// The caller starts its task at once, while a worker starts only once the new epoch has
+/// crossed cores and ends with one more crossing, and the caller alone packs the actions:
+/// how the two compare depends on the machine. So the caller's share adapts: over each
+/// window of [`BALANCE_WINDOW`] steps, if the caller found a worker's task still running
+/// in more than 5/8 of them it takes [`SPLIT_STEP`] more envs, in fewer than 3/8 it gives
+/// that many away (each move shifts a few cache lines of state to the other core). On this
+/// 2-core VM, fixed shares of 512 + 32 and 512 + 64 caller envs ran at a geometric mean of
+/// 82.6 and 83.6 M steps/s against 75.9 M for 512 (six rounds each, 1,024 envs).
+#[derive(Clone, Copy, Debug)]
+struct Balance {
+    steps: u32,
+    waited: u32,
+    min: usize,
+    max: usize,
+}
+
+impl Balance {
+    fn new(num_envs: usize, threads: usize) -> Self {
+        // Every task keeps at least half a block per thread's even share.
+        let share = num_envs / threads.max(1);
+        let min = (share / 2).max(SPLIT_STEP) / SPLIT_STEP * SPLIT_STEP;
+        let max = num_envs.saturating_sub(min * (threads.max(2) - 1));
+        Self {
+            steps: 0,
+            waited: 0,
+            min,
+            max,
+        }
+    }
+
+    /// Counts one step and moves `split` at the end of a window.
+    #[inline]
+    fn record(&mut self, waited: bool, split: &AtomicUsize) {
+        self.steps += 1;
+        self.waited += u32::from(waited);
+        if self.steps < BALANCE_WINDOW {
+            return;
+        }
+        let b = split.load(Ordering::Relaxed);
+        let next = if self.waited * 8 > self.steps * 5 {
+            (b + SPLIT_STEP).min(self.max)
+        } else if self.waited * 8 < self.steps * 3 {
+            b.saturating_sub(SPLIT_STEP).max(self.min)
+        } else {
+            b
+        };
+        if next != b {
+            split.store(next, Ordering::Relaxed);
+        }
+        self.steps = 0;
+        self.waited = 0;
+    }
+}
 
 /// Which implementation of the step loop runs. Every kernel gives the same bits.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -270,7 +335,7 @@ impl<'a> LanesMut<'a> {
     }
 
     /// The lanes of envs `r` (a sub-range of `0..len`).
-    #[inline]
+    #[inline(always)]
     fn range(&mut self, r: Range<usize>) -> LanesMut<'_> {
         let o = r.start * 4..r.end * 4;
         LanesMut {
@@ -294,7 +359,7 @@ impl<'a> LanesMut<'a> {
     }
 
     /// Draws env `j`'s reset state from its generator and writes its observation.
-    #[inline]
+    #[inline(always)]
     fn reset_env(&mut self, j: usize) {
         let r = &mut self.rngs[j];
         self.x[j] = r.uniform_range(RESET_LOW, RESET_HIGH);
@@ -398,6 +463,9 @@ pub struct CartPoleVec {
     /// Worker threads (with `threads > 1`); declared first, so they exit before the
     /// buffers they point into are freed.
     gang: Option<Gang>,
+    /// The workers' job (with `threads > 1`), for moving the caller's share.
+    job: Option<Arc<StepJob>>,
+    balance: Balance,
     cfg: Config,
     /// Every access to the lanes goes through these pointers (see [`RawLanes`]).
     raw: RawLanes,
@@ -422,11 +490,18 @@ unsafe impl Send for CartPoleVec {}
 unsafe impl Sync for CartPoleVec {}
 
 /// The job the workers run: step the envs of one task.
+///
+/// Task 0, the calling thread's, is envs `0..split`; the workers' tasks split the rest
+/// evenly. `split` moves by [`SPLIT_STEP`] envs between steps (see [`Balance`]); it is
+/// written only by the caller, between batches, and read by the job after the batch's epoch
+/// (whose publication orders it).
+#[derive(Debug)]
 struct StepJob {
     cfg: Config,
     raw: RawLanes,
     packed: *const u8,
-    tasks: Vec<Range<usize>>,
+    workers: usize,
+    split: AtomicUsize,
 }
 
 // SAFETY: see `CartPoleVec::step`: a task's lanes and actions are touched only by the thread
@@ -436,8 +511,19 @@ unsafe impl Send for StepJob {}
 unsafe impl Sync for StepJob {}
 
 impl StepJob {
+    /// Envs of task `t`.
+    #[inline]
+    fn task(&self, t: usize) -> Range<usize> {
+        let b = self.split.load(Ordering::Relaxed);
+        if t == 0 {
+            return 0..b;
+        }
+        let (rest, k) = (self.raw.n - b, t - 1);
+        b + k * rest / self.workers..b + (k + 1) * rest / self.workers
+    }
+
     fn run(&self, t: usize) {
-        let r = self.tasks[t].clone();
+        let r = self.task(t);
         // SAFETY: the tasks' ranges are disjoint and within the lanes, each is claimed by
         // one thread per batch, and the batch runs only inside `CartPoleVec::step` (a
         // `Gang` claim proves its `run` is live), after the caller packed the actions and
@@ -512,45 +598,43 @@ impl CartPoleVec {
             next_step: opts.autoreset == AutoresetMode::NextStep,
             kernel,
         };
-        // One task of whole blocks per thread (at least MIN_TASK envs each): each thread
+        // One contiguous task per thread (at least MIN_TASK envs each): each thread
         // keeps its envs in its own cache, and a thread that is late has its task taken
         // whole by one that is done. With 2 threads and 1,024 envs this ran 67.7 M steps/s
         // against 64.7 M with 2 tasks per thread and 55.8 M with 4 (`rlforge bench-env
         // CartPole-v1 --num-envs 1024 --threads 2 --steps 10000 --repeat 3`, same minute):
         // finer tasks get stolen, and each stolen task moves its envs to the other core.
         let threads = opts.threads.min(num_envs.div_ceil(MIN_TASK)).max(1);
-        let n_tasks = threads;
-        let blocks = num_envs.div_ceil(BLOCK);
-        let tasks: Vec<Range<usize>> = (0..n_tasks)
-            .map(|t| {
-                let b0 = t * blocks / n_tasks;
-                let b1 = (t + 1) * blocks / n_tasks;
-                (b0 * BLOCK).min(num_envs)..(b1 * BLOCK).min(num_envs)
-            })
-            .collect();
         let mut lanes = Lanes::new(num_envs);
         let raw = lanes.raw();
         let mut packed_buf = vec![0u8; num_envs];
         let packed = packed_buf.as_mut_ptr();
-        let gang = if n_tasks > 1 {
-            let job = StepJob {
+        let (gang, job) = if threads > 1 {
+            // The caller's task starts at its share in whole blocks.
+            let split = num_envs.div_ceil(BLOCK) / threads * BLOCK;
+            let job = Arc::new(StepJob {
                 cfg,
                 raw,
                 packed,
-                tasks,
-            };
-            let job: Job = Box::new(move |t| job.run(t));
-            Some(
-                Gang::new(threads - 1, n_tasks, SPIN, job).map_err(|e| CoreError::Worker {
+                workers: threads - 1,
+                split: AtomicUsize::new(split),
+            });
+            let j = Arc::clone(&job);
+            let run: Job = Box::new(move |t| j.run(t));
+            let gang =
+                Gang::new(threads - 1, threads, SPIN, run).map_err(|e| CoreError::Worker {
                     chunk: 0,
                     reason: format!("could not spawn worker threads: {e}"),
-                })?,
-            )
+                })?;
+            (Some(gang), Some(job))
         } else {
-            None
+            (None, None)
         };
+        let balance = Balance::new(num_envs, threads);
         Ok(Self {
             gang,
+            job,
+            balance,
             cfg,
             raw,
             _lanes: lanes,
@@ -1062,12 +1146,19 @@ impl VectorEnv for CartPoleVec {
             Some(gang) => {
                 // The workers step their tasks through the same pointers (`StepJob::run`);
                 // `&mut self` keeps every other access out until `run` returns.
-                if let Err(t) = gang.run() {
-                    self.ready = false;
-                    return Err(CoreError::Worker {
-                        chunk: t,
-                        reason: "a CartPoleVec step task panicked".into(),
-                    });
+                match gang.run() {
+                    Ok(waited) => {
+                        if let Some(job) = &self.job {
+                            self.balance.record(waited, &job.split);
+                        }
+                    }
+                    Err(t) => {
+                        self.ready = false;
+                        return Err(CoreError::Worker {
+                            chunk: t,
+                            reason: "a CartPoleVec step task panicked".into(),
+                        });
+                    }
                 }
             }
         }
@@ -1274,10 +1365,41 @@ mod tests {
             }
             (v.threads(), trace)
         };
+        // 300 steps span four balancing windows, so the caller's share may move.
         let (t1, one) = run(1);
+        let (t2, two) = run(2);
         let (t3, three) = run(3);
-        assert_eq!((t1, t3), (1, 3));
+        assert_eq!((t1, t2, t3), (1, 2, 3));
+        assert!(one == two);
         assert!(one == three);
+    }
+
+    #[test]
+    fn balance_moves_the_callers_share_within_bounds() {
+        let mut bal = Balance::new(1024, 2);
+        assert_eq!((bal.min, bal.max), (256, 768));
+        let split = AtomicUsize::new(512);
+        let window = |bal: &mut Balance, waits: u32| {
+            for k in 0..BALANCE_WINDOW {
+                bal.record(k < waits, &split);
+            }
+            split.load(Ordering::Relaxed)
+        };
+        // The caller waited in 48/64 steps: it takes 8 more envs; 32/64 keeps the share.
+        assert_eq!(window(&mut bal, 48), 520);
+        assert_eq!(window(&mut bal, 32), 520);
+        assert_eq!(window(&mut bal, 10), 512);
+        for _ in 0..100 {
+            window(&mut bal, 64);
+        }
+        assert_eq!(split.load(Ordering::Relaxed), 768);
+        for _ in 0..100 {
+            window(&mut bal, 0);
+        }
+        assert_eq!(split.load(Ordering::Relaxed), 256);
+        // Three threads: each worker keeps at least half its share.
+        let bal = Balance::new(1024, 3);
+        assert_eq!((bal.min, bal.max), (168, 1024 - 2 * 168));
     }
 
     #[test]

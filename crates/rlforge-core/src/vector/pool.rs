@@ -434,9 +434,10 @@ impl Gang {
         self.handles.len()
     }
 
-    /// Runs the job once for every task; `Err(t)` if task `t` panicked (every other task
-    /// still ran).
-    pub fn run(&mut self) -> Result<(), usize> {
+    /// Runs the job once for every task; `Ok(waited)` says whether the caller, done with
+    /// its own tasks, found another's still running (callers balance their tasks with it);
+    /// `Err(t)` if task `t` panicked (every other task still ran).
+    pub fn run(&mut self) -> Result<bool, usize> {
         let s = &*self.shared;
         if self.handles.is_empty() {
             let mut failed = None;
@@ -445,7 +446,7 @@ impl Gang {
                     failed = Some(t);
                 }
             }
-            return failed.map_or(Ok(()), Err);
+            return failed.map_or(Ok(false), Err);
         }
         self.epoch += 1;
         let e = self.epoch;
@@ -462,7 +463,8 @@ impl Gang {
                 .iter()
                 .all(|st| st.0.load(Ordering::Acquire) == 2 * e)
         };
-        if !spin_for(s.spin, || done(e)) {
+        let waited = !done(e);
+        if waited && !spin_for(s.spin, || done(e)) {
             *s.caller.lock().unwrap_or_else(|e| e.into_inner()) = Some(thread::current());
             s.caller_parked.0.store(true, Ordering::SeqCst);
             while !s.all_done(e) {
@@ -471,7 +473,7 @@ impl Gang {
             s.caller_parked.0.store(false, Ordering::Relaxed);
         }
         match s.panicked.load(Ordering::Relaxed) {
-            0 => Ok(()),
+            0 => Ok(waited),
             t => Err(t - 1),
         }
     }
@@ -591,5 +593,7 @@ mod tests {
         let mut gang = Gang::new(1, 3, Duration::from_micros(10), job).unwrap();
         assert_eq!(gang.run(), Err(1));
         assert_eq!(gang.run(), Err(1));
+        let mut alone = Gang::new(0, 2, Duration::ZERO, Box::new(|_| {})).unwrap();
+        assert_eq!(alone.run(), Ok(false));
     }
 }
