@@ -60,20 +60,43 @@ pub struct Args {
     seed: u64,
 }
 
-/// `BITS[b][j]` is bit `j` of the byte `b`.
-static BITS: [[i64; 8]; 256] = {
-    let mut t = [[0i64; 8]; 256];
-    let mut b = 0;
-    while b < 256 {
-        let mut j = 0;
-        while j < 8 {
-            t[b][j] = ((b >> j) & 1) as i64;
-            j += 1;
+/// `out[j] = start + bit j of bits` (`out.len() <= 64`), vectorised with AVX-512 or AVX2
+/// where the CPU has them (the binary is built for baseline x86-64). With 2 threads and
+/// 1,024 CartPole envs the baseline build's fill from a 256 x 8 table took 4.1% of the
+/// samples of `perf record` over the whole run (0.9 µs of an 11 µs step, during which the
+/// worker thread waits for the next step).
+fn fill_binary(bits: u64, start: i64, out: &mut [i64]) {
+    #[inline(always)]
+    fn fill(bits: u64, start: i64, out: &mut [i64]) {
+        for (j, a) in out.iter_mut().enumerate() {
+            *a = start + ((bits >> j) & 1) as i64;
         }
-        b += 1;
     }
-    t
-};
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx2")]
+    fn fill_avx512(bits: u64, start: i64, out: &mut [i64]) {
+        fill(bits, start, out)
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn fill_avx2(bits: u64, start: i64, out: &mut [i64]) {
+        fill(bits, start, out)
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU has the features the function is compiled for.
+            return unsafe { fill_avx512(bits, start, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above.
+            return unsafe { fill_avx2(bits, start, out) };
+        }
+    }
+    fill(bits, start, out)
+}
 
 /// Random actions for every env, drawn from one generator.
 struct Actions {
@@ -104,18 +127,11 @@ impl Actions {
     fn next(&mut self) -> ActionsRef<'_> {
         match &self.space {
             Space::Discrete(d) if d.n() == 2 => {
-                // One u64 gives 64 binary actions, eight at a time from a table (this
-                // runs on the thread that steps the vector env, between steps: the
-                // shift-per-action loop took 7% of a 1-thread CartPoleVec run).
+                // One u64 gives 64 binary actions (this runs on the thread that steps the
+                // vector env, between steps, so it delays every thread's next step).
                 let start = d.start();
                 for chunk in self.discrete.chunks_mut(64) {
-                    let bits = self.rng.next_u64().to_le_bytes();
-                    for (eight, &byte) in chunk.chunks_mut(8).zip(&bits) {
-                        let row = &BITS[usize::from(byte)][..eight.len()];
-                        for (a, &b) in eight.iter_mut().zip(row) {
-                            *a = start + b;
-                        }
-                    }
+                    fill_binary(self.rng.next_u64(), start, chunk);
                 }
                 ActionsRef::Discrete(&self.discrete)
             }
