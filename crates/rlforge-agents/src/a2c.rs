@@ -13,7 +13,6 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use rlforge_core::Rng;
 use rlforge_nn::Parameters;
 use rlforge_nn::optim::{
     AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_grad_norm,
@@ -26,8 +25,8 @@ use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{
-    Boundary, Control, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
-    make_vector_env, notify,
+    Boundary, Control, EnvShape, Learner, RunOptions, Setup, TrainResult, UpdateMetrics,
+    boundary_seed, notify, setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -176,29 +175,25 @@ pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
 
 /// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
 pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-    let RunOptions {
-        mut callback,
-        env_factory,
-        resume_from,
-    } = opts;
     let (batch, num_updates) = config.validate()?;
-    let mut venv = make_vector_env(
-        &config.env_id,
-        env_factory,
-        config.num_envs,
-        config.env_threads,
+    // Networks and optimizer: init from stream 0, actions from stream 1.
+    let Setup {
+        mut venv,
+        mut policy,
+        mut rng,
+        mut callback,
+        resume_from,
+    } = setup(
+        opts,
+        EnvShape {
+            env_id: &config.env_id,
+            num_envs: config.num_envs,
+            env_threads: config.env_threads,
+        },
+        &config.policy,
+        seed,
     )?;
     let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-
-    // Networks and optimizer: init from stream 0, actions from stream 1.
-    let mut init_rng = Rng::child(seed, 0);
-    let mut rng = Rng::child(seed, 1);
-    let mut policy = Policy::new(
-        venv.single_observation_space(),
-        venv.single_action_space(),
-        &config.policy,
-        &mut init_rng,
-    )?;
     let rms = RmsPropConfig {
         lr: config.learning_rate,
         alpha: config.rms_prop_alpha,

@@ -38,8 +38,8 @@ use crate::gae::explained_variance;
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Minibatch, Normalizer, RolloutBuffer};
 use crate::train::{
-    Boundary, Control, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
-    make_vector_env, notify,
+    Boundary, Control, EnvShape, Learner, RunOptions, Setup, TrainResult, UpdateMetrics,
+    boundary_seed, notify, setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -303,29 +303,25 @@ pub fn train(config: &PpoConfig, seed: u64) -> Result<TrainResult> {
 
 /// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
 pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-    let RunOptions {
-        mut callback,
-        env_factory,
-        resume_from,
-    } = opts;
     let sizes = config.validate()?;
-    let mut venv = make_vector_env(
-        &config.env_id,
-        env_factory,
-        config.num_envs,
-        config.env_threads,
+    // Networks and optimizer: init from stream 0, actions and shuffles from stream 1.
+    let Setup {
+        mut venv,
+        mut policy,
+        mut rng,
+        mut callback,
+        resume_from,
+    } = setup(
+        opts,
+        EnvShape {
+            env_id: &config.env_id,
+            num_envs: config.num_envs,
+            env_threads: config.env_threads,
+        },
+        &config.policy,
+        seed,
     )?;
     let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-
-    // Networks and optimizer: init from stream 0, actions and shuffles from stream 1.
-    let mut init_rng = Rng::child(seed, 0);
-    let mut rng = Rng::child(seed, 1);
-    let mut policy = Policy::new(
-        venv.single_observation_space(),
-        venv.single_action_space(),
-        &config.policy,
-        &mut init_rng,
-    )?;
     let adam = AdamConfig {
         eps: config.adam_eps,
         ..AdamConfig::cleanrl(config.learning_rate)

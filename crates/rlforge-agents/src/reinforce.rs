@@ -90,8 +90,8 @@ use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{
-    Boundary, Control, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
-    make_vector_env, notify,
+    Boundary, Control, EnvShape, Learner, RunOptions, Setup, TrainResult, UpdateMetrics,
+    boundary_seed, notify, setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -493,29 +493,25 @@ pub fn train_with(
     seed: u64,
     opts: RunOptions<'_>,
 ) -> Result<TrainResult> {
-    let RunOptions {
-        mut callback,
-        env_factory,
-        resume_from,
-    } = opts;
     config.validate()?;
-    let mut venv = make_vector_env(
-        &config.env_id,
-        env_factory,
-        config.num_envs,
-        config.env_threads,
+    // Networks and optimizer: init from stream 0, actions from stream 1.
+    let Setup {
+        mut venv,
+        mut policy,
+        mut rng,
+        mut callback,
+        resume_from,
+    } = setup(
+        opts,
+        EnvShape {
+            env_id: &config.env_id,
+            num_envs: config.num_envs,
+            env_threads: config.env_threads,
+        },
+        &config.policy,
+        seed,
     )?;
     let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-
-    // Networks and optimizer: init from stream 0, actions from stream 1.
-    let mut init_rng = Rng::child(seed, 0);
-    let mut rng = Rng::child(seed, 1);
-    let mut policy = Policy::new(
-        venv.single_observation_space(),
-        venv.single_action_space(),
-        &config.policy,
-        &mut init_rng,
-    )?;
     let adam = AdamConfig {
         lr: config.learning_rate,
         eps: config.adam_eps,

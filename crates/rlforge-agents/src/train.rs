@@ -12,11 +12,57 @@ use rlforge_nn::optim::AnyOptimizer;
 
 use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
 use crate::error::Result;
-use crate::policy::Policy;
+use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 
 /// Builds env `index` of a vector env (used instead of the registry, e.g. for test envs).
 pub type EnvFactory<'a> = &'a (dyn Fn(usize) -> Result<Box<dyn Env>> + Sync);
+
+/// What the single-learner loops (PPO, A2C, actor-critic, REINFORCE) build first, the same
+/// way for all: the vector env, the policy initialised from generator stream 0 of the seed,
+/// and stream 1 for actions (and shuffles). The run options come apart here too.
+pub(crate) struct Setup<'a> {
+    pub venv: Box<dyn VectorEnv>,
+    pub policy: Policy,
+    pub rng: Rng,
+    pub callback: Option<&'a mut dyn Callback>,
+    pub resume_from: Option<PathBuf>,
+}
+
+/// The env part of a config: registry id, number of envs, env threads.
+pub(crate) struct EnvShape<'c> {
+    pub env_id: &'c str,
+    pub num_envs: usize,
+    pub env_threads: usize,
+}
+
+/// Builds the [`Setup`] of a run (after the caller validated its config).
+pub(crate) fn setup<'a>(
+    opts: RunOptions<'a>,
+    env: EnvShape<'_>,
+    policy: &PolicyConfig,
+    seed: u64,
+) -> Result<Setup<'a>> {
+    let RunOptions {
+        callback,
+        env_factory,
+        resume_from,
+    } = opts;
+    let venv = make_vector_env(env.env_id, env_factory, env.num_envs, env.env_threads)?;
+    let policy = Policy::new(
+        venv.single_observation_space(),
+        venv.single_action_space(),
+        policy,
+        &mut Rng::child(seed, 0),
+    )?;
+    Ok(Setup {
+        venv,
+        policy,
+        rng: Rng::child(seed, 1),
+        callback,
+        resume_from,
+    })
+}
 
 /// A `SameStep` vector env of `num_envs` envs from `factory` or, if `None`, from the
 /// registry id `env_id` (`TimeLimit` included, no `OrderEnforcing`). `threads <= 1` steps
