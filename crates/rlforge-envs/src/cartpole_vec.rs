@@ -67,7 +67,10 @@ const MIN_TASK: usize = 128;
 /// How long an idle worker spins for the next step before it parks.
 const SPIN: Duration = Duration::from_micros(50);
 
-/// Envs the caller's share moves by, at most once per [`BALANCE_WINDOW`] steps.
+/// Envs the caller's share moves by, at most once per [`BALANCE_WINDOW`] steps. With the
+/// lanes on cache-line boundaries, a split at a multiple of 8 shares no line of the 4- and
+/// 8-byte lanes between threads; a step of 64 (sharing none of the byte lanes either) ran
+/// at 0.965x of this one (geometric mean of 24 alternating `rlforge bench-env` pairs).
 const SPLIT_STEP: usize = 8;
 
 /// Steps over which [`Balance`] counts how often the caller waited.
@@ -242,9 +245,13 @@ struct Config {
     kernel: Resolved,
 }
 
-/// Per-env state and output buffers.
+/// Spare elements at the end of each lane buffer (for aligning its start).
+const PAD: usize = 64;
+
+/// Per-env state and output buffers (owned here, used through [`RawLanes`]).
 #[derive(Clone, Debug)]
 struct Lanes {
+    n: usize,
     x: Vec<f64>,
     x_dot: Vec<f64>,
     theta: Vec<f64>,
@@ -284,47 +291,63 @@ struct LanesMut<'a> {
 }
 
 impl Lanes {
+    /// Buffers for `n` envs, each `PAD` elements longer so that its lanes can start on a
+    /// cache line (see [`Lanes::raw`]).
     fn new(n: usize) -> Self {
+        let m = n + PAD;
         Self {
-            x: vec![0.0; n],
-            x_dot: vec![0.0; n],
-            theta: vec![0.0; n],
-            theta_dot: vec![0.0; n],
-            elapsed: vec![0; n],
+            n,
+            x: vec![0.0; m],
+            x_dot: vec![0.0; m],
+            theta: vec![0.0; m],
+            theta_dot: vec![0.0; m],
+            elapsed: vec![0; m],
             // The scalar env's stream before its first seeded reset.
-            rngs: vec![Rng::seed_from_u64(0); n],
-            obs: vec![0.0; n * 4],
-            rewards: vec![0.0; n],
-            statuses: vec![Status::Running; n],
-            autoreset: vec![false; n],
-            was_reset: vec![false; n],
-            final_obs: vec![0.0; n * 4],
-            final_mask: vec![false; n],
-            ep_return: vec![0.0; n],
-            done_return: vec![0.0; n],
-            done_length: vec![0; n],
+            rngs: vec![Rng::seed_from_u64(0); m],
+            obs: vec![0.0; n * 4 + PAD],
+            rewards: vec![0.0; m],
+            statuses: vec![Status::Running; m],
+            autoreset: vec![false; m],
+            was_reset: vec![false; m],
+            final_obs: vec![0.0; n * 4 + PAD],
+            final_mask: vec![false; m],
+            ep_return: vec![0.0; m],
+            done_return: vec![0.0; m],
+            done_length: vec![0; m],
         }
     }
 
+    /// Pointers to the lanes, each buffer's first on a 64-byte boundary, so that threads
+    /// stepping neighbouring ranges split at a multiple of [`SPLIT_STEP`] envs share no
+    /// cache line of any buffer wider than a byte per env. Against the allocator's 16-byte
+    /// alignment: 1.077x at 2 threads and 1.032x at 1 (geometric means of 24 and 12
+    /// alternating `rlforge bench-env CartPole-v1 --num-envs 1024` pairs).
     fn raw(&mut self) -> RawLanes {
+        fn line<T>(v: &mut [T]) -> *mut T {
+            let p = v.as_mut_ptr();
+            // `PAD` elements of at least one byte cover any offset to the next line.
+            let off = p.align_offset(64).min(PAD);
+            // SAFETY: `off <= PAD` and every buffer has `PAD` spare elements.
+            unsafe { p.add(off) }
+        }
         RawLanes {
-            n: self.x.len(),
-            x: self.x.as_mut_ptr(),
-            x_dot: self.x_dot.as_mut_ptr(),
-            theta: self.theta.as_mut_ptr(),
-            theta_dot: self.theta_dot.as_mut_ptr(),
-            elapsed: self.elapsed.as_mut_ptr(),
-            rngs: self.rngs.as_mut_ptr(),
-            obs: self.obs.as_mut_ptr(),
-            rewards: self.rewards.as_mut_ptr(),
-            statuses: self.statuses.as_mut_ptr(),
-            autoreset: self.autoreset.as_mut_ptr(),
-            was_reset: self.was_reset.as_mut_ptr(),
-            final_obs: self.final_obs.as_mut_ptr(),
-            final_mask: self.final_mask.as_mut_ptr(),
-            ep_return: self.ep_return.as_mut_ptr(),
-            done_return: self.done_return.as_mut_ptr(),
-            done_length: self.done_length.as_mut_ptr(),
+            n: self.n,
+            x: line(&mut self.x),
+            x_dot: line(&mut self.x_dot),
+            theta: line(&mut self.theta),
+            theta_dot: line(&mut self.theta_dot),
+            elapsed: line(&mut self.elapsed),
+            rngs: line(&mut self.rngs),
+            obs: line(&mut self.obs),
+            rewards: line(&mut self.rewards),
+            statuses: line(&mut self.statuses),
+            autoreset: line(&mut self.autoreset),
+            was_reset: line(&mut self.was_reset),
+            final_obs: line(&mut self.final_obs),
+            final_mask: line(&mut self.final_mask),
+            ep_return: line(&mut self.ep_return),
+            done_return: line(&mut self.done_return),
+            done_length: line(&mut self.done_length),
         }
     }
 }
