@@ -99,7 +99,9 @@ impl Balance {
         // Every task keeps at least half a block per thread's even share.
         let share = num_envs / threads.max(1);
         let min = (share / 2).max(SPLIT_STEP) / SPLIT_STEP * SPLIT_STEP;
-        let max = num_envs.saturating_sub(min * (threads.max(2) - 1));
+        // Rounded down to a multiple of SPLIT_STEP too, so the caller's boundary stays on
+        // one (`min` is one, and `num_envs - min * (threads - 1) >= min`).
+        let max = num_envs.saturating_sub(min * (threads.max(2) - 1)) / SPLIT_STEP * SPLIT_STEP;
         Self {
             steps: 0,
             waited: 0,
@@ -323,10 +325,17 @@ impl Lanes {
     /// alignment: 1.077x at 2 threads and 1.032x at 1 (geometric means of 24 and 12
     /// alternating `rlforge bench-env CartPole-v1 --num-envs 1024` pairs).
     fn raw(&mut self) -> RawLanes {
-        fn line<T>(v: &mut [T]) -> *mut T {
+        // `Vec::as_mut_ptr`, not the slice's: it materialises no `&mut [T]`, so the
+        // pointers carry the `Vec`'s own permission and a later read through the `Vec`
+        // (e.g. the derived `Debug`) does not invalidate them (Tree Borrows).
+        fn line<T>(v: &mut Vec<T>) -> *mut T {
             let p = v.as_mut_ptr();
-            // `PAD` elements of at least one byte cover any offset to the next line.
-            let off = p.align_offset(64).min(PAD);
+            // `PAD` elements of at least one byte cover any offset to the next line; when no
+            // offset reaches one (usize::MAX, e.g. the 32-byte Rng at 16 mod 64) stay put.
+            let off = match p.align_offset(64) {
+                o if o <= PAD => o,
+                _ => 0,
+            };
             // SAFETY: `off <= PAD` and every buffer has `PAD` spare elements.
             unsafe { p.add(off) }
         }
@@ -481,7 +490,6 @@ impl RawLanes {
 
 /// `N` CartPole envs with a `max_episode_steps` time limit, stepped as a batch.
 /// See the [module docs](self).
-#[derive(Debug)]
 pub struct CartPoleVec {
     /// Worker threads (with `threads > 1`); declared first, so they exit before the
     /// buffers they point into are freed.
@@ -503,6 +511,22 @@ pub struct CartPoleVec {
     observation_space: Space,
     action_space: Space,
     ready: bool,
+}
+
+impl std::fmt::Debug for CartPoleVec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CartPoleVec")
+            .field("num_envs", &self.raw.n)
+            .field("threads", &self.threads)
+            .field("kernel", &self.kernel())
+            .field("next_step", &self.cfg.next_step)
+            .field(
+                "split",
+                &self.job.as_ref().map(|j| j.split.load(Ordering::Relaxed)),
+            )
+            .field("ready", &self.ready)
+            .finish_non_exhaustive()
+    }
 }
 
 // SAFETY: the raw pointers point into buffers this value owns; workers use them only while
@@ -1462,5 +1486,140 @@ mod tests {
             Err(CoreError::InEnv { index: 0, .. })
         ));
         assert!(v.step(ActionsRef::Continuous(&[0.0, 0.0])).is_err());
+    }
+
+    /// Every (num_envs, threads) `with_options` allows: the first split and any split
+    /// Balance can reach give disjoint, covering, non-empty tasks.
+    #[test]
+    fn balance_bounds_and_tasks_for_every_size() {
+        for n in 1..=6000usize {
+            for req in 2..=24usize {
+                let threads = req.min(n.div_ceil(MIN_TASK)).max(1);
+                if threads < 2 {
+                    continue;
+                }
+                let split0 = n.div_ceil(BLOCK) / threads * BLOCK;
+                let bal = Balance::new(n, threads);
+                assert!(
+                    bal.min >= SPLIT_STEP && bal.min <= bal.max,
+                    "{n} {threads} {bal:?}"
+                );
+                assert!(
+                    bal.min <= split0 && split0 <= bal.max,
+                    "{n} {threads} {split0} {bal:?}"
+                );
+                assert_eq!(bal.max % SPLIT_STEP, 0, "{n} {threads}");
+                let raw = RawLanes {
+                    n,
+                    x: std::ptr::null_mut(),
+                    x_dot: std::ptr::null_mut(),
+                    theta: std::ptr::null_mut(),
+                    theta_dot: std::ptr::null_mut(),
+                    elapsed: std::ptr::null_mut(),
+                    rngs: std::ptr::null_mut(),
+                    obs: std::ptr::null_mut(),
+                    rewards: std::ptr::null_mut(),
+                    statuses: std::ptr::null_mut(),
+                    autoreset: std::ptr::null_mut(),
+                    was_reset: std::ptr::null_mut(),
+                    final_obs: std::ptr::null_mut(),
+                    final_mask: std::ptr::null_mut(),
+                    ep_return: std::ptr::null_mut(),
+                    done_return: std::ptr::null_mut(),
+                    done_length: std::ptr::null_mut(),
+                };
+                let job = StepJob {
+                    cfg: CartPoleVec::new(1).unwrap().cfg,
+                    raw,
+                    packed: std::ptr::null(),
+                    workers: threads - 1,
+                    split: AtomicUsize::new(split0),
+                };
+                // Every split the controller can produce: split0 +- k*8 clamped.
+                let mut reach = vec![split0, bal.min, bal.max];
+                let mut b = split0;
+                while b < bal.max {
+                    b = (b + SPLIT_STEP).min(bal.max);
+                    reach.push(b);
+                }
+                let mut b = bal.max;
+                while b > bal.min {
+                    b = b.saturating_sub(SPLIT_STEP).max(bal.min);
+                    reach.push(b);
+                }
+                for b in reach {
+                    job.split.store(b, Ordering::Relaxed);
+                    let mut next = 0;
+                    for t in 0..threads {
+                        let r = job.task(t);
+                        assert_eq!(r.start, next, "{n} {threads} split {b} task {t}");
+                        assert!(r.end > r.start, "{n} {threads} split {b} task {t} empty");
+                        if t > 0 {
+                            assert!(r.len() >= bal.min, "{n} {threads} split {b} task {t} {r:?}");
+                        }
+                        next = r.end;
+                    }
+                    assert_eq!(next, n);
+                }
+            }
+        }
+    }
+
+    /// The split moved to an arbitrary in-bounds value before every step (not only by the
+    /// timing-driven controller): same bits as one thread, both autoreset modes.
+    #[test]
+    fn forced_split_moves_give_the_same_bits() {
+        for (n, threads) in [(700usize, 2usize), (1001, 3), (300, 2)] {
+            for mode in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+                let mk = |threads| {
+                    CartPoleVec::with_options(
+                        n,
+                        CartPoleVecOptions {
+                            threads,
+                            autoreset: mode,
+                            ..CartPoleVecOptions::default()
+                        },
+                    )
+                    .unwrap()
+                };
+                let (mut one, mut many) = (mk(1), mk(threads));
+                assert_eq!(many.threads(), threads);
+                one.reset(Some(21)).unwrap();
+                many.reset(Some(21)).unwrap();
+                let (lo, hi) = (many.balance.min, many.balance.max);
+                let mut rng = Rng::seed_from_u64(77);
+                let mut actions = vec![0i64; n];
+                for step in 0..400 {
+                    for a in actions.iter_mut() {
+                        *a = rng.below(2) as i64;
+                    }
+                    let b = lo + rng.below((hi - lo + 1) as u64) as usize;
+                    many.job.as_ref().unwrap().split.store(b, Ordering::Relaxed);
+                    one.step(ActionsRef::Discrete(&actions)).unwrap();
+                    many.step(ActionsRef::Discrete(&actions)).unwrap();
+                    let ctx = format!("n {n} threads {threads} {mode:?} step {step} split {b}");
+                    assert_eq!(bits(one.observations()), bits(many.observations()), "{ctx}");
+                    assert_eq!(one.rewards(), many.rewards(), "{ctx}");
+                    assert_eq!(one.statuses(), many.statuses(), "{ctx}");
+                    assert_eq!(one.reset_mask(), many.reset_mask(), "{ctx}");
+                    assert_eq!(one.final_mask(), many.final_mask(), "{ctx}");
+                    assert_eq!(
+                        bits(one.final_observations()),
+                        bits(many.final_observations()),
+                        "{ctx}"
+                    );
+                    assert_eq!(one.episode_returns(), many.episode_returns(), "{ctx}");
+                    assert_eq!(one.episode_lengths(), many.episode_lengths(), "{ctx}");
+                }
+                // Moved to another thread between steps (Send), then dropped there.
+                std::thread::spawn(move || {
+                    many.step(ActionsRef::Discrete(&vec![1; n])).unwrap();
+                    one.step(ActionsRef::Discrete(&vec![1; n])).unwrap();
+                    assert_eq!(bits(one.observations()), bits(many.observations()));
+                })
+                .join()
+                .unwrap();
+            }
+        }
     }
 }

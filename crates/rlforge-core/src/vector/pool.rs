@@ -334,8 +334,15 @@ impl GangShared {
             {
                 continue;
             }
-            if catch_unwind(AssertUnwindSafe(|| (self.job)(t))).is_err() {
-                self.panicked.store(t + 1, Ordering::Relaxed);
+            if let Err(payload) = catch_unwind(AssertUnwindSafe(|| (self.job)(t))) {
+                // The lowest panicking task, whichever thread ran it.
+                let _ = self
+                    .panicked
+                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |p| {
+                        (p == 0 || t + 1 < p).then_some(t + 1)
+                    });
+                // Dropping the payload could panic again and unwind out of the batch.
+                std::mem::forget(payload);
             }
             stamp.store(done, Ordering::SeqCst);
             if self.caller_parked.0.load(Ordering::SeqCst)
@@ -387,12 +394,12 @@ impl std::fmt::Debug for Gang {
 }
 
 impl Gang {
-    /// A gang running `job` on `tasks >= 1` tasks per batch, on the caller plus `workers`
+    /// A gang running `job` on `tasks` tasks per batch (none with 0), on the caller plus `workers`
     /// threads that spin `spin` for the next batch before they park.
     pub fn new(workers: usize, tasks: usize, spin: Duration, job: Job) -> std::io::Result<Self> {
         let shared = Arc::new(GangShared {
             epoch: Line(AtomicU64::new(0)),
-            stamps: (0..tasks.max(1)).map(|_| Line(AtomicU64::new(0))).collect(),
+            stamps: (0..tasks).map(|_| Line(AtomicU64::new(0))).collect(),
             parked: (0..workers).map(|_| Line(AtomicBool::new(false))).collect(),
             caller_parked: Line(AtomicBool::new(false)),
             caller: Mutex::new(None),
@@ -436,21 +443,25 @@ impl Gang {
 
     /// Runs the job once for every task; `Ok(waited)` says whether the caller, done with
     /// its own tasks, found another's still running (callers balance their tasks with it);
-    /// `Err(t)` if task `t` panicked (every other task still ran).
+    /// `Err(t)` if task `t` panicked, the lowest such `t` (every other task still ran).
     pub fn run(&mut self) -> Result<bool, usize> {
         let s = &*self.shared;
         if self.handles.is_empty() {
             let mut failed = None;
             for t in 0..s.tasks() {
-                if catch_unwind(AssertUnwindSafe(|| (s.job)(t))).is_err() && failed.is_none() {
-                    failed = Some(t);
+                if let Err(payload) = catch_unwind(AssertUnwindSafe(|| (s.job)(t))) {
+                    failed = failed.or(Some(t));
+                    std::mem::forget(payload);
                 }
             }
             return failed.map_or(Ok(false), Err);
         }
         self.epoch += 1;
         let e = self.epoch;
-        s.panicked.store(0, Ordering::Relaxed);
+        // Written only after a panic: the line is read by every worker in each batch.
+        if s.panicked.load(Ordering::Relaxed) != 0 {
+            s.panicked.store(0, Ordering::Relaxed);
+        }
         s.epoch.0.store(e, Ordering::SeqCst);
         for (k, th) in self.threads.iter().enumerate() {
             if s.parked[k].0.load(Ordering::SeqCst) {
@@ -595,5 +606,147 @@ mod tests {
         assert_eq!(gang.run(), Err(1));
         let mut alone = Gang::new(0, 2, Duration::ZERO, Box::new(|_| {})).unwrap();
         assert_eq!(alone.run(), Ok(false));
+    }
+}
+
+#[cfg(test)]
+mod gang_stress {
+    //! Stress tests of [`Gang`]'s protocol: parking paths, panics, callers on other threads.
+    use super::*;
+    use crate::Rng;
+    use std::sync::atomic::AtomicI64;
+
+    #[test]
+    fn gang_with_zero_tasks_runs_nothing() {
+        for workers in [0, 2] {
+            let calls = Arc::new(AtomicU64::new(0));
+            let c = calls.clone();
+            let mut g = Gang::new(
+                workers,
+                0,
+                Duration::ZERO,
+                Box::new(move |_| {
+                    c.fetch_add(1, Ordering::SeqCst);
+                }),
+            )
+            .unwrap();
+            for _ in 0..10 {
+                assert_eq!(g.run(), Ok(false));
+            }
+            drop(g);
+            assert_eq!(calls.load(Ordering::SeqCst), 0, "workers {workers}");
+        }
+    }
+
+    fn plan(seed: u64, e: u64, t: usize) -> (u64, u64, bool) {
+        let mut r = Rng::child(seed, e * 64 + t as u64);
+        (r.below(8), r.below(200), r.below(50) == 0)
+    }
+
+    /// Random sleeps on both sides, zero or tiny spin so that both the
+    /// worker and the caller parking paths run; random panics; the gang moved between
+    /// calling threads. Every batch checks: each task ran exactly once, never outside `run`,
+    /// and nothing is still running when `run` returns.
+    /// Runs 2 s (`GANG_STRESS_SECS` for longer); the lowest panicking task is reported.
+    #[test]
+    fn gang_stress() {
+        let default_hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if info.payload().downcast_ref::<&str>() != Some(&"planned") {
+                default_hook(info);
+            }
+        }));
+        let deadline = Instant::now()
+            + Duration::from_secs(
+                std::env::var("GANG_STRESS_SECS")
+                    .ok()
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(2),
+            );
+        let mut rng = Rng::seed_from_u64(1);
+        let mut batches = 0u64;
+        let mut configs = 0u64;
+        while Instant::now() < deadline {
+            let workers = 1 + rng.below(3) as usize;
+            let tasks = 1 + rng.below(6) as usize;
+            let spin = [0, 0, 1, 5][rng.below(4) as usize];
+            let seed = rng.next_u64();
+            // batch number the caller is in (0: none), set by the test around `run`.
+            let inside = Arc::new(AtomicU64::new(0));
+            let counts: Arc<Vec<AtomicU64>> =
+                Arc::new((0..tasks).map(|_| AtomicU64::new(0)).collect());
+            let running = Arc::new(AtomicI64::new(0));
+            let bad = Arc::new(AtomicU64::new(0));
+            let (i2, c2, r2, b2) = (inside.clone(), counts.clone(), running.clone(), bad.clone());
+            let job: Job = Box::new(move |t| {
+                r2.fetch_add(1, Ordering::SeqCst);
+                let e = i2.load(Ordering::SeqCst);
+                if e == 0 {
+                    b2.fetch_add(1, Ordering::SeqCst); // ran outside run
+                }
+                let (kind, us, panics) = plan(seed, e, t);
+                match kind {
+                    0 => std::thread::sleep(Duration::from_micros(us)),
+                    1 => std::thread::yield_now(),
+                    _ => {}
+                }
+                let prev = c2[t].fetch_add(1, Ordering::SeqCst);
+                if prev + 1 != e {
+                    b2.fetch_add(1 << 20, Ordering::SeqCst); // ran twice / in a wrong batch
+                }
+                r2.fetch_sub(1, Ordering::SeqCst);
+                if panics {
+                    std::panic::panic_any("planned");
+                }
+            });
+            let gang = Gang::new(workers, tasks, Duration::from_micros(spin), job).unwrap();
+            let gang = std::sync::Mutex::new(gang);
+            let n = 200 + rng.below(800);
+            let mut e = 0u64;
+            // Move the gang between three calling threads (a new `caller` each time).
+            for _hop in 0..3 {
+                let hop_seed = rng.next_u64();
+                std::thread::scope(|sc| {
+                    sc.spawn(|| {
+                        let mut g = gang.lock().unwrap();
+                        let mut r = Rng::seed_from_u64(hop_seed);
+                        for _ in 0..n / 3 {
+                            e += 1;
+                            inside.store(e, Ordering::SeqCst);
+                            let res = g.run();
+                            inside.store(0, Ordering::SeqCst);
+                            assert_eq!(
+                                running.load(Ordering::SeqCst),
+                                0,
+                                "a task still runs after run returned"
+                            );
+                            for (t, c) in counts.iter().enumerate() {
+                                assert_eq!(c.load(Ordering::SeqCst), e, "task {t} batch {e}");
+                            }
+                            let planned: Vec<usize> =
+                                (0..tasks).filter(|&t| plan(seed, e, t).2).collect();
+                            match res {
+                                Ok(_) => assert!(planned.is_empty(), "batch {e}: missed panic"),
+                                Err(t) => assert_eq!(
+                                    planned.first(),
+                                    Some(&t),
+                                    "batch {e}: Err({t}), {planned:?}"
+                                ),
+                            }
+                            match r.below(6) {
+                                0 => std::thread::sleep(Duration::from_micros(r.below(300))),
+                                1 => std::thread::yield_now(),
+                                _ => {}
+                            }
+                        }
+                    });
+                });
+            }
+            batches += e;
+            drop(gang);
+            assert_eq!(bad.load(Ordering::SeqCst), 0);
+            configs += 1;
+        }
+        eprintln!("gang_stress: {configs} gangs, {batches} batches");
     }
 }
