@@ -2,9 +2,9 @@
 """Stable-Baselines3 reference learning curves and throughput for PPO and A2C on CartPole-v1.
 
 Writes crates/rlforge-agents/tests/data/sb3/cartpole_curves.json, the peer numbers that
-issue 4 compares rlforge against (sample efficiency: median eval curve over 20 seeds, with
-the first 5 also compared on their own; speed: training env-steps/s and time-to-solve,
-measured on the same machine, for the first 5 seeds).
+issue 4 compares rlforge against (sample efficiency: median eval curve over 40 seeds, with
+the first 5 and 20 also compared on their own; speed: training env-steps/s
+and time-to-solve, measured on the same machine, for the first 5 seeds).
 
 Usage
 -----
@@ -36,6 +36,13 @@ command, date and versions of the addition under ``added_seeds``. Seeds 5-19 wer
         --algos ppo --seeds 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19
     nice -n 19 /work/venv-nn/bin/python scripts/sb3_reference.py --add-seeds \
         --algos a2c --curve-steps 100000 --seeds 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19
+
+and seeds 20-39 of both (same protocol; about a minute per seed on a quiet box) so::
+
+    nice -n 15 /work/venv-nn/bin/python scripts/sb3_reference.py --add-seeds \
+        --algos a2c --curve-steps 100000 --seeds $(seq 20 39)
+    nice -n 15 /work/venv-nn/bin/python scripts/sb3_reference.py --add-seeds \
+        --algos ppo --seeds $(seq 20 39)
 
 ``--curve-steps N`` ends the curve runs after N env steps (``learn(total_timesteps=N)``)
 instead of the zoo's n_timesteps. It is refused for an algorithm whose settings contain a

@@ -1,7 +1,8 @@
 //! Sample efficiency against Stable-Baselines3 on CartPole-v1 (`#[ignore]`: a few minutes):
 //! PPO and A2C with rl-baselines3-zoo's settings (the same hyperparameters SB3 ran with in
-//! `scripts/sb3_reference.py`), seeds 0-19, a deterministic 20-episode evaluation at every
-//! 10k env steps, against SB3's curves for seeds 0-19 in `tests/data/sb3/cartpole_curves.json`.
+//! `scripts/sb3_reference.py`), a deterministic 20-episode evaluation at every 10k env steps,
+//! against SB3's curves in `tests/data/sb3/cartpole_curves.json`, on every seed recorded there
+//! for that algorithm (seeds 0..n, 0-39 for both now); our side runs the same seeds.
 //!
 //! The evaluated policy at each 10k mark is the one SB3's evaluation sees: its callback fires
 //! from `collect_rollouts` when `num_timesteps` reaches the mark, before the update of the
@@ -10,17 +11,22 @@
 //! after 390 (99,840 steps) at 100k; for A2C's 40-step rollouts, after 249 updates (9,960
 //! steps) at 10k.
 //!
-//! Prints, per algorithm, the median (min-max) per mark of both libraries over seeds 0-4 (the
-//! original 5-seed view) and over seeds 0-19, and for the 20 seeds a percentile-bootstrap 90%
-//! interval of the difference of medians (ours - SB3; seeds resampled independently on each
-//! side, since seed k of one library has nothing in common with seed k of the other). A mark
-//! is "ours >=" when the whole interval is at or above 0 ("(tie)" when it is exactly 0, both
-//! medians at the 500 ceiling in every resample), "ours <" when it is below 0, and "within
-//! noise" otherwise. With 10 marks per algorithm at 90% each, about one mark in ten is
-//! expected outside "within noise" by chance alone. Writes the 20-seed medians with
-//! interquartile bands to `docs/cartpole-vs-sb3.png`.
+//! Prints, per algorithm and for the first 5, 20 and 40 seeds (as far as recorded), the
+//! median (min-max) per mark of both libraries and a percentile-bootstrap 90% interval of the
+//! difference of medians (ours - SB3; seeds resampled independently on each side, since seed
+//! k of one library has nothing in common with seed k of the other), then one table of the
+//! three views side by side. A mark is "ours >=" when the whole interval is at or above 0
+//! ("(tie)" when it is exactly 0, both medians at the 500 ceiling in every resample), "ours <"
+//! when it is below 0, and "within noise" otherwise. With 10 marks per algorithm at 90% each,
+//! about one mark in ten is expected outside "within noise" by chance alone, so each view
+//! also compares the whole curve in one number per seed, its mean eval return over the 10
+//! marks (difference of means and of medians, 90% bootstrap intervals). Writes the
+//! medians over all recorded seeds with interquartile bands to `docs/cartpole-vs-sb3.png`.
 //!
 //! `cargo test --release -p rlforge-agents --test sb3_comparison -- --ignored --nocapture`
+//!
+//! The one test that is not ignored, `recorded_sb3_curves_are_complete`, only reads the JSON
+//! (milliseconds): every recorded seed of both algorithms has an evaluation at each mark.
 
 use std::path::Path;
 
@@ -34,9 +40,11 @@ use rlforge_core::rng::Rng;
 const EVERY: u64 = 10_000;
 const LAST: u64 = 100_000;
 const EPISODES: usize = 20;
-const SEEDS: u64 = 20;
-/// The first seeds, compared on their own as the original 5-seed comparison was.
-const FEW: u64 = 5;
+/// Seed counts compared on their own (the first `k` seeds), as far as the data reaches:
+/// the original 5-seed comparison, the 20-seed one, and 40 seeds.
+const VIEWS: [usize; 3] = [5, 20, 40];
+/// Seeds 0-4 get their own first-solved line, as in the original 5-seed comparison.
+const FEW: usize = 5;
 const BOOTSTRAP_RESAMPLES: usize = 10_000;
 const BOOTSTRAP_SEED: u64 = 20_240_917;
 
@@ -122,15 +130,39 @@ fn median(xs: &[f64]) -> f64 {
 /// Percentile-bootstrap 90% interval of `median(a) - median(b)`, `a` and `b` resampled
 /// independently.
 fn bootstrap_median_difference(a: &[f64], b: &[f64], rng: &mut Rng) -> (f64, f64) {
+    bootstrap_difference(a, b, median, rng)
+}
+
+/// Percentile-bootstrap 90% interval of `stat(a) - stat(b)`, `a` and `b` resampled
+/// independently.
+fn bootstrap_difference(
+    a: &[f64],
+    b: &[f64],
+    stat: fn(&[f64]) -> f64,
+    rng: &mut Rng,
+) -> (f64, f64) {
     let mut diffs: Vec<f64> = (0..BOOTSTRAP_RESAMPLES)
         .map(|_| {
             let ra: Vec<f64> = (0..a.len()).map(|_| a[rng.index(a.len())]).collect();
             let rb: Vec<f64> = (0..b.len()).map(|_| b[rng.index(b.len())]).collect();
-            median(&ra) - median(&rb)
+            stat(&ra) - stat(&rb)
         })
         .collect();
     diffs.sort_by(f64::total_cmp);
     (quantile(&diffs, 0.05), quantile(&diffs, 0.95))
+}
+
+fn mean(xs: &[f64]) -> f64 {
+    xs.iter().sum::<f64>() / xs.len() as f64
+}
+
+/// Each curve's mean eval return over the marks (area under the curve / span): one number
+/// per seed, so the whole curve is compared in one test instead of ten.
+fn curve_means(curves: &[Vec<(u64, f64)>]) -> Vec<f64> {
+    curves
+        .iter()
+        .map(|c| mean(&c.iter().map(|p| p.1).collect::<Vec<_>>()))
+        .collect()
 }
 
 /// The eval means of every curve at mark `k`.
@@ -144,8 +176,21 @@ fn median_range(xs: &[f64]) -> String {
     format!("{:.1} ({lo:.0}-{hi:.0})", median(xs))
 }
 
+/// The number of seeds recorded for `algo`, checking that they are `0..n`.
+fn recorded_seeds(data: &serde_json::Value, algo: &str) -> usize {
+    let seeds: Vec<u64> = data[algo]["seeds"]
+        .as_array()
+        .unwrap_or_else(|| panic!("no SB3 {algo} seed list"))
+        .iter()
+        .map(|s| s.as_u64().unwrap())
+        .collect();
+    let want: Vec<u64> = (0..seeds.len() as u64).collect();
+    assert_eq!(seeds, want, "SB3 {algo} seeds: expected 0..{}", seeds.len());
+    seeds.len()
+}
+
 /// SB3's curves of seeds `0..n`, cut at `LAST`, in seed order.
-fn sb3_curves(data: &serde_json::Value, algo: &str, n: u64) -> Vec<Vec<(u64, f64)>> {
+fn sb3_curves(data: &serde_json::Value, algo: &str, n: usize) -> Vec<Vec<(u64, f64)>> {
     (0..n)
         .map(|seed| {
             let c = data[algo]["curves"][seed.to_string()]
@@ -157,6 +202,55 @@ fn sb3_curves(data: &serde_json::Value, algo: &str, n: u64) -> Vec<Vec<(u64, f64
                 .collect()
         })
         .collect()
+}
+
+fn marks() -> Vec<u64> {
+    (1..=LAST / EVERY).map(|k| k * EVERY).collect()
+}
+
+fn read_sb3() -> serde_json::Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(root.join("tests/data/sb3/cartpole_curves.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+/// One mark of one view: medians, their difference and its bootstrap interval.
+struct Row {
+    /// Median (min-max) of ours and of SB3's.
+    ours: String,
+    theirs: String,
+    ours_median: f64,
+    theirs_median: f64,
+    diff: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl Row {
+    fn of(a: &[f64], b: &[f64], rng: &mut Rng) -> Self {
+        let (lo, hi) = bootstrap_median_difference(a, b, rng);
+        Row {
+            ours: median_range(a),
+            theirs: median_range(b),
+            ours_median: median(a),
+            theirs_median: median(b),
+            diff: median(a) - median(b),
+            lo,
+            hi,
+        }
+    }
+
+    fn verdict(&self) -> &'static str {
+        if self.lo == 0.0 && self.hi == 0.0 {
+            "ours >= (tie)"
+        } else if self.lo >= 0.0 {
+            "ours >="
+        } else if self.hi < 0.0 {
+            "ours <"
+        } else {
+            "within noise"
+        }
+    }
 }
 
 /// Seeds whose eval mean fell below 475 again after first reaching it, with the lowest
@@ -191,87 +285,144 @@ fn fmt_solved(s: &[Option<u64>]) -> String {
 }
 
 #[test]
+fn recorded_sb3_curves_are_complete() {
+    let data = read_sb3();
+    for algo in ["ppo", "a2c"] {
+        let n = recorded_seeds(&data, algo);
+        assert!(
+            n >= 20,
+            "SB3 {algo}: {n} seeds recorded, expected at least 20"
+        );
+        for (seed, c) in sb3_curves(&data, algo, n).iter().enumerate() {
+            let steps: Vec<u64> = c.iter().map(|p| p.0).collect();
+            assert_eq!(steps, marks(), "SB3 {algo} seed {seed}: eval marks");
+            for &(step, mean) in c {
+                // CartPole-v1 returns lie in [1, 500] (every step rewards 1, TimeLimit 500).
+                assert!(
+                    (1.0..=500.0).contains(&mean),
+                    "SB3 {algo} seed {seed} at {step}: mean return {mean} outside [1, 500]"
+                );
+            }
+        }
+    }
+    // A2C's per-mark comparison needs 40 seeds to tell its noise from a difference.
+    let a2c = recorded_seeds(&data, "a2c");
+    assert!(
+        a2c >= 40,
+        "SB3 a2c: {a2c} seeds recorded, expected at least 40"
+    );
+}
+
+#[test]
 #[ignore]
 fn cartpole_curves_against_sb3() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(root.join("tests/data/sb3/cartpole_curves.json")).unwrap();
-    let data: serde_json::Value = serde_json::from_str(&text).unwrap();
-    let marks: Vec<u64> = (1..=LAST / EVERY).map(|k| k * EVERY).collect();
-    let mut rng = Rng::seed_from_u64(BOOTSTRAP_SEED);
+    let data = read_sb3();
+    let marks = marks();
     let mut series = Vec::new();
+    let mut title_counts = Vec::new();
     for (i, algo) in ["ppo", "a2c"].into_iter().enumerate() {
-        let ours: Vec<_> = (0..SEEDS).map(|seed| curve(algo, seed)).collect();
-        let theirs = sb3_curves(&data, algo, SEEDS);
+        let n = recorded_seeds(&data, algo);
+        let ours: Vec<_> = (0..n as u64).map(|seed| curve(algo, seed)).collect();
+        let theirs = sb3_curves(&data, algo, n);
         for (who, curves) in [("rlforge", &ours), ("SB3", &theirs)] {
             for (seed, c) in curves.iter().enumerate() {
                 let steps: Vec<u64> = c.iter().map(|p| p.0).collect();
                 assert_eq!(steps, marks, "{who} {algo} seed {seed}: eval marks");
             }
         }
-        let few = FEW as usize;
+        let last = n - 1;
         let (ours_solved, theirs_solved) = (solved(&ours), solved(&theirs));
         println!("\n## {algo}\n");
         println!(
-            "first eval >= 475, seeds 0-4: rlforge {}; SB3 {}",
-            fmt_solved(&ours_solved[..few]),
-            fmt_solved(&theirs_solved[..few])
+            "first eval >= 475, seeds 0-{}: rlforge {}; SB3 {}",
+            FEW - 1,
+            fmt_solved(&ours_solved[..FEW]),
+            fmt_solved(&theirs_solved[..FEW])
         );
         println!(
-            "first eval >= 475, seeds 0-19: rlforge {}; SB3 {}",
+            "first eval >= 475, seeds 0-{last}: rlforge {}; SB3 {}",
             fmt_solved(&ours_solved),
             fmt_solved(&theirs_solved)
         );
         println!(
-            "seeds 0-19 below 475 again after first reaching it (lowest later eval): \
+            "seeds 0-{last} below 475 again after first reaching it (lowest later eval): \
              rlforge {}; SB3 {}",
             relapses(&ours),
             relapses(&theirs)
         );
 
-        println!("\n{algo}, seeds 0-4:\n");
-        println!("| step | rlforge median (min-max) | SB3 median (min-max) |");
-        println!("|---|---|---|");
-        for (k, mark) in marks.iter().enumerate() {
+        // The first k seeds for every view k that the data reaches, and all n seeds.
+        let mut views: Vec<usize> = VIEWS.iter().copied().filter(|&k| k < n).collect();
+        views.push(n);
+        let mut tables: Vec<Vec<Row>> = Vec::new();
+        for (v, &k) in views.iter().enumerate() {
+            // One bootstrap stream per (algorithm, view): a view's intervals do not depend
+            // on which other views are printed.
+            let mut rng = Rng::child(BOOTSTRAP_SEED, (100 * i + v) as u64);
+            let rows: Vec<Row> = (0..marks.len())
+                .map(|m| Row::of(&at(&ours[..k], m), &at(&theirs[..k], m), &mut rng))
+                .collect();
+            println!("\n{algo}, seeds 0-{}:\n", k - 1);
             println!(
-                "| {mark} | {} | {} |",
-                median_range(&at(&ours[..few], k)),
-                median_range(&at(&theirs[..few], k))
+                "| step | rlforge median (min-max) | SB3 median (min-max) | median diff | \
+                 90% bootstrap interval | verdict |"
             );
+            println!("|---|---|---|---|---|---|");
+            for (mark, r) in marks.iter().zip(&rows) {
+                println!(
+                    "| {mark} | {} | {} | {:+.1} | [{:+.1}, {:+.1}] | {} |",
+                    r.ours,
+                    r.theirs,
+                    r.diff,
+                    r.lo,
+                    r.hi,
+                    r.verdict()
+                );
+            }
+            let at_least = rows.iter().filter(|r| r.diff >= 0.0).count();
+            let above = rows.iter().filter(|r| r.lo >= 0.0 && r.hi > 0.0).count();
+            let below = rows.iter().filter(|r| r.hi < 0.0).count();
+            println!(
+                "\n{algo}, {k} seeds: rlforge median >= SB3 median at {at_least} of {} marks; \
+                 above beyond noise at {above}, below beyond noise at {below}",
+                marks.len()
+            );
+            // The whole curve at once: each seed's mean over the 10 marks.
+            let (a, b) = (curve_means(&ours[..k]), curve_means(&theirs[..k]));
+            let (mlo, mhi) = bootstrap_difference(&a, &b, mean, &mut rng);
+            let (dlo, dhi) = bootstrap_median_difference(&a, &b, &mut rng);
+            println!(
+                "{algo}, {k} seeds, per-seed mean over the marks: rlforge mean {:.1} median \
+                 {:.1}; SB3 mean {:.1} median {:.1}; difference of means {:+.1} \
+                 [{mlo:+.1}, {mhi:+.1}], of medians {:+.1} [{dlo:+.1}, {dhi:+.1}] (90%)",
+                mean(&a),
+                median(&a),
+                mean(&b),
+                median(&b),
+                mean(&a) - mean(&b),
+                median(&a) - median(&b)
+            );
+            tables.push(rows);
         }
 
-        println!("\n{algo}, seeds 0-19:\n");
-        println!(
-            "| step | rlforge median (min-max) | SB3 median (min-max) | median diff | \
-             90% bootstrap interval | verdict |"
-        );
-        println!("|---|---|---|---|---|---|");
-        let (mut at_least, mut below) = (0, 0);
-        for (k, mark) in marks.iter().enumerate() {
-            let (a, b) = (at(&ours, k), at(&theirs, k));
-            let diff = median(&a) - median(&b);
-            let (lo, hi) = bootstrap_median_difference(&a, &b, &mut rng);
-            let verdict = if lo == 0.0 && hi == 0.0 {
-                "ours >= (tie)"
-            } else if lo >= 0.0 {
-                "ours >="
-            } else if hi < 0.0 {
-                "ours <"
-            } else {
-                "within noise"
-            };
-            at_least += usize::from(diff >= 0.0);
-            below += usize::from(hi < 0.0);
-            println!(
-                "| {mark} | {} | {} | {diff:+.1} | [{lo:+.1}, {hi:+.1}] | {verdict} |",
-                median_range(&a),
-                median_range(&b)
-            );
+        println!("\n{algo}, medians rlforge / SB3 [90% interval of the difference]:\n");
+        let heads: Vec<String> = views.iter().map(|k| format!("{k} seeds")).collect();
+        println!("| step | {} |", heads.join(" | "));
+        println!("|---|{}", "---|".repeat(views.len()));
+        for (m, mark) in marks.iter().enumerate() {
+            let cells: Vec<String> = tables
+                .iter()
+                .map(|rows| {
+                    let r = &rows[m];
+                    format!(
+                        "{:.1} / {:.1} [{:+.1}, {:+.1}]",
+                        r.ours_median, r.theirs_median, r.lo, r.hi
+                    )
+                })
+                .collect();
+            println!("| {mark} | {} |", cells.join(" | "));
         }
-        println!(
-            "\n{algo}, 20 seeds: rlforge median >= SB3 median at {at_least} of {} marks; \
-             below beyond noise at {below}",
-            marks.len()
-        );
 
         let line = |c: &[Vec<(u64, f64)>]| -> Vec<(f64, f64)> {
             (0..marks.len())
@@ -294,9 +445,14 @@ fn cartpole_curves_against_sb3() {
             Series::new(format!("SB3 {algo}"), PALETTE[2 * i + 1], line(&theirs))
                 .with_band(band(&theirs)),
         );
+        title_counts.push(format!("{} {n}", algo.to_uppercase()));
     }
+    // The bitmap font has no comma or semicolon; the title fits the 900-pixel chart.
     let mut chart = LineChart::new(
-        "CartPole-v1: median eval return of 20 seeds (bands: quartiles)",
+        format!(
+            "CartPole-v1: median of {} seeds (bands: quartiles)",
+            title_counts.join(" / ")
+        ),
         "env steps",
         "mean return of 20 deterministic episodes",
     );
