@@ -6,6 +6,8 @@
 //! Actions are stored as `f32` rows (`action_dim` values: 1 for discrete, the index
 //! `0..n`). Gaussian samples are stored unclipped (their log-probability is what the update
 //! needs) and clipped to the space bounds only when passed to the env, as SB3 does.
+//! With `squash_output` they are stored as `tanh` of the sample, in `(-1, 1)`, and rescaled to
+//! the bounds when passed to the env (SB3's `squash_output`).
 
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +37,12 @@ pub struct PolicyConfig {
     /// policy head, so the spread can differ between states; it starts near 0, as the head's
     /// bias is 0 and its weights have gain 0.01). Ignored for discrete actions.
     pub log_std: LogStdMode,
+    /// Gaussian actions pass through `tanh` and are rescaled to the `Box` bounds (SB3's
+    /// `squash_output`), with the change-of-variables term in `log π`; the bounds must be
+    /// finite. A squashed Gaussian has no closed-form entropy, so the entropy (bonus and
+    /// metric) is `-log π` of the evaluated action, as SB3 does when `entropy()` is `None`.
+    /// Ignored for discrete actions.
+    pub squash_output: bool,
 }
 
 impl Default for PolicyConfig {
@@ -45,6 +53,7 @@ impl Default for PolicyConfig {
             architecture: Architecture::Separate,
             log_std_init: 0.0,
             log_std: LogStdMode::StateIndependent,
+            squash_output: false,
         }
     }
 }
@@ -140,7 +149,20 @@ impl Policy {
             }
             Space::Box(b) => {
                 let dim = b.len();
-                let g = DiagGaussian::new(dim, config.log_std)?;
+                let mut g = DiagGaussian::new(dim, config.log_std)?;
+                if config.squash_output {
+                    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+                    if !(finite(b.low()) && finite(b.high())) {
+                        return Err(invalid(
+                            "policy.squash_output",
+                            "true",
+                            &format!(
+                                "an action space with finite bounds to rescale tanh's (-1, 1) to, found {action_space}"
+                            ),
+                        ));
+                    }
+                    g = g.with_tanh_squash();
+                }
                 let (policy_dim, log_std_dim) = (g.output_dim(), g.log_std_len());
                 (
                     Dist::Gaussian {
@@ -301,7 +323,8 @@ impl Policy {
 
     /// The actions to pass to the env for stored `actions` (`[batch * action_dim]`):
     /// discrete indices shifted by the space's `start`, Gaussian samples clipped to the
-    /// `Box` bounds (SB3's `np.clip(actions, low, high)`).
+    /// `Box` bounds (SB3's `np.clip(actions, low, high)`), or, squashed, rescaled from
+    /// `(-1, 1)` to them (SB3's `unscale_action`: `low + (a + 1) (high - low) / 2`).
     pub fn env_actions(&mut self, actions: &[f32]) -> ActionsRef<'_> {
         match &self.dist {
             Dist::Categorical { start, .. } => {
@@ -310,15 +333,20 @@ impl Policy {
                     .extend(actions.iter().map(|&a| a as i64 + start));
                 ActionsRef::Discrete(&self.env_i64)
             }
-            Dist::Gaussian { low, high, .. } => {
+            Dist::Gaussian { g, low, high } => {
                 self.env_f32.clear();
                 let d = low.len();
-                self.env_f32.extend(
-                    actions
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &a)| a.clamp(low[i % d], high[i % d])),
-                );
+                let squash = g.is_squashed();
+                self.env_f32
+                    .extend(actions.iter().enumerate().map(|(i, &a)| {
+                        let (lo, hi) = (low[i % d], high[i % d]);
+                        let a = if squash {
+                            lo + 0.5 * (a + 1.0) * (hi - lo)
+                        } else {
+                            a
+                        };
+                        a.clamp(lo, hi)
+                    }));
                 ActionsRef::Continuous(&self.env_f32)
             }
         }
@@ -413,8 +441,12 @@ impl Policy {
     /// A short description of the architecture, compared when loading checkpoints.
     pub fn describe(&self) -> String {
         let s = self.net.spec();
+        let squash = match &self.dist {
+            Dist::Gaussian { g, .. } if g.is_squashed() => " tanh-squashed",
+            _ => "",
+        };
         format!(
-            "{:?} obs_dim={} policy_dim={} hidden={:?} {:?} log_std_dim={} ({} params)",
+            "{:?} obs_dim={} policy_dim={} hidden={:?} {:?} log_std_dim={}{squash} ({} params)",
             s.architecture,
             s.obs_dim,
             s.policy_dim,
@@ -438,6 +470,8 @@ struct Head {
     acts: Vec<f32>,
     d_out: Vec<f32>,
     d_log_std: Vec<f32>,
+    /// `d_logp - d_entropy` of a squashed Gaussian.
+    d_tmp: Vec<f32>,
     /// Categorical log-softmax and softmax of the latest evaluation (for the backward).
     cache: Vec<f32>,
 }
@@ -471,7 +505,14 @@ impl Head {
                 self.acts.clear();
                 self.acts.extend_from_slice(&actions[..batch * action_dim]);
                 g.log_prob(&self.out, log_std, &self.acts, &mut log_prob[..batch])?;
-                g.entropy(&self.out, log_std, &mut entropy[..batch])?;
+                if g.is_squashed() {
+                    // No closed form: the one-sample estimate -log π (SB3's).
+                    for (h, &lp) in entropy[..batch].iter_mut().zip(&log_prob[..batch]) {
+                        *h = -lp;
+                    }
+                } else {
+                    g.entropy(&self.out, log_std, &mut entropy[..batch])?;
+                }
             }
         }
         Ok(())
@@ -504,6 +545,22 @@ impl Head {
                 Some(d_entropy),
                 &mut self.d_out,
             )?,
+            Dist::Gaussian { g, .. } if g.is_squashed() => {
+                // H = -log π (see `evaluate`): its weight moves onto log π.
+                self.d_log_std.resize(g.log_std_len(), 0.0);
+                self.d_tmp.clear();
+                self.d_tmp
+                    .extend(d_logp.iter().zip(d_entropy).map(|(&l, &e)| l - e));
+                g.backward(
+                    &self.out,
+                    log_std,
+                    &self.acts,
+                    Some(&self.d_tmp),
+                    None,
+                    &mut self.d_out,
+                    &mut self.d_log_std,
+                )?;
+            }
             Dist::Gaussian { g, .. } => {
                 self.d_log_std.resize(g.log_std_len(), 0.0);
                 g.backward(
@@ -682,7 +739,64 @@ mod tests {
                 *x *= 1.5;
             }
             fd_check(&mut p, &obs, &[0.5, -0.2, 1.5, 0.1, -0.7, 0.9, 0.0, 2.5], 4);
+            // Tanh-squashed (stored actions in (-1, 1)), both log-std modes: the entropy
+            // term is -log π, so its weight reaches the parameters through log π.
+            for log_std in [LogStdMode::StateIndependent, LogStdMode::StateDependent] {
+                let sq = PolicyConfig {
+                    squash_output: true,
+                    log_std,
+                    ..cfg.clone()
+                };
+                let mut p = Policy::new(&obs_space, &cont, &sq, &mut rng).unwrap();
+                for x in p.net_mut().params_mut() {
+                    *x *= 1.5;
+                }
+                fd_check(
+                    &mut p,
+                    &obs,
+                    &[0.5, -0.2, 0.9, 0.1, -0.7, 0.3, 0.0, -0.95],
+                    4,
+                );
+            }
         }
+    }
+
+    #[test]
+    fn squashed_actions_are_rescaled_to_the_bounds_and_need_finite_bounds() {
+        let obs_space = Space::box_f32(&[-1.0], &[1.0]).unwrap();
+        let cont = Space::box_f32(&[-2.0, 0.0], &[2.0, 10.0]).unwrap();
+        let cfg = PolicyConfig {
+            squash_output: true,
+            ..PolicyConfig::default()
+        };
+        let mut rng = Rng::seed_from_u64(1);
+        let mut p = Policy::new(&obs_space, &cont, &cfg, &mut rng).unwrap();
+        assert!(p.describe().contains("tanh-squashed"));
+        assert_eq!(
+            p.env_actions(&[-1.0, 1.0, 0.0, 0.5]),
+            ActionsRef::Continuous(&[-2.0, 10.0, 0.0, 7.5])
+        );
+        // Samples lie inside the bounds; their entropy is -log π.
+        let (mut a, mut lp, mut v) = (vec![0.0; 6], vec![0.0; 3], vec![0.0; 3]);
+        let obs = [0.2f32, -0.5, 0.9];
+        p.act(&obs, 3, false, &mut rng, &mut a, &mut lp, &mut v)
+            .unwrap();
+        assert!(a.iter().all(|x| x.abs() < 1.0), "{a:?}");
+        let (mut lp2, mut h) = (vec![0.0; 3], vec![0.0; 3]);
+        p.evaluate_actions(&obs, &a, 3, &mut lp2, &mut h, &mut v)
+            .unwrap();
+        for r in 0..3 {
+            assert_eq!(h[r], -lp2[r]);
+            assert!((lp[r] - lp2[r]).abs() < 1e-4, "{lp:?} vs {lp2:?}");
+        }
+        let unbounded = Space::box_f32(&[f32::NEG_INFINITY], &[f32::INFINITY]).unwrap();
+        let e = Policy::new(&obs_space, &unbounded, &cfg, &mut rng)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("policy.squash_output") && e.contains("finite"),
+            "{e}"
+        );
     }
 
     #[test]
