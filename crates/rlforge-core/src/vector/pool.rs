@@ -1,5 +1,9 @@
-//! A tiny persistent fork-join pool for microsecond-scale batches of a fixed number of
-//! tasks, with owner-first claiming and stealing.
+//! Tiny persistent fork-join pools for microsecond-scale batches of a fixed number of
+//! tasks, with owner-first claiming and stealing: [`Pool`] runs a closure given per batch
+//! (`ThreadedVectorEnv`, PPO's two-thread update); [`Gang`] runs a job fixed at
+//! construction, for lock-step batches where every cache line crossing cores counts
+//! (`rlforge_envs`' `CartPoleVec`). The rest of this text describes [`Pool`]; [`Gang`]'s
+//! protocol is in its own docs.
 //!
 //! `run(f)` calls `f(t)` exactly once for every task `t < tasks`. Participant `p` (the
 //! calling thread is 0, workers are 1..) owns a contiguous range of tasks and claims those
