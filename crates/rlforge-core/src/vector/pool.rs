@@ -46,8 +46,6 @@ struct Shared {
     stamps: Box<[Stamp]>,
     participants: usize,
     shutdown: AtomicBool,
-    /// Workers that have started running (the constructor waits for all of them).
-    started: AtomicUsize,
     spin: Duration,
 }
 
@@ -93,20 +91,8 @@ impl Shared {
 /// after the condition becomes true.
 #[inline]
 fn wait_until(budget: Duration, mut ready: impl FnMut() -> bool) {
-    if ready() {
+    if spin_for(budget, &mut ready) {
         return;
-    }
-    let start = Instant::now();
-    loop {
-        for _ in 0..64 {
-            std::hint::spin_loop();
-            if ready() {
-                return;
-            }
-        }
-        if start.elapsed() >= budget {
-            break;
-        }
     }
     while !ready() {
         thread::park();
@@ -127,20 +113,79 @@ fn run_task(batch: &Batch<'_>, t: usize) {
     }
 }
 
-/// A persistent fork-join pool of `workers` threads for batches of a fixed number of
-/// tasks (see the [module docs](self)); used by `ThreadedVectorEnv` and
-/// `rlforge_envs`' `CartPoleVec`.
-pub struct Pool {
-    shared: Arc<Shared>,
+/// The worker threads of a [`Pool`] or [`Gang`]: handles for waking and joining them.
+#[derive(Default)]
+struct Workers {
     handles: Vec<JoinHandle<()>>,
     threads: Vec<Thread>,
+}
+
+impl Workers {
+    /// Spawns workers `1..=n` named `{name}-{k}`, each running `body(&shared, k)`, and
+    /// returns once all of them run, so thread start-up (and its allocations) is over
+    /// before the first batch. On an error the workers already started stay here, for the
+    /// owner's `Drop` to stop and join.
+    fn spawn<S: Send + Sync + 'static>(
+        &mut self,
+        shared: &Arc<S>,
+        name: &str,
+        n: usize,
+        body: fn(&S, usize),
+    ) -> std::io::Result<()> {
+        let started = Arc::new(AtomicUsize::new(0));
+        let creator = thread::current();
+        for k in 1..=n {
+            let (shared, started, creator) =
+                (Arc::clone(shared), Arc::clone(&started), creator.clone());
+            let h = thread::Builder::new()
+                .name(format!("{name}-{k}"))
+                .spawn(move || {
+                    started.fetch_add(1, Ordering::AcqRel);
+                    creator.unpark();
+                    drop((creator, started));
+                    body(&shared, k)
+                })?;
+            self.threads.push(h.thread().clone());
+            self.handles.push(h);
+        }
+        while started.load(Ordering::Acquire) < n {
+            thread::park();
+        }
+        Ok(())
+    }
+
+    fn len(&self) -> usize {
+        self.handles.len()
+    }
+
+    fn unpark_all(&self) {
+        for t in &self.threads {
+            t.unpark();
+        }
+    }
+
+    /// Wakes every worker and waits for it to exit (the owner has told them to).
+    fn join_all(&mut self) {
+        self.unpark_all();
+        for h in self.handles.drain(..) {
+            let _ = h.join();
+        }
+    }
+}
+
+/// A persistent fork-join pool of `workers` threads for batches of a fixed number of
+/// tasks (see the [module docs](self)); used by `ThreadedVectorEnv` and PPO's two-thread
+/// update.
+pub struct Pool {
+    shared: Arc<Shared>,
+    workers: Workers,
     epoch: u64,
 }
 
 impl std::fmt::Debug for Pool {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Pool")
-            .field("workers", &self.handles.len())
+            .field("workers", &self.workers.len())
             .field("tasks", &self.shared.tasks())
             .finish()
     }
@@ -157,53 +202,29 @@ impl Pool {
                 .collect(),
             participants: workers + 1,
             shutdown: AtomicBool::new(false),
-            started: AtomicUsize::new(0),
             spin,
         });
         let mut pool = Pool {
             shared,
-            handles: Vec::with_capacity(workers),
-            threads: Vec::with_capacity(workers),
+            workers: Workers::default(),
             epoch: 0,
         };
-        let creator = thread::current();
-        for k in 1..=workers {
-            let shared = Arc::clone(&pool.shared);
-            let creator = creator.clone();
-            let spawned = thread::Builder::new()
-                .name(format!("rlforge-vec-{k}"))
-                .spawn(move || {
-                    shared.started.fetch_add(1, Ordering::AcqRel);
-                    creator.unpark();
-                    drop(creator);
-                    worker_loop(&shared, k)
-                });
-            match spawned {
-                Ok(h) => {
-                    pool.threads.push(h.thread().clone());
-                    pool.handles.push(h);
-                }
-                Err(e) => return Err(e),
-            }
-        }
-        // Wait until every worker runs, so thread start-up (and its allocations) is over
-        // before the first batch.
-        while pool.shared.started.load(Ordering::Acquire) < workers {
-            thread::park();
-        }
+        let shared = Arc::clone(&pool.shared);
+        pool.workers
+            .spawn(&shared, "rlforge-vec", workers, worker_loop)?;
         Ok(pool)
     }
 
     /// Number of extra threads.
     pub fn workers(&self) -> usize {
-        self.handles.len()
+        self.workers.len()
     }
 
     /// Calls `f(t)` once for every task; returns `Err(t)` if task `t` panicked (the panic
     /// is caught wherever the task ran, after which every other task still finishes).
     pub fn run(&mut self, f: &(dyn Fn(usize) + Sync)) -> Result<(), usize> {
         let tasks = self.shared.tasks();
-        if self.handles.is_empty() || tasks == 1 {
+        if self.workers.len() == 0 || tasks == 1 {
             let mut failed = None;
             for t in 0..tasks {
                 if catch_unwind(AssertUnwindSafe(|| f(t))).is_err() && failed.is_none() {
@@ -224,9 +245,7 @@ impl Pool {
         s.batch
             .store(&batch as *const Batch<'_> as *mut (), Ordering::Release);
         s.epoch.store(self.epoch, Ordering::Release);
-        for t in &self.threads {
-            t.unpark();
-        }
+        self.workers.unpark_all();
         s.work(0, self.epoch, Some(&batch));
         wait_until(s.spin, || batch.done.load(Ordering::Acquire) == tasks);
         s.batch.store(std::ptr::null_mut(), Ordering::Release);
@@ -257,12 +276,7 @@ impl Drop for Pool {
         // so no worker claims in it.
         self.shared.shutdown.store(true, Ordering::Release);
         self.shared.epoch.store(self.epoch + 1, Ordering::Release);
-        for t in &self.threads {
-            t.unpark();
-        }
-        for h in self.handles.drain(..) {
-            let _ = h.join();
-        }
+        self.workers.join_all();
     }
 }
 
@@ -290,8 +304,7 @@ struct Line<T>(T);
 /// both sides), so an `unpark` is sent only to a thread that may be parked.
 pub struct Gang {
     shared: Arc<GangShared>,
-    handles: Vec<JoinHandle<()>>,
-    threads: Vec<Thread>,
+    workers: Workers,
     epoch: u64,
 }
 
@@ -314,7 +327,6 @@ struct GangShared {
     job: Job,
     participants: usize,
     spin: Duration,
-    started: AtomicUsize,
 }
 
 impl GangShared {
@@ -391,7 +403,7 @@ fn spin_for(budget: Duration, mut ready: impl FnMut() -> bool) -> bool {
 impl std::fmt::Debug for Gang {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Gang")
-            .field("workers", &self.handles.len())
+            .field("workers", &self.workers.len())
             .field("tasks", &self.shared.tasks())
             .finish()
     }
@@ -411,38 +423,21 @@ impl Gang {
             job,
             participants: workers + 1,
             spin,
-            started: AtomicUsize::new(0),
         });
         let mut gang = Gang {
             shared,
-            handles: Vec::with_capacity(workers),
-            threads: Vec::with_capacity(workers),
+            workers: Workers::default(),
             epoch: 0,
         };
-        let creator = thread::current();
-        for k in 1..=workers {
-            let shared = Arc::clone(&gang.shared);
-            let creator = creator.clone();
-            let h = thread::Builder::new()
-                .name(format!("rlforge-gang-{k}"))
-                .spawn(move || {
-                    shared.started.fetch_add(1, Ordering::AcqRel);
-                    creator.unpark();
-                    drop(creator);
-                    gang_worker(&shared, k)
-                })?;
-            gang.threads.push(h.thread().clone());
-            gang.handles.push(h);
-        }
-        while gang.shared.started.load(Ordering::Acquire) < workers {
-            thread::park();
-        }
+        let shared = Arc::clone(&gang.shared);
+        gang.workers
+            .spawn(&shared, "rlforge-gang", workers, gang_worker)?;
         Ok(gang)
     }
 
     /// Number of extra threads.
     pub fn workers(&self) -> usize {
-        self.handles.len()
+        self.workers.len()
     }
 
     /// Runs the job once for every task; `Ok(waited)` says whether the caller, done with
@@ -450,7 +445,7 @@ impl Gang {
     /// `Err(t)` if task `t` panicked, the lowest such `t` (every other task still ran).
     pub fn run(&mut self) -> Result<bool, usize> {
         let s = &*self.shared;
-        if self.handles.is_empty() {
+        if self.workers.len() == 0 {
             let mut failed = None;
             for t in 0..s.tasks() {
                 if let Err(payload) = catch_unwind(AssertUnwindSafe(|| (s.job)(t))) {
@@ -467,7 +462,7 @@ impl Gang {
             s.panicked.store(0, Ordering::Relaxed);
         }
         s.epoch.0.store(e, Ordering::SeqCst);
-        for (k, th) in self.threads.iter().enumerate() {
+        for (k, th) in self.workers.threads.iter().enumerate() {
             if s.parked[k].0.load(Ordering::SeqCst) {
                 th.unpark();
             }
@@ -516,12 +511,7 @@ fn gang_worker(s: &GangShared, p: usize) {
 impl Drop for Gang {
     fn drop(&mut self) {
         self.shared.epoch.0.store(u64::MAX, Ordering::SeqCst);
-        for t in &self.threads {
-            t.unpark();
-        }
-        for h in self.handles.drain(..) {
-            let _ = h.join();
-        }
+        self.workers.join_all();
     }
 }
 
