@@ -65,9 +65,13 @@ struct SolveStop {
 }
 
 impl Callback for SolveStop {
-    fn on_update(&mut self, m: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+    fn on_update(
+        &mut self,
+        m: &UpdateMetrics,
+        agent: AgentView<'_>,
+    ) -> rlforge_agents::Result<Control> {
         if m.global_step < self.next {
-            return Control::Continue;
+            return Ok(Control::Continue);
         }
         self.next += 10_000;
         let mut policy = agent.policy.clone();
@@ -82,9 +86,9 @@ impl Callback for SolveStop {
         .unwrap();
         if e.mean >= 475.0 {
             self.solved = true;
-            Control::Stop
+            Ok(Control::Stop)
         } else {
-            Control::Continue
+            Ok(Control::Continue)
         }
     }
 }

@@ -9,7 +9,6 @@
 //! Reads top to bottom: config, presets, `train()` with its phases, tests.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
@@ -18,15 +17,15 @@ use rlforge_nn::optim::{
     AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_grad_norm,
 };
 
-use crate::checkpoint;
+use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_unit, set_field};
-use crate::error::{AgentsError, Result, invalid};
+use crate::error::{Result, invalid};
 use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{
-    Boundary, Control, EnvShape, Learner, RunOptions, Setup, TrainResult, UpdateMetrics,
-    boundary_seed, notify, setup,
+    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, check_finite,
+    setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -44,6 +43,7 @@ pub struct A2cConfig {
     /// Parallel envs.
     pub num_envs: usize,
     /// Steps per env per update.
+    #[serde(alias = "num_steps")]
     pub n_steps: usize,
     /// RMSprop learning rate.
     pub learning_rate: f64,
@@ -72,6 +72,7 @@ pub struct A2cConfig {
     /// Normalise rewards by the running std of the discounted return.
     pub normalize_reward: bool,
     /// Bootstrap truncated episodes from `V(final obs)`.
+    #[serde(alias = "bootstrap_truncation")]
     pub handle_timeout_termination: bool,
     /// Threads stepping the envs (results do not depend on it).
     pub env_threads: usize,
@@ -168,6 +169,30 @@ impl A2cConfig {
 // Training
 // ---------------------------------------------------------------------------------------
 
+/// A2C behind the [`Algorithm`] contract.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct A2c;
+
+impl Algorithm for A2c {
+    type Config = A2cConfig;
+    const NAME: &'static str = "a2c";
+    const DESCRIPTION: &'static str = "Advantage Actor-Critic (synchronous, SB3 defaults)";
+
+    fn validate(config: &A2cConfig) -> Result<()> {
+        config.validate().map(|_| ())
+    }
+
+    fn steps_per_update(config: &A2cConfig) -> u64 {
+        (config.num_envs * config.n_steps) as u64
+    }
+
+    fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
+        train_with(config, seed, opts)
+    }
+}
+
+crate::run_config!(A2cConfig);
+
 /// Trains A2C from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
     train_with(config, seed, RunOptions::default())
@@ -176,24 +201,24 @@ pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
 /// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
 pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
     let (batch, num_updates) = config.validate()?;
-    // Networks and optimizer: init from stream 0, actions from stream 1.
+    let env = EnvShape {
+        env_id: &config.env_id,
+        num_envs: config.num_envs,
+        env_threads: config.env_threads,
+    };
     let Setup {
         mut venv,
         mut policy,
         mut rng,
-        mut callback,
-        resume_from,
+        mut run,
     } = setup(
-        opts,
-        EnvShape {
-            env_id: &config.env_id,
-            num_envs: config.num_envs,
-            env_threads: config.env_threads,
-        },
-        &config.policy,
+        A2c::NAME,
+        config,
+        env,
+        Limit::Updates(num_updates),
         seed,
+        opts,
     )?;
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let rms = RmsPropConfig {
         lr: config.learning_rate,
         alpha: config.rms_prop_alpha,
@@ -202,6 +227,7 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
         ..RmsPropConfig::default()
     };
     let mut optimizer = AnyOptimizer::RmsProp(RmsProp::new(rms, policy.net().num_params())?);
+    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let normalizer = Normalizer::new(
         obs_dim,
         n,
@@ -215,84 +241,45 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
         policy.action_dim(),
         normalizer,
     )?;
-    collector.bootstrap_truncation = config.handle_timeout_termination;
-    let (mut update, mut global_step) = (0u64, 0u64);
-    match &resume_from {
-        Some(path) => {
-            let ck = checkpoint::load::<A2cConfig>(path)?;
-            ck.check_compatible("a2c", &config.env_id, &policy, n, seed)?;
-            ck.load_weights(&mut policy)?;
-            let s = ck.state;
-            (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
-            (update, global_step) = (s.update, s.global_step);
-            collector.reset(venv.as_mut(), Some(boundary_seed(seed, update)))?;
-        }
-        None => collector.reset(venv.as_mut(), Some(seed))?,
+    collector.handle_timeout_termination = config.handle_timeout_termination;
+    if let Some(s) = run.resume::<A2cConfig>(&mut policy)? {
+        (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
     }
-
+    collector.reset(venv.as_mut(), Some(run.reset_seed()))?;
     let coefs = LossCoefs::of(config.ent_coef, config.vf_coef, config.normalize_advantage);
     let mut scratch = LossScratch::new(batch);
-    let mut history = Vec::new();
-    let mut stopped_early = false;
-    let started = Instant::now();
-    let first_step = global_step;
 
-    let boundary = Boundary {
-        algorithm: "a2c",
-        config,
-        env_id: &config.env_id,
-        checkpoint_every: config.checkpoint_every,
-        checkpoint_path: config.checkpoint_path.as_deref(),
-        seed,
-        num_envs: n,
-    };
-    while update < num_updates {
-        update += 1;
-        let lr = if config.anneal_lr {
-            (1.0 - (update - 1) as f64 / num_updates as f64) * config.learning_rate
-        } else {
-            config.learning_rate
-        };
+    while run.next_update() {
+        let lr = run.annealed(config.learning_rate, config.anneal_lr);
         optimizer.set_lr(lr);
 
         // Rollout.
         collector.collect(venv.as_mut(), &mut policy, &mut rng)?;
-        global_step += batch as u64;
+        run.global_step += batch as u64;
 
         // Advantages (λ = 1: n-step returns minus values).
-        collector
-            .buffer
-            .compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
+        let b = &mut collector.buffer;
+        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
 
-        // Update: one gradient step on the whole rollout.
+        // Update: one clipped gradient step on the whole rollout.
         let loss = a2c_gradient(&mut policy, &collector.buffer, &coefs, &mut scratch)?;
         let (params, grads) = policy.net_mut().params_and_grads_mut();
         let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
-        if !norm.is_finite() {
-            return Err(AgentsError::Diverged {
-                update,
-                what: "gradient norm",
-                value: norm as f64,
-            });
-        }
+        check_finite(run.update, "gradient norm", norm as f64)?;
         optimizer.step(params, grads)?;
 
         // Logging.
         let b = &collector.buffer;
         let m = UpdateMetrics {
-            update,
-            global_step,
             episode_returns: collector.episode_returns.clone(),
             episode_lengths: collector.episode_lengths.clone(),
             policy_loss: loss.policy,
             value_loss: loss.value,
             entropy: loss.entropy,
-            approx_kl: 0.0,
-            clip_fraction: 0.0,
             explained_variance: explained_variance(&b.values, &b.returns),
             learning_rate: lr,
             grad_norm: norm as f64,
-            fps: (global_step - first_step) as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            ..run.metrics()
         };
         let learner = Learner {
             policy: &policy,
@@ -300,24 +287,14 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
             optimizer: &optimizer,
             normalizer: &collector.normalizer,
         };
-        if let Some(s) = boundary.checkpoint(&m, learner)? {
+        if let Some(s) = run.checkpoint(&m, config, learner)? {
             collector.reset(venv.as_mut(), Some(s))?;
         }
-        let control = notify(callback.as_deref_mut(), &m, &policy, &collector.normalizer);
-        history.push(m);
-        if control == Control::Stop {
-            stopped_early = update < num_updates;
+        if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
             break;
         }
     }
-    Ok(TrainResult {
-        policy,
-        normalizer: collector.normalizer,
-        history,
-        global_step,
-        updates: update,
-        stopped_early,
-    })
+    Ok(run.finish(policy, collector.normalizer))
 }
 
 // ---------------------------------------------------------------------------------------

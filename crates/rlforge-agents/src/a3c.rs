@@ -112,6 +112,7 @@ use rlforge_nn::optim::{
 };
 
 use crate::a2c::{LossCoefs, LossScratch, a2c_gradient};
+use crate::algo::Algorithm;
 use crate::checkpoint;
 use crate::config::{
     Common, check_common, check_positive, check_resumed_normalizer, check_unit, set_field,
@@ -152,6 +153,7 @@ pub struct A3cConfig {
     /// Envs of each worker (one vector env per worker).
     pub envs_per_worker: usize,
     /// Steps per env per rollout (Mnih et al.'s `t_max`).
+    #[serde(alias = "num_steps")]
     pub n_steps: usize,
     /// Learning rate (at the start, if annealed).
     pub learning_rate: f64,
@@ -183,6 +185,7 @@ pub struct A3cConfig {
     /// saved in checkpoints and needed to evaluate the policy).
     pub normalize_observation: bool,
     /// Bootstrap truncated episodes from `V(final obs)`.
+    #[serde(alias = "bootstrap_truncation")]
     pub handle_timeout_termination: bool,
     /// Threads stepping each worker's envs (results do not depend on it).
     pub env_threads: usize,
@@ -431,6 +434,31 @@ pub struct A3cRun {
 // ---------------------------------------------------------------------------------------
 // Training
 // ---------------------------------------------------------------------------------------
+
+/// A3C behind the [`Algorithm`] contract.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct A3c;
+
+impl Algorithm for A3c {
+    type Config = A3cConfig;
+    const NAME: &'static str = "a3c";
+    const DESCRIPTION: &'static str =
+        "Asynchronous Advantage Actor-Critic (worker threads, shared RMSprop)";
+
+    fn validate(config: &A3cConfig) -> Result<()> {
+        config.validate().map(|_| ())
+    }
+
+    fn steps_per_update(config: &A3cConfig) -> u64 {
+        (config.envs_per_worker * config.n_steps) as u64
+    }
+
+    fn train_with(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
+        train_with(config, seed, opts)
+    }
+}
+
+crate::run_config!(A3cConfig);
 
 /// Trains A3C from scratch (with one worker a pure function of `(config, seed)`).
 pub fn train(config: &A3cConfig, seed: u64) -> Result<TrainResult> {
@@ -708,7 +736,12 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
                             if let Some(nz) = nz {
                                 view_normalizer = *nz;
                             }
+                            // A callback error ends the run like a worker failure.
                             notify(callback.as_deref_mut(), &m, &view, &view_normalizer)
+                                .unwrap_or_else(|e| {
+                                    failure.get_or_insert(e);
+                                    Control::Stop
+                                })
                         };
                         if control == Control::Stop && !stopped {
                             stopped = true;
@@ -802,7 +835,7 @@ fn worker_loop(
     let mut venv = make_vector_env(&c.env_id, factory, epw, c.env_threads)?;
     let normalizer = Normalizer::new(venv.obs_dim(), epw, c.normalize_observation, false, c.gamma);
     let mut collector = Collector::new(venv.as_ref(), c.n_steps, policy.action_dim(), normalizer)?;
-    collector.bootstrap_truncation = c.handle_timeout_termination;
+    collector.handle_timeout_termination = c.handle_timeout_termination;
     let mut rng = ctx.rngs[w].clone();
     let env_seed = |base: u64| base.wrapping_add(offset as u64);
 

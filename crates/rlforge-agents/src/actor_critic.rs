@@ -1,7 +1,7 @@
 //! Actor-critic as the lecture writes it, in its two forms (deck "An actor-critic
 //! algorithm", "Online actor-critic in practice"):
 //!
-//! **Batch** (`mode = "batch"`): 1. sample `{s_i, a_i}` from `π_θ` (here `num_steps` steps of
+//! **Batch** (`mode = "batch"`): 1. sample `{s_i, a_i}` from `π_θ` (here `n_steps` steps of
 //! `num_envs` envs); 2. fit `V̂_φ` to targets `y_i` by minimising
 //! `L(φ) = ½ Σ_i ‖V̂_φ(s_i) − y_i‖²` (`critic_steps` Adam steps; the targets are either the
 //! sampled reward sums `y_t = Σ_{t'≥t} γ^{t'−t} r_{t'}` (`critic_target = "monte_carlo"`) or
@@ -38,7 +38,7 @@
 //!   episode's final observation and is bootstrapped (SB3 issue #633), unless
 //!   `handle_timeout_termination = false` (the negative control).
 //! * **Iterations.** One [`UpdateMetrics`], checkpoint boundary and callback per
-//!   `num_steps` steps of every env: one batch update in batch mode, `num_steps` per-step
+//!   `n_steps` steps of every env: one batch update in batch mode, `n_steps` per-step
 //!   updates in online mode (losses are then means over those updates).
 //! * **Observation normalisation** (`normalize_observation`, off by default) as PPO's and
 //!   A2C's: one set of running statistics over all envs, updated with every observation
@@ -73,24 +73,23 @@
 //! (`--set mode=online --set num_envs=4`, or `--envs 4`, which the CLI applies last).
 
 use std::ops::Range;
-use std::path::PathBuf;
-use std::time::Instant;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm, global_norm};
-use rlforge_nn::{ActorCritic, Architecture, Parameters};
+use rlforge_nn::{ActorCritic as Network, Architecture, Parameters};
 
-use crate::checkpoint;
+use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_resumed_normalizer, set_field};
-use crate::error::{AgentsError, Result, invalid};
+use crate::error::{Result, invalid};
 use crate::gae::{explained_variance, n_step_returns};
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{
-    Boundary, Control, EnvShape, Learner, RunOptions, Setup, TrainResult, UpdateMetrics,
-    boundary_seed, notify, setup,
+    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, check_finite,
+    setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -101,7 +100,7 @@ use crate::train::{
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Mode {
-    /// The lecture's batch actor-critic: a rollout of `num_steps` steps of every env, then
+    /// The lecture's batch actor-critic: a rollout of `n_steps` steps of every env, then
     /// `critic_steps` critic steps and one actor step.
     Batch,
     /// The lecture's online actor-critic: one critic and one actor step after every env step.
@@ -138,7 +137,8 @@ pub struct ActorCriticConfig {
     pub num_envs: usize,
     /// Steps per env per iteration: the rollout length in batch mode; the number of
     /// per-step updates between two metrics records / checkpoint boundaries in online mode.
-    pub num_steps: usize,
+    #[serde(alias = "num_steps")]
+    pub n_steps: usize,
     /// Actor Adam learning rate (the whole network's with a shared trunk).
     pub learning_rate: f64,
     /// Critic Adam learning rate (separate networks only).
@@ -169,6 +169,7 @@ pub struct ActorCriticConfig {
     /// Adam epsilon.
     pub adam_eps: f64,
     /// Bootstrap truncated episodes from `V(final obs)`.
+    #[serde(alias = "bootstrap_truncation")]
     pub handle_timeout_termination: bool,
     /// Threads stepping the envs (results do not depend on it).
     pub env_threads: usize,
@@ -219,7 +220,7 @@ impl Default for ActorCriticConfig {
             critic_target: CriticTarget::Bootstrap,
             total_timesteps: 1_000_000,
             num_envs: 8,
-            num_steps: 32,
+            n_steps: 32,
             learning_rate: 1e-3,
             critic_learning_rate: 1e-3,
             critic_steps: 5,
@@ -243,9 +244,9 @@ impl Default for ActorCriticConfig {
 /// Sizes derived from a valid [`ActorCriticConfig`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ActorCriticSizes {
-    /// Rows of one gradient update: `num_envs * num_steps` (batch) or `num_envs` (online).
+    /// Rows of one gradient update: `num_envs * n_steps` (batch) or `num_envs` (online).
     pub update_rows: usize,
-    /// Env steps (all envs) per iteration: `num_envs * num_steps`.
+    /// Env steps (all envs) per iteration: `num_envs * n_steps`.
     pub iteration_steps: usize,
     /// Iterations: `total_timesteps / iteration_steps`.
     pub num_iterations: u64,
@@ -259,7 +260,7 @@ impl ActorCriticConfig {
             mode: Mode::Online,
             critic_target: CriticTarget::Bootstrap,
             num_envs: 1,
-            num_steps: 500,
+            n_steps: 500,
             learning_rate: 1e-4,
             critic_learning_rate: 1e-3,
             critic_steps: 1,
@@ -277,7 +278,7 @@ impl ActorCriticConfig {
     }
 
     /// Switches to `mode`, moving the form-specific settings along: each of `critic_target`,
-    /// `num_envs`, `num_steps`, `learning_rate`, `critic_learning_rate`, `critic_steps` and
+    /// `num_envs`, `n_steps`, `learning_rate`, `critic_learning_rate`, `critic_steps` and
     /// `max_grad_norm` that still has the current form's stock value ([`Self::stock`]) takes
     /// the new form's; settings changed from stock are kept. So the batch preset with
     /// `mode` switched to online is [`Self::online`] (1 env, an update per step, actor
@@ -300,7 +301,7 @@ impl ActorCriticConfig {
         follow!(
             critic_target,
             num_envs,
-            num_steps,
+            n_steps,
             learning_rate,
             critic_learning_rate,
             critic_steps,
@@ -328,7 +329,7 @@ impl ActorCriticConfig {
             env_id: &self.env_id,
             counts: &[
                 ("num_envs", self.num_envs as u64),
-                ("num_steps", self.num_steps as u64),
+                ("n_steps", self.n_steps as u64),
                 ("critic_steps", self.critic_steps as u64),
             ],
             learning_rate: self.learning_rate,
@@ -354,7 +355,7 @@ impl ActorCriticConfig {
                 "1 with policy.architecture = shared (one summed loss, one step per update)",
             ));
         }
-        let iteration_steps = self.num_envs * self.num_steps;
+        let iteration_steps = self.num_envs * self.n_steps;
         let update_rows = match self.mode {
             Mode::Batch => iteration_steps,
             Mode::Online => self.num_envs,
@@ -371,7 +372,7 @@ impl ActorCriticConfig {
             return Err(invalid(
                 "total_timesteps",
                 self.total_timesteps,
-                &format!("at least num_envs * num_steps = {iteration_steps}"),
+                &format!("at least num_envs * n_steps = {iteration_steps}"),
             ));
         }
         Ok(ActorCriticSizes {
@@ -440,7 +441,7 @@ struct Sampler {
     normalizer: Normalizer,
     log_probs: Vec<f32>,
     values: Vec<f32>,
-    bootstrap_truncation: bool,
+    handle_timeout_termination: bool,
     episode_returns: Vec<f64>,
     episode_lengths: Vec<u64>,
 }
@@ -486,7 +487,7 @@ impl Sampler {
                         .normalize_obs(&finals[env..env + od], &mut buf.obs[row..row + od]);
                 }
                 buf.rewards[r0 + i] = venv.rewards()[i] as f32;
-                buf.statuses[r0 + i] = if s.is_truncated() && !self.bootstrap_truncation {
+                buf.statuses[r0 + i] = if s.is_truncated() && !self.handle_timeout_termination {
                     Status::Terminated
                 } else {
                     s
@@ -538,7 +539,7 @@ impl ParamGroup {
 
     /// Clips the group's gradient to `max_norm` (if any), takes one optimizer step and
     /// returns the norm before clipping.
-    fn step(&mut self, net: &mut ActorCritic, max_norm: Option<f32>, update: u64) -> Result<f32> {
+    fn step(&mut self, net: &mut Network, max_norm: Option<f32>, update: u64) -> Result<f32> {
         let (params, grads) = net.params_and_grads_mut();
         let mut k = 0;
         for r in &self.ranges {
@@ -551,13 +552,7 @@ impl ParamGroup {
             Some(m) => clip_grad_norm(&mut self.grads, m),
             None => global_norm(&self.grads),
         };
-        if !norm.is_finite() {
-            return Err(AgentsError::Diverged {
-                update,
-                what: "gradient norm",
-                value: norm as f64,
-            });
-        }
+        check_finite(update, "gradient norm", norm as f64)?;
         self.optimizer.step(&mut self.params, &self.grads)?;
         let mut k = 0;
         for r in &self.ranges {
@@ -570,7 +565,7 @@ impl ParamGroup {
 }
 
 /// The flat-buffer ranges of the tensors whose names pass `keep`, adjacent ones merged.
-fn tensor_ranges(net: &ActorCritic, keep: impl Fn(&str) -> bool) -> Vec<Range<usize>> {
+fn tensor_ranges(net: &Network, keep: impl Fn(&str) -> bool) -> Vec<Range<usize>> {
     let mut out: Vec<Range<usize>> = Vec::new();
     let mut tensors = net.tensors();
     tensors.sort_by_key(|t| t.offset);
@@ -848,6 +843,34 @@ fn update_on(
 // Training
 // ---------------------------------------------------------------------------------------
 
+/// Actor-critic behind the [`Algorithm`] contract.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ActorCritic;
+
+impl Algorithm for ActorCritic {
+    type Config = ActorCriticConfig;
+    const NAME: &'static str = "actor_critic";
+    const DESCRIPTION: &'static str = "The lecture's actor-critic, batch or online (TD advantage)";
+
+    fn validate(config: &ActorCriticConfig) -> Result<()> {
+        config.validate().map(|_| ())
+    }
+
+    fn steps_per_update(config: &ActorCriticConfig) -> u64 {
+        (config.num_envs * config.n_steps) as u64
+    }
+
+    fn train_with(
+        config: &ActorCriticConfig,
+        seed: u64,
+        opts: RunOptions<'_>,
+    ) -> Result<TrainResult> {
+        train_with(config, seed, opts)
+    }
+}
+
+crate::run_config!(ActorCriticConfig);
+
 /// Trains actor-critic from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &ActorCriticConfig, seed: u64) -> Result<TrainResult> {
     train_with(config, seed, RunOptions::default())
@@ -860,25 +883,27 @@ pub fn train_with(
     opts: RunOptions<'_>,
 ) -> Result<TrainResult> {
     let sizes = config.validate()?;
-    // Networks and optimizers: init from stream 0, actions from stream 1.
+    let num_updates = sizes.num_iterations;
+    let env = EnvShape {
+        env_id: &config.env_id,
+        num_envs: config.num_envs,
+        env_threads: config.env_threads,
+    };
     let Setup {
         mut venv,
         mut policy,
         mut rng,
-        mut callback,
-        resume_from,
+        mut run,
     } = setup(
-        opts,
-        EnvShape {
-            env_id: &config.env_id,
-            num_envs: config.num_envs,
-            env_threads: config.env_threads,
-        },
-        &config.policy,
+        ActorCritic::NAME,
+        config,
+        env,
+        Limit::Updates(num_updates),
         seed,
+        opts,
     )?;
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let mut opt = Optimizers::new(&policy, config)?;
+    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let mut sampler = Sampler {
         obs: vec![0.0; n * obs_dim],
         normalizer: Normalizer::new(
@@ -890,46 +915,27 @@ pub fn train_with(
         ),
         log_probs: vec![0.0; n],
         values: vec![0.0; n],
-        bootstrap_truncation: config.handle_timeout_termination,
+        handle_timeout_termination: config.handle_timeout_termination,
         episode_returns: Vec::new(),
         episode_lengths: Vec::new(),
     };
-    let (mut update, mut global_step) = (0u64, 0u64);
-    match &resume_from {
-        Some(path) => {
-            let ck = checkpoint::load::<CheckpointConfig>(path)?;
-            ck.check_compatible("actor_critic", &config.env_id, &policy, n, seed)?;
-            ck.load_weights(&mut policy)?;
-            let s = ck.state;
-            opt.actor.optimizer = s.optimizer;
-            if let (Some(group), Some(saved)) = (&mut opt.critic, s.config.critic_optimizer) {
-                group.optimizer = saved;
-            }
-            check_resumed_normalizer(path, config.normalize_observation, &s.normalizer)?;
-            (rng, sampler.normalizer) = (s.rng, s.normalizer);
-            (update, global_step) = (s.update, s.global_step);
-            sampler.reset(venv.as_mut(), boundary_seed(seed, update))?;
+    if let Some(s) = run.resume::<CheckpointConfig>(&mut policy)? {
+        opt.actor.optimizer = s.optimizer;
+        if let (Some(group), Some(saved)) = (&mut opt.critic, s.config.critic_optimizer) {
+            group.optimizer = saved;
         }
-        None => sampler.reset(venv.as_mut(), seed)?,
+        let path = run.resume_path().unwrap_or(Path::new(""));
+        check_resumed_normalizer(path, config.normalize_observation, &s.normalizer)?;
+        (rng, sampler.normalizer) = (s.rng, s.normalizer);
     }
-
+    sampler.reset(venv.as_mut(), run.reset_seed())?;
     let steps_per_update = sizes.update_rows / n;
     let mut buf = Transitions::new(steps_per_update, n, obs_dim, policy.action_dim());
     let mut sc = Scratch::default();
     let mut ev = (Vec::new(), Vec::new());
-    let num_updates = sizes.num_iterations;
-    let mut history = Vec::new();
-    let mut stopped_early = false;
-    let started = Instant::now();
-    let first_step = global_step;
 
-    while update < num_updates {
-        update += 1;
-        let frac = if config.anneal_lr {
-            1.0 - (update - 1) as f64 / num_updates as f64
-        } else {
-            1.0
-        };
+    while run.next_update() {
+        let frac = run.annealed(1.0, config.anneal_lr);
         let lr = frac * config.learning_rate;
         opt.actor.optimizer.set_lr(lr);
         if let Some(c) = &mut opt.critic {
@@ -941,18 +947,18 @@ pub fn train_with(
         ev.1.clear();
 
         // Rollout and update: one batch, or one update after every step (online).
-        let updates_per_iteration = config.num_steps / steps_per_update;
+        let updates_per_iteration = config.n_steps / steps_per_update;
         let mut sum = Losses::default();
         for _ in 0..updates_per_iteration {
             sampler.collect(venv.as_mut(), &mut policy, &mut rng, &mut buf)?;
-            global_step += buf.rows as u64;
+            run.global_step += buf.rows as u64;
             let l = update_on(
                 &mut policy,
                 &mut opt,
                 &buf,
                 config,
                 &mut sc,
-                update,
+                run.update,
                 &mut ev,
             )?;
             sum.policy += l.policy;
@@ -964,32 +970,19 @@ pub fn train_with(
         // Logging.
         let k = updates_per_iteration as f64;
         let m = UpdateMetrics {
-            update,
-            global_step,
             episode_returns: sampler.episode_returns.clone(),
             episode_lengths: sampler.episode_lengths.clone(),
             policy_loss: sum.policy / k,
             value_loss: sum.value / k,
             entropy: sum.entropy / k,
-            approx_kl: 0.0,
-            clip_fraction: 0.0,
             explained_variance: explained_variance(&ev.0, &ev.1),
             learning_rate: lr,
             grad_norm: sum.grad_norm / k,
-            fps: (global_step - first_step) as f64 / started.elapsed().as_secs_f64().max(1e-9),
+            ..run.metrics()
         };
         let saved = CheckpointConfig {
             config: config.clone(),
             critic_optimizer: opt.critic.as_ref().map(|c| c.optimizer.clone()),
-        };
-        let boundary = Boundary {
-            algorithm: "actor_critic",
-            config: &saved,
-            env_id: &config.env_id,
-            checkpoint_every: config.checkpoint_every,
-            checkpoint_path: config.checkpoint_path.as_deref(),
-            seed,
-            num_envs: n,
         };
         let learner = Learner {
             policy: &policy,
@@ -997,24 +990,14 @@ pub fn train_with(
             optimizer: &opt.actor.optimizer,
             normalizer: &sampler.normalizer,
         };
-        if let Some(s) = boundary.checkpoint(&m, learner)? {
+        if let Some(s) = run.checkpoint(&m, &saved, learner)? {
             sampler.reset(venv.as_mut(), s)?;
         }
-        let control = notify(callback.as_deref_mut(), &m, &policy, &sampler.normalizer);
-        history.push(m);
-        if control == Control::Stop {
-            stopped_early = update < num_updates;
+        if run.notify(m, &policy, &sampler.normalizer)? == Control::Stop {
             break;
         }
     }
-    Ok(TrainResult {
-        policy,
-        normalizer: sampler.normalizer,
-        history,
-        global_step,
-        updates: update,
-        stopped_early,
-    })
+    Ok(run.finish(policy, sampler.normalizer))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1039,7 +1022,7 @@ mod tests {
             ("critic_learning_rate", "-1", "critic_learning_rate = -1"),
             ("gamma", "1.5", "gamma = 1.5"),
             ("num_envs", "0", "num_envs = 0"),
-            ("num_steps", "0", "num_steps = 0"),
+            ("n_steps", "0", "n_steps = 0"),
             ("critic_steps", "0", "critic_steps = 0"),
             ("max_grad_norm", "0", "max_grad_norm = 0"),
             ("adam_eps", "0", "adam_eps = 0"),

@@ -3,17 +3,16 @@
 //! load a preset, apply `--set` overrides, validate, write `config.toml` and train without
 //! knowing which algorithm it is.
 //!
-//! Adding an algorithm is one row of the `algorithms!` table at the bottom of this file
-//! (variant, module, config type, name, description, env steps per update) plus its
-//! presets in `presets/<name>/`. The config type must have the fields and methods of the
-//! contract every algorithm module follows: `env_id`, `total_timesteps`,
-//! `checkpoint_every`, `checkpoint_path`, `set(key, value)`, `validate()` and
-//! `<module>::train_with(config, seed, RunOptions)`.
+//! The contract is the [`Algorithm`] trait: each algorithm module implements it on a unit
+//! type (its config type implements [`RunConfig`]). Adding an algorithm is that impl, a
+//! variant of [`Algo`] and [`AlgoConfig`] with its arm in `dispatch!`, and its presets in
+//! `presets/<name>/`.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
+use crate::config::RunConfig;
 use crate::error::{AgentsError, Result, invalid};
 use crate::train::{RunOptions, TrainResult};
 use crate::{a2c, a3c, actor_critic, ppo, reinforce};
@@ -53,155 +52,259 @@ fn toml_error(text: &str, e: &toml::de::Error) -> AgentsError {
     }
 }
 
-macro_rules! algorithms {
-    ($( $variant:ident => $module:ident :: $config:ident, $name:literal, $desc:literal,
-        steps_per_update = |$c:ident| $spu:expr; )*) => {
-        /// A training algorithm, by name (`"ppo"`, `"a2c"`, ...).
-        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-        pub enum Algo {
-            $( #[doc = $desc] $variant, )*
+/// One training algorithm: its typed config, its name and what it is, how many env steps
+/// an update takes, and its training function. Every algorithm module defines a unit type
+/// implementing it (`ppo::Ppo`, `a2c::A2c`, ...); [`Algo`] and [`AlgoConfig`] dispatch to
+/// these impls, so the CLI, the run folder and the Python package train any algorithm
+/// through one contract. Presets live in `presets/<NAME>/<EnvId>.toml`.
+pub trait Algorithm {
+    /// The typed config (serde, `deny_unknown_fields`, documented defaults).
+    type Config: RunConfig;
+    /// The lower-case name used on the command line, in checkpoints and in `presets/`.
+    const NAME: &'static str;
+    /// One line saying what the algorithm is.
+    const DESCRIPTION: &'static str;
+    /// Checks every field of `config`; run before any work.
+    fn validate(config: &Self::Config) -> Result<()>;
+    /// Env steps (all envs) one update consumes (an estimate where updates are whole
+    /// episodes; used to space checkpoints and round progress bars).
+    fn steps_per_update(config: &Self::Config) -> u64;
+    /// Trains from `config` and `seed` with the given run options (callback, env factory,
+    /// resume point): a pure function of `(config, seed)` unless the algorithm's docs say
+    /// otherwise (A3C with several workers).
+    fn train_with(config: &Self::Config, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult>;
+}
+
+/// Calls `$body` with `$c` bound to the typed config inside an [`AlgoConfig`] (and `$A`,
+/// if given, to its [`Algorithm`] type).
+macro_rules! dispatch {
+    ($self:expr, $c:ident => $body:expr) => {
+        match $self {
+            AlgoConfig::Ppo($c) => $body,
+            AlgoConfig::A2c($c) => $body,
+            AlgoConfig::A3c($c) => $body,
+            AlgoConfig::ActorCritic($c) => $body,
+            AlgoConfig::Reinforce($c) => $body,
         }
-
-        impl Algo {
-            /// Every algorithm, in table order.
-            pub const ALL: &'static [Algo] = &[$(Algo::$variant),*];
-
-            /// The lower-case name used on the command line and in `presets/<name>/`.
-            pub fn name(self) -> &'static str {
-                match self { $(Algo::$variant => $name),* }
+    };
+    ($self:expr, $c:ident, $A:ident => $body:expr) => {
+        match $self {
+            AlgoConfig::Ppo($c) => {
+                type $A = ppo::Ppo;
+                $body
             }
-
-            /// One line saying what the algorithm is.
-            pub fn description(self) -> &'static str {
-                match self { $(Algo::$variant => $desc),* }
+            AlgoConfig::A2c($c) => {
+                type $A = a2c::A2c;
+                $body
             }
-
-            /// The algorithm's default config (its documented published defaults).
-            pub fn default_config(self) -> AlgoConfig {
-                match self { $(Algo::$variant => AlgoConfig::$variant($module::$config::default())),* }
+            AlgoConfig::A3c($c) => {
+                type $A = a3c::A3c;
+                $body
             }
-
-            /// Parses a whole config from TOML text (unknown keys are errors; missing keys
-            /// take the algorithm's defaults).
-            pub fn config_from_toml(self, text: &str) -> Result<AlgoConfig> {
-                Ok(match self {
-                    $(Algo::$variant => AlgoConfig::$variant(
-                        toml::from_str(text).map_err(|e| toml_error(text, &e))?)),*
-                })
+            AlgoConfig::ActorCritic($c) => {
+                type $A = actor_critic::ActorCritic;
+                $body
             }
-        }
-
-        /// The typed config of one algorithm.
-        #[derive(Clone, Debug, PartialEq)]
-        pub enum AlgoConfig {
-            $( #[doc = $desc] $variant($module::$config), )*
-        }
-
-        impl AlgoConfig {
-            /// Which algorithm this config is for.
-            pub fn algo(&self) -> Algo {
-                match self { $(AlgoConfig::$variant(_) => Algo::$variant),* }
-            }
-
-            /// Sets the dotted `key` to `value` (a `--set key=value` override); unknown
-            /// keys and wrong types are errors naming the key and value.
-            pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
-                match self { $(AlgoConfig::$variant(c) => c.set(key, value)),* }
-            }
-
-            /// Checks every field (the algorithm's `validate`); run before any work.
-            pub fn validate(&self) -> Result<()> {
-                match self { $(AlgoConfig::$variant(c) => c.validate().map(|_| ())),* }
-            }
-
-            /// Registry id of the env.
-            pub fn env_id(&self) -> &str {
-                match self { $(AlgoConfig::$variant(c) => &c.env_id),* }
-            }
-
-            /// Sets the env id.
-            pub fn set_env_id(&mut self, env_id: &str) {
-                match self { $(AlgoConfig::$variant(c) => c.env_id = env_id.to_owned()),* }
-            }
-
-            /// Total env steps of the run.
-            pub fn total_timesteps(&self) -> u64 {
-                match self { $(AlgoConfig::$variant(c) => c.total_timesteps),* }
-            }
-
-            /// Sets the total env steps.
-            pub fn set_total_timesteps(&mut self, steps: u64) {
-                match self { $(AlgoConfig::$variant(c) => c.total_timesteps = steps),* }
-            }
-
-            /// Checkpoint boundary every this many updates (0: never).
-            pub fn checkpoint_every(&self) -> u64 {
-                match self { $(AlgoConfig::$variant(c) => c.checkpoint_every),* }
-            }
-
-            /// Where checkpoints are written at each boundary, if anywhere.
-            pub fn checkpoint_path(&self) -> Option<&Path> {
-                match self { $(AlgoConfig::$variant(c) => c.checkpoint_path.as_deref()),* }
-            }
-
-            /// Sets the checkpoint boundary and path.
-            pub fn set_checkpoint(&mut self, every: u64, path: Option<PathBuf>) {
-                match self {
-                    $(AlgoConfig::$variant(c) => {
-                        c.checkpoint_every = every;
-                        c.checkpoint_path = path;
-                    }),*
-                }
-            }
-
-            /// Env steps (all envs) one update consumes.
-            pub fn steps_per_update(&self) -> u64 {
-                match self { $(AlgoConfig::$variant($c) => ($spu) as u64),* }
-            }
-
-            /// The config as TOML (the form of `config.toml` and of the presets).
-            pub fn to_toml(&self) -> Result<String> {
-                let text = match self { $(AlgoConfig::$variant(c) => toml::to_string(c)),* };
-                text.map_err(|e| AgentsError::Override {
-                    key: "config".into(),
-                    value: String::new(),
-                    message: e.to_string(),
-                })
-            }
-
-            /// The config as a TOML table.
-            fn to_table(&self) -> Result<toml::Table> {
-                let v = match self { $(AlgoConfig::$variant(c) => toml::Table::try_from(c)),* };
-                v.map_err(|e| AgentsError::Override {
-                    key: "config".into(),
-                    value: String::new(),
-                    message: e.to_string(),
-                })
-            }
-
-            /// Trains from this config (`<module>::train_with`).
-            pub fn train_with(&self, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-                match self { $(AlgoConfig::$variant(c) => $module::train_with(c, seed, opts)),* }
+            AlgoConfig::Reinforce($c) => {
+                type $A = reinforce::Reinforce;
+                $body
             }
         }
     };
 }
 
-algorithms! {
-    Ppo => ppo::PpoConfig, "ppo", "Proximal Policy Optimization (clipped surrogate, GAE)",
-        steps_per_update = |c| c.num_envs * c.num_steps;
-    A2c => a2c::A2cConfig, "a2c", "Advantage Actor-Critic (synchronous, SB3 defaults)",
-        steps_per_update = |c| c.num_envs * c.n_steps;
-    A3c => a3c::A3cConfig, "a3c", "Asynchronous Advantage Actor-Critic (worker threads, shared RMSprop)",
-        steps_per_update = |c| c.envs_per_worker * c.n_steps;
-    ActorCritic => actor_critic::ActorCriticConfig, "actor_critic",
-        "The lecture's actor-critic, batch or online (TD advantage)",
-        steps_per_update = |c| c.num_envs * c.num_steps;
-    // Updates are whole episodes: the figure is an estimate (100-step episodes) used only
-    // to space checkpoints and to round the progress bar.
-    Reinforce => reinforce::ReinforceConfig, "reinforce",
-        "REINFORCE: Monte Carlo policy gradient with a baseline",
-        steps_per_update = |c| c.episodes_per_update * 100;
+/// A training algorithm, by name (`"ppo"`, `"a2c"`, ...).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Algo {
+    /// Proximal Policy Optimization ([`ppo::Ppo`]).
+    Ppo,
+    /// Advantage Actor-Critic ([`a2c::A2c`]).
+    A2c,
+    /// Asynchronous Advantage Actor-Critic ([`a3c::A3c`]).
+    A3c,
+    /// The lecture's actor-critic ([`actor_critic::ActorCritic`]).
+    ActorCritic,
+    /// REINFORCE ([`reinforce::Reinforce`]).
+    Reinforce,
+}
+
+/// The typed config of one algorithm.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AlgoConfig {
+    /// PPO.
+    Ppo(ppo::PpoConfig),
+    /// A2C.
+    A2c(a2c::A2cConfig),
+    /// A3C.
+    A3c(a3c::A3cConfig),
+    /// Actor-critic.
+    ActorCritic(actor_critic::ActorCriticConfig),
+    /// REINFORCE.
+    Reinforce(reinforce::ReinforceConfig),
+}
+
+impl Algo {
+    /// Every algorithm.
+    pub const ALL: &'static [Algo] = &[
+        Algo::Ppo,
+        Algo::A2c,
+        Algo::A3c,
+        Algo::ActorCritic,
+        Algo::Reinforce,
+    ];
+
+    /// The lower-case name used on the command line and in `presets/<name>/`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Ppo => ppo::Ppo::NAME,
+            Algo::A2c => a2c::A2c::NAME,
+            Algo::A3c => a3c::A3c::NAME,
+            Algo::ActorCritic => actor_critic::ActorCritic::NAME,
+            Algo::Reinforce => reinforce::Reinforce::NAME,
+        }
+    }
+
+    /// One line saying what the algorithm is.
+    pub fn description(self) -> &'static str {
+        match self {
+            Algo::Ppo => ppo::Ppo::DESCRIPTION,
+            Algo::A2c => a2c::A2c::DESCRIPTION,
+            Algo::A3c => a3c::A3c::DESCRIPTION,
+            Algo::ActorCritic => actor_critic::ActorCritic::DESCRIPTION,
+            Algo::Reinforce => reinforce::Reinforce::DESCRIPTION,
+        }
+    }
+
+    /// The algorithm's default config (its documented published defaults).
+    pub fn default_config(self) -> AlgoConfig {
+        match self {
+            Algo::Ppo => AlgoConfig::Ppo(Default::default()),
+            Algo::A2c => AlgoConfig::A2c(Default::default()),
+            Algo::A3c => AlgoConfig::A3c(Default::default()),
+            Algo::ActorCritic => AlgoConfig::ActorCritic(Default::default()),
+            Algo::Reinforce => AlgoConfig::Reinforce(Default::default()),
+        }
+    }
+
+    /// Parses a whole config from TOML text (unknown keys are errors; missing keys take
+    /// the algorithm's defaults; old key names are accepted, see
+    /// [`KEY_ALIASES`](crate::config::KEY_ALIASES)).
+    pub fn config_from_toml(self, text: &str) -> Result<AlgoConfig> {
+        let mut c = self.default_config();
+        dispatch!(&mut c, c => {
+            *c = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
+        });
+        Ok(c)
+    }
+}
+
+impl AlgoConfig {
+    /// Which algorithm this config is for.
+    pub fn algo(&self) -> Algo {
+        match self {
+            AlgoConfig::Ppo(_) => Algo::Ppo,
+            AlgoConfig::A2c(_) => Algo::A2c,
+            AlgoConfig::A3c(_) => Algo::A3c,
+            AlgoConfig::ActorCritic(_) => Algo::ActorCritic,
+            AlgoConfig::Reinforce(_) => Algo::Reinforce,
+        }
+    }
+
+    /// Sets the dotted `key` to `value` (a `--set key=value` override); unknown keys and
+    /// wrong types are errors naming the key and value.
+    pub fn set(&mut self, key: &str, value: &str) -> Result<()> {
+        dispatch!(self, c => {
+            c.set(key, value)
+        })
+    }
+
+    /// Checks every field (the algorithm's `validate`); run before any work.
+    pub fn validate(&self) -> Result<()> {
+        dispatch!(self, c, A => A::validate(c))
+    }
+
+    /// Registry id of the env.
+    pub fn env_id(&self) -> &str {
+        dispatch!(self, c => {
+            RunConfig::env_id(c)
+        })
+    }
+
+    /// Sets the env id.
+    pub fn set_env_id(&mut self, env_id: &str) {
+        dispatch!(self, c => {
+            c.set_env_id(env_id)
+        })
+    }
+
+    /// Total env steps of the run.
+    pub fn total_timesteps(&self) -> u64 {
+        dispatch!(self, c => {
+            RunConfig::total_timesteps(c)
+        })
+    }
+
+    /// Sets the total env steps.
+    pub fn set_total_timesteps(&mut self, steps: u64) {
+        dispatch!(self, c => {
+            c.set_total_timesteps(steps)
+        })
+    }
+
+    /// Checkpoint boundary every this many updates (0: never).
+    pub fn checkpoint_every(&self) -> u64 {
+        dispatch!(self, c => {
+            RunConfig::checkpoint_every(c)
+        })
+    }
+
+    /// Where checkpoints are written at each boundary, if anywhere.
+    pub fn checkpoint_path(&self) -> Option<&Path> {
+        dispatch!(self, c => {
+            RunConfig::checkpoint_path(c)
+        })
+    }
+
+    /// Sets the checkpoint boundary and path.
+    pub fn set_checkpoint(&mut self, every: u64, path: Option<PathBuf>) {
+        dispatch!(self, c => {
+            c.set_checkpoint(every, path)
+        })
+    }
+
+    /// Env steps (all envs) one update consumes.
+    pub fn steps_per_update(&self) -> u64 {
+        dispatch!(self, c, A => A::steps_per_update(c))
+    }
+
+    /// The config as TOML (the form of `config.toml` and of the presets).
+    pub fn to_toml(&self) -> Result<String> {
+        let text = dispatch!(self, c => {
+            toml::to_string(c)
+        });
+        text.map_err(|e| AgentsError::Override {
+            key: "config".into(),
+            value: String::new(),
+            message: e.to_string(),
+        })
+    }
+
+    /// The config as a TOML table.
+    fn to_table(&self) -> Result<toml::Table> {
+        let v = dispatch!(self, c => {
+            toml::Table::try_from(c)
+        });
+        v.map_err(|e| AgentsError::Override {
+            key: "config".into(),
+            value: String::new(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Trains from this config (the algorithm's [`Algorithm::train_with`]).
+    pub fn train_with(&self, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
+        dispatch!(self, c, A => A::train_with(c, seed, opts))
+    }
 }
 
 impl fmt::Display for Algo {
@@ -248,7 +351,8 @@ impl AlgoConfig {
     pub fn merge_toml(&mut self, text: &str) -> Result<()> {
         // Parse `text` alone first, so that errors point into it (not into the merge).
         let alone = self.algo().config_from_toml(text)?;
-        let over: toml::Table = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
+        let mut over: toml::Table = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
+        crate::config::canonicalize_keys(&mut over);
         let mut start = self.clone();
         if let (AlgoConfig::ActorCritic(c), AlgoConfig::ActorCritic(a)) = (&mut start, &alone)
             && over.contains_key("mode")
@@ -357,14 +461,52 @@ mod tests {
         // Merged keys change, the rest keep the preset's values (not the defaults).
         assert_eq!(p.gamma, 0.9);
         assert_eq!(p.policy.hidden, vec![32]);
-        assert_eq!(p.num_steps, 32);
-        assert_eq!(p.update_epochs, 20);
+        assert_eq!(p.n_steps, 32);
+        assert_eq!(p.n_epochs, 20);
         let before = c.clone();
         let e = c.merge_toml("gama = 0.9").unwrap_err().to_string();
         assert!(e.contains("gama"), "{e}");
         let e = c.merge_toml("gamma = \"high\"").unwrap_err().to_string();
         assert!(e.contains("gamma") || e.contains("float"), "{e}");
         assert_eq!(c, before);
+    }
+
+    /// One vocabulary: the new names everywhere, the old ones still accepted by `--set`,
+    /// merged TOML and whole-config TOML (old config.toml files and checkpoints).
+    #[test]
+    fn old_key_names_are_aliases_of_the_new_ones() {
+        let mut c = Algo::Ppo.default_config();
+        c.set("norm_adv", "false").unwrap();
+        c.set("num_steps", "16").unwrap();
+        c.set("update_epochs", "3").unwrap();
+        c.set("clip_coef", "0.3").unwrap();
+        c.set("bootstrap_truncation", "false").unwrap();
+        let AlgoConfig::Ppo(p) = &c else {
+            panic!("not ppo")
+        };
+        assert!(!p.normalize_advantage && !p.handle_timeout_termination);
+        assert_eq!((p.n_steps, p.n_epochs, p.clip_range), (16, 3, 0.3));
+        let text = c.to_toml().unwrap();
+        for old in ["norm_adv", "num_steps", "update_epochs", "clip_coef"] {
+            assert!(!text.contains(old), "{old} in {text}");
+        }
+        let mut m = Algo::ActorCritic.default_config();
+        m.merge_toml("num_steps = 7\nbootstrap_truncation = false\n")
+            .unwrap();
+        assert_eq!(m.get("n_steps"), Some(toml::Value::from(7)));
+        assert_eq!(
+            m.get("handle_timeout_termination"),
+            Some(toml::Value::from(false))
+        );
+        let old = Algo::Ppo
+            .config_from_toml("num_steps = 9\nnorm_adv = false\nupdate_epochs = 2\n")
+            .unwrap();
+        assert_eq!(old.get("n_steps"), Some(toml::Value::from(9)));
+        assert_eq!(old.get("n_epochs"), Some(toml::Value::from(2)));
+        // A2C always had `n_steps`; the CleanRL spelling reaches it too.
+        let mut a = Algo::A2c.default_config();
+        a.set("num_steps", "11").unwrap();
+        assert_eq!(a.get("n_steps"), Some(toml::Value::from(11)));
     }
 
     #[test]

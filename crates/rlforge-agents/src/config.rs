@@ -19,6 +19,7 @@ pub fn set_field<T: Serialize + DeserializeOwned>(
     key: &str,
     value: &str,
 ) -> Result<()> {
+    let key = canonical_key(key);
     let err = |message: String| AgentsError::Override {
         key: key.to_owned(),
         value: value.to_owned(),
@@ -51,6 +52,100 @@ pub fn set_field<T: Serialize + DeserializeOwned>(
     let new: T = toml::from_str(&text).map_err(|e| err(e.message().to_owned()))?;
     *config = new;
     Ok(())
+}
+
+/// Old or peer names of config keys and the one name rlforge uses for each concept (SB3's
+/// where SB3 and CleanRL differ). Every config accepts the old name as a serde alias; this
+/// table maps `--set` keys and the top-level keys of merged TOML onto the new names, so an
+/// old name and a new one never both reach a config.
+pub const KEY_ALIASES: &[(&str, &str)] = &[
+    ("norm_adv", "normalize_advantage"),
+    ("num_steps", "n_steps"),
+    ("update_epochs", "n_epochs"),
+    ("clip_coef", "clip_range"),
+    ("bootstrap_truncation", "handle_timeout_termination"),
+];
+
+/// The name rlforge uses for the config key `key` (see [`KEY_ALIASES`]); `key` itself if
+/// it is not an old name.
+pub fn canonical_key(key: &str) -> &str {
+    KEY_ALIASES
+        .iter()
+        .find(|(old, _)| *old == key)
+        .map_or(key, |(_, new)| new)
+}
+
+/// Renames the old top-level keys of `table` to their new names (see [`KEY_ALIASES`]).
+pub fn canonicalize_keys(table: &mut toml::Table) {
+    for (old, new) in KEY_ALIASES {
+        if let Some(v) = table.remove(*old) {
+            table.insert((*new).to_owned(), v);
+        }
+    }
+}
+
+/// The fields every algorithm's config has, under the same names (the run harness, the CLI
+/// and the Python package reach them through this trait). Implemented by
+/// [`run_config!`](crate::run_config) for each config type.
+pub trait RunConfig:
+    Serialize + DeserializeOwned + Clone + std::fmt::Debug + PartialEq + Default + Send + Sync
+{
+    /// Registry id of the env.
+    fn env_id(&self) -> &str;
+    /// Sets the env id.
+    fn set_env_id(&mut self, env_id: &str);
+    /// Total env steps of the run.
+    fn total_timesteps(&self) -> u64;
+    /// Sets the total env steps.
+    fn set_total_timesteps(&mut self, steps: u64);
+    /// Checkpoint boundary every this many updates (0: never).
+    fn checkpoint_every(&self) -> u64;
+    /// Where checkpoints are written at each boundary, if anywhere.
+    fn checkpoint_path(&self) -> Option<&Path>;
+    /// Sets the checkpoint boundary and path.
+    fn set_checkpoint(&mut self, every: u64, path: Option<std::path::PathBuf>);
+    /// The network shape.
+    fn policy(&self) -> &crate::policy::PolicyConfig;
+    /// Sets the dotted `key` to `value` (a `--set key=value` override), see [`set_field`].
+    fn set(&mut self, key: &str, value: &str) -> Result<()> {
+        set_field(self, key, value)
+    }
+}
+
+/// Implements [`RunConfig`] for a config struct with the common fields `env_id`,
+/// `total_timesteps`, `checkpoint_every`, `checkpoint_path` and `policy`.
+#[macro_export]
+#[doc(hidden)]
+macro_rules! run_config {
+    ($t:ty) => {
+        impl $crate::config::RunConfig for $t {
+            fn env_id(&self) -> &str {
+                &self.env_id
+            }
+            fn set_env_id(&mut self, env_id: &str) {
+                self.env_id = env_id.to_owned();
+            }
+            fn total_timesteps(&self) -> u64 {
+                self.total_timesteps
+            }
+            fn set_total_timesteps(&mut self, steps: u64) {
+                self.total_timesteps = steps;
+            }
+            fn checkpoint_every(&self) -> u64 {
+                self.checkpoint_every
+            }
+            fn checkpoint_path(&self) -> Option<&std::path::Path> {
+                self.checkpoint_path.as_deref()
+            }
+            fn set_checkpoint(&mut self, every: u64, path: Option<std::path::PathBuf>) {
+                self.checkpoint_every = every;
+                self.checkpoint_path = path;
+            }
+            fn policy(&self) -> &$crate::policy::PolicyConfig {
+                &self.policy
+            }
+        }
+    };
 }
 
 /// `value > 0` and finite.

@@ -101,3 +101,21 @@ pub fn invalid(field: &str, value: impl ToString, expected: &str) -> AgentsError
         expected: expected.to_owned(),
     }
 }
+
+impl AgentsError {
+    /// Names `update` in a non-finite value the network engine reported
+    /// ([`rlforge_nn::NnError::NonFinite`] becomes [`AgentsError::Diverged`]); other errors
+    /// pass through.
+    pub fn at_update(self, update: u64) -> Self {
+        match self {
+            AgentsError::Nn(rlforge_nn::NnError::NonFinite { what, value }) => {
+                AgentsError::Diverged {
+                    update,
+                    what,
+                    value,
+                }
+            }
+            e => e,
+        }
+    }
+}

@@ -12,6 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Action, ActionsRef, Rng, Space};
+use rlforge_nn::engine::{Model, Part};
 use rlforge_nn::{
     Activation, ActorCritic, ActorCriticSpec, Architecture, Categorical, DiagGaussian, LogStdMode,
     NetPart, Parameters,
@@ -636,6 +637,36 @@ impl<'a> ActorPart<'a> {
     /// The actor network (parameters, gradients, log-std).
     pub fn net(&mut self) -> &mut NetPart<'a> {
         &mut self.net
+    }
+}
+
+impl<'a> Part<'a> for ActorPart<'a> {
+    fn net_part(&mut self) -> &mut NetPart<'a> {
+        &mut self.net
+    }
+}
+
+impl<'a> Part<'a> for CriticPart<'a> {
+    fn net_part(&mut self) -> &mut NetPart<'a> {
+        &mut self.net
+    }
+}
+
+/// A policy is what the network engine ([`rlforge_nn::engine`]) differentiates.
+impl Model for Policy {
+    type Actor<'a> = ActorPart<'a>;
+    type Critic<'a> = CriticPart<'a>;
+
+    fn network(&self) -> &ActorCritic {
+        &self.net
+    }
+
+    fn network_mut(&mut self) -> &mut ActorCritic {
+        &mut self.net
+    }
+
+    fn split(&mut self) -> Option<(ActorPart<'_>, CriticPart<'_>)> {
+        self.split_mut()
     }
 }
 

@@ -148,7 +148,7 @@ mod tests {
         let AlgoConfig::ActorCritic(f) = &four else {
             panic!("not actor_critic")
         };
-        assert_eq!((f.mode, f.num_envs, f.num_steps), (Mode::Online, 4, 500));
+        assert_eq!((f.mode, f.num_envs, f.n_steps), (Mode::Online, 4, 500));
         assert_eq!((f.learning_rate, f.critic_learning_rate), (1e-4, 3e-3));
         assert_eq!(f.max_grad_norm, None);
         four.validate().unwrap();

@@ -75,7 +75,6 @@
 //! (an env whose episodes never end) is an error, not a hang.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
@@ -83,15 +82,15 @@ use rlforge_core::{Rng, Status, VectorEnv};
 use rlforge_nn::Parameters;
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm};
 
-use crate::checkpoint;
+use crate::algo::Algorithm;
 use crate::config::{Common, check_common, set_field};
-use crate::error::{AgentsError, Result, invalid};
+use crate::error::{Result, invalid};
 use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{
-    Boundary, Control, EnvShape, Learner, RunOptions, Setup, TrainResult, UpdateMetrics,
-    boundary_seed, notify, setup,
+    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, check_finite,
+    setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -160,6 +159,7 @@ pub struct ReinforceConfig {
     /// Normalise observations with running statistics (clipped to ±10).
     pub normalize_observation: bool,
     /// Bootstrap truncated episodes from `V(final obs)` (with `baseline = "value"`).
+    #[serde(alias = "bootstrap_truncation")]
     pub handle_timeout_termination: bool,
     /// Threads stepping the envs (results do not depend on it).
     pub env_threads: usize,
@@ -323,7 +323,7 @@ pub struct EpisodeCollector {
     /// Lengths of the batch's episodes.
     pub episode_lengths: Vec<u64>,
     /// Bootstrap truncated episodes from `V(final obs)`.
-    pub bootstrap_truncation: bool,
+    pub handle_timeout_termination: bool,
     next_obs: Vec<f32>,
     actions: Vec<f32>,
     log_probs: Vec<f32>,
@@ -361,7 +361,7 @@ impl EpisodeCollector {
             normalizer,
             episode_returns: Vec::new(),
             episode_lengths: Vec::new(),
-            bootstrap_truncation: false,
+            handle_timeout_termination: false,
             next_obs: vec![0.0; n * od],
             actions: vec![0.0; n * action_dim],
             log_probs: vec![0.0; n],
@@ -442,7 +442,7 @@ impl EpisodeCollector {
                 let mut tail = 0.0f64;
                 let mut end = status;
                 if status.is_truncated() {
-                    if self.bootstrap_truncation {
+                    if self.handle_timeout_termination {
                         self.normalizer.normalize_obs(
                             &venv.final_observations()[e * od..(e + 1) * od],
                             &mut self.final_normed,
@@ -482,6 +482,36 @@ impl EpisodeCollector {
 // Training
 // ---------------------------------------------------------------------------------------
 
+/// REINFORCE behind the [`Algorithm`] contract.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Reinforce;
+
+impl Algorithm for Reinforce {
+    type Config = ReinforceConfig;
+    const NAME: &'static str = "reinforce";
+    const DESCRIPTION: &'static str = "REINFORCE: Monte Carlo policy gradient with a baseline";
+
+    fn validate(config: &ReinforceConfig) -> Result<()> {
+        config.validate()
+    }
+
+    /// Updates are whole episodes: the figure is an estimate (100-step episodes) used only
+    /// to space checkpoints and to round the progress bar.
+    fn steps_per_update(config: &ReinforceConfig) -> u64 {
+        (config.episodes_per_update * 100) as u64
+    }
+
+    fn train_with(
+        config: &ReinforceConfig,
+        seed: u64,
+        opts: RunOptions<'_>,
+    ) -> Result<TrainResult> {
+        train_with(config, seed, opts)
+    }
+}
+
+crate::run_config!(ReinforceConfig);
+
 /// Trains REINFORCE from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &ReinforceConfig, seed: u64) -> Result<TrainResult> {
     train_with(config, seed, RunOptions::default())
@@ -494,30 +524,25 @@ pub fn train_with(
     opts: RunOptions<'_>,
 ) -> Result<TrainResult> {
     config.validate()?;
-    // Networks and optimizer: init from stream 0, actions from stream 1.
+    let env = EnvShape {
+        env_id: &config.env_id,
+        num_envs: config.num_envs,
+        env_threads: config.env_threads,
+    };
+    let limit = Limit::Steps(config.total_timesteps);
     let Setup {
         mut venv,
         mut policy,
         mut rng,
-        mut callback,
-        resume_from,
-    } = setup(
-        opts,
-        EnvShape {
-            env_id: &config.env_id,
-            num_envs: config.num_envs,
-            env_threads: config.env_threads,
-        },
-        &config.policy,
-        seed,
-    )?;
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+        mut run,
+    } = setup(Reinforce::NAME, config, env, limit, seed, opts)?;
     let adam = AdamConfig {
         lr: config.learning_rate,
         eps: config.adam_eps,
         ..AdamConfig::default()
     };
     let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
+    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let normalizer = Normalizer::new(
         obs_dim,
         n,
@@ -526,37 +551,20 @@ pub fn train_with(
         config.gamma,
     );
     let mut collector = EpisodeCollector::new(venv.as_ref(), policy.action_dim(), normalizer)?;
-    collector.bootstrap_truncation = config.bootstraps();
-    let (mut update, mut global_step) = (0u64, 0u64);
-    let mut reset_seed = seed;
-    if let Some(path) = &resume_from {
-        let ck = checkpoint::load::<ReinforceConfig>(path)?;
-        ck.check_compatible("reinforce", &config.env_id, &policy, n, seed)?;
-        ck.load_weights(&mut policy)?;
-        let s = ck.state;
+    collector.handle_timeout_termination = config.bootstraps();
+    if let Some(s) = run.resume::<ReinforceConfig>(&mut policy)? {
         (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
-        (update, global_step) = (s.update, s.global_step);
-        reset_seed = boundary_seed(seed, update);
     }
-
+    let mut reset_seed = run.reset_seed();
     let mut scratch = Scratch::default();
-    let mut history = Vec::new();
-    let mut stopped_early = false;
-    let started = Instant::now();
-    let first_step = global_step;
 
-    while global_step < config.total_timesteps {
-        update += 1;
-        let lr = if config.anneal_lr {
-            (1.0 - global_step as f64 / config.total_timesteps as f64) * config.learning_rate
-        } else {
-            config.learning_rate
-        };
+    while run.next_update() {
+        let lr = run.annealed(config.learning_rate, config.anneal_lr);
         optimizer.set_lr(lr);
 
         // Rollout: whole episodes from freshly reset envs.
         collector.reset(venv.as_mut(), reset_seed)?;
-        global_step += collector.collect(
+        run.global_step += collector.collect(
             venv.as_mut(),
             &mut policy,
             &mut rng,
@@ -573,39 +581,20 @@ pub fn train_with(
             Some(max) => clip_grad_norm(grads, max as f32),
             None => rlforge_nn::optim::global_norm(grads),
         };
-        if !norm.is_finite() {
-            return Err(AgentsError::Diverged {
-                update,
-                what: "gradient norm",
-                value: norm as f64,
-            });
-        }
+        check_finite(run.update, "gradient norm", norm as f64)?;
         optimizer.step(params, grads)?;
 
         // Logging.
         let m = UpdateMetrics {
-            update,
-            global_step,
             episode_returns: collector.episode_returns.clone(),
             episode_lengths: collector.episode_lengths.clone(),
             policy_loss: out.policy_loss,
             value_loss: out.value_loss,
             entropy: out.entropy,
-            approx_kl: 0.0,
-            clip_fraction: 0.0,
             explained_variance: out.explained_variance,
             learning_rate: lr,
             grad_norm: norm as f64,
-            fps: (global_step - first_step) as f64 / started.elapsed().as_secs_f64().max(1e-9),
-        };
-        let boundary = Boundary {
-            algorithm: "reinforce",
-            config,
-            env_id: &config.env_id,
-            checkpoint_every: config.checkpoint_every,
-            checkpoint_path: config.checkpoint_path.as_deref(),
-            seed,
-            num_envs: n,
+            ..run.metrics()
         };
         let learner = Learner {
             policy: &policy,
@@ -615,24 +604,14 @@ pub fn train_with(
         };
         // Every update starts from fresh episodes (see the module docs), seeded as the
         // boundary would seed them, so a resumed run sees the same envs.
-        reset_seed = boundary
-            .checkpoint(&m, learner)?
-            .unwrap_or_else(|| boundary_seed(seed, update));
-        let control = notify(callback.as_deref_mut(), &m, &policy, &collector.normalizer);
-        history.push(m);
-        if control == Control::Stop {
-            stopped_early = global_step < config.total_timesteps;
+        reset_seed = run
+            .checkpoint(&m, config, learner)?
+            .unwrap_or_else(|| run.boundary_seed());
+        if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
             break;
         }
     }
-    Ok(TrainResult {
-        policy,
-        normalizer: collector.normalizer,
-        history,
-        global_step,
-        updates: update,
-        stopped_early,
-    })
+    Ok(run.finish(policy, collector.normalizer))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1180,7 +1159,7 @@ mod tests {
         .unwrap();
         let norm = Normalizer::new(1, 2, false, false, 0.99);
         let mut c = EpisodeCollector::new(&venv, 1, norm).unwrap();
-        c.bootstrap_truncation = true;
+        c.handle_timeout_termination = true;
         c.reset(&mut venv, 3).unwrap();
         let steps = c
             .collect(&mut venv, &mut policy, &mut rng, 3, 1000)
@@ -1194,7 +1173,7 @@ mod tests {
         assert_eq!(b.tail_values, vec![v0[0] as f64; 3]);
         assert_eq!(c.episode_returns, vec![3.0; 3]);
         // Without bootstrapping the truncations are stored as terminations, tail 0.
-        c.bootstrap_truncation = false;
+        c.handle_timeout_termination = false;
         c.reset(&mut venv, 3).unwrap();
         c.collect(&mut venv, &mut policy, &mut rng, 1, 1000)
             .unwrap();

@@ -269,7 +269,7 @@ pub struct Collector {
     /// Bootstrap truncated steps from `V(final obs)` (true, SB3's
     /// `handle_timeout_termination`); false stores truncations as terminations, the
     /// pre-#633 bug, kept as a negative control for tests.
-    pub bootstrap_truncation: bool,
+    pub handle_timeout_termination: bool,
     final_normed: Vec<f32>,
 }
 
@@ -306,7 +306,7 @@ impl Collector {
             last_values: vec![0.0; n],
             episode_returns: Vec::new(),
             episode_lengths: Vec::new(),
-            bootstrap_truncation: true,
+            handle_timeout_termination: true,
             final_normed: Vec::with_capacity(n * od),
         })
     }
@@ -388,7 +388,7 @@ impl Collector {
                     b.next_values[r0 + i] = self.final_values[j];
                 }
             }
-            if !self.bootstrap_truncation {
+            if !self.handle_timeout_termination {
                 for s in &mut b.statuses[r0..r0 + n] {
                     if s.is_truncated() {
                         *s = Status::Terminated;

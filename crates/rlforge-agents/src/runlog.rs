@@ -701,9 +701,7 @@ pub type ProgressHook<'a> = Box<dyn FnMut(&Progress) + 'a>;
 /// every update, a deterministic evaluation on a separate env every
 /// [`EvalSettings::every`] env steps (to `eval.csv`, TensorBoard and `curve.png`), an
 /// optional early stop when solved or at a pause step, and a progress hook.
-///
-/// A callback cannot return errors: the first I/O or evaluation error stops training and
-/// is kept for [`RunLogger::take_error`].
+/// The first I/O or evaluation error ends training with that error.
 pub struct RunLogger<'a> {
     dir: RunDir,
     env_id: String,
@@ -726,7 +724,6 @@ pub struct RunLogger<'a> {
     pause_at: Option<u64>,
     paused: bool,
     solved_at: Option<EvalSummary>,
-    error: Option<AgentsError>,
 }
 
 impl std::fmt::Debug for RunLogger<'_> {
@@ -832,7 +829,6 @@ impl<'a> RunLogger<'a> {
             pause_at: None,
             paused: false,
             solved_at,
-            error: None,
         })
     }
 
@@ -871,11 +867,6 @@ impl<'a> RunLogger<'a> {
     pub fn session_fps(&self, global_step: u64) -> f64 {
         (global_step.saturating_sub(self.session_first_step)) as f64
             / self.session_start.elapsed().as_secs_f64().max(1e-9)
-    }
-
-    /// The error that stopped training, if one did.
-    pub fn take_error(&mut self) -> Option<AgentsError> {
-        self.error.take()
     }
 
     /// Evaluates `policy` (deterministic actions, [`EvalSettings`] seeds) and records it
@@ -1040,14 +1031,8 @@ impl<'a> RunLogger<'a> {
 }
 
 impl Callback for RunLogger<'_> {
-    fn on_update(&mut self, metrics: &UpdateMetrics, agent: AgentView<'_>) -> Control {
-        match self.record(metrics, agent) {
-            Ok(c) => c,
-            Err(e) => {
-                self.error = Some(e);
-                Control::Stop
-            }
-        }
+    fn on_update(&mut self, metrics: &UpdateMetrics, agent: AgentView<'_>) -> Result<Control> {
+        self.record(metrics, agent)
     }
 }
 

@@ -2,8 +2,10 @@
 //! and the logging hook ([`Callback`]) with early stop, run options and the result.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use serde::Serialize;
+use serde::de::DeserializeOwned;
 
 use rlforge_core::{AutoresetMode, Env, Rng, SyncVectorEnv, ThreadedVectorEnv, VectorEnv};
 use rlforge_envs::registry::{MakeOptions, make};
@@ -11,8 +13,9 @@ use rlforge_nn::Parameters;
 use rlforge_nn::optim::AnyOptimizer;
 
 use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
-use crate::error::Result;
-use crate::policy::{Policy, PolicyConfig};
+pub use crate::config::RunConfig;
+use crate::error::{AgentsError, Result};
+use crate::policy::Policy;
 use crate::rollout::Normalizer;
 
 /// Builds env `index` of a vector env (used instead of the registry, e.g. for test envs).
@@ -20,13 +23,12 @@ pub type EnvFactory<'a> = &'a (dyn Fn(usize) -> Result<Box<dyn Env>> + Sync);
 
 /// What the single-learner loops (PPO, A2C, actor-critic, REINFORCE) build first, the same
 /// way for all: the vector env, the policy initialised from generator stream 0 of the seed,
-/// and stream 1 for actions (and shuffles). The run options come apart here too.
+/// stream 1 for actions (and shuffles), and the [`Run`] harness holding the run options.
 pub(crate) struct Setup<'a> {
     pub venv: Box<dyn VectorEnv>,
     pub policy: Policy,
     pub rng: Rng,
-    pub callback: Option<&'a mut dyn Callback>,
-    pub resume_from: Option<PathBuf>,
+    pub run: Run<'a>,
 }
 
 /// The env part of a config: registry id, number of envs, env threads.
@@ -36,12 +38,14 @@ pub(crate) struct EnvShape<'c> {
     pub env_threads: usize,
 }
 
-/// Builds the [`Setup`] of a run (after the caller validated its config).
-pub(crate) fn setup<'a>(
-    opts: RunOptions<'a>,
+/// Builds the [`Setup`] of a run of `algorithm` (after the caller validated its config).
+pub(crate) fn setup<'a, C: RunConfig>(
+    algorithm: &'static str,
+    config: &C,
     env: EnvShape<'_>,
-    policy: &PolicyConfig,
+    limit: Limit,
     seed: u64,
+    opts: RunOptions<'a>,
 ) -> Result<Setup<'a>> {
     let RunOptions {
         callback,
@@ -52,16 +56,231 @@ pub(crate) fn setup<'a>(
     let policy = Policy::new(
         venv.single_observation_space(),
         venv.single_action_space(),
-        policy,
+        config.policy(),
         &mut Rng::child(seed, 0),
     )?;
+    let run = Run {
+        algorithm,
+        env_id: config.env_id().to_owned(),
+        checkpoint_every: config.checkpoint_every(),
+        checkpoint_path: config.checkpoint_path().map(Path::to_path_buf),
+        seed,
+        num_envs: venv.num_envs(),
+        limit,
+        update: 0,
+        global_step: 0,
+        first_step: 0,
+        started: Instant::now(),
+        callback,
+        resume_from,
+        history: Vec::new(),
+        stopped_early: false,
+    };
     Ok(Setup {
         venv,
         policy,
         rng: Rng::child(seed, 1),
-        callback,
-        resume_from,
+        run,
     })
+}
+
+/// When a run ends: after a number of updates, or once the env steps reach a total.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Limit {
+    /// Exactly this many updates.
+    Updates(u64),
+    /// Updates until `global_step` reaches this (REINFORCE: updates are whole episodes).
+    Steps(u64),
+}
+
+/// The run harness shared by the single-learner loops: the update and step counters, the
+/// start or resume point, the checkpoint boundary, the callback and the history. A loop
+/// calls it at each phase and keeps every phase of its own visible:
+///
+/// ```text
+/// if let Some(state) = run.resume(&mut policy)? { ... }    // or a fresh start
+/// while run.next_update() {
+///     // anneal (run.progress()), rollout (run.global_step += ...), advantages, update
+///     let m = UpdateMetrics { ..run.metrics() };            // logging
+///     if let Some(seed) = run.checkpoint(&m, config, learner)? { reset envs with seed }
+///     if run.notify(m, &policy, &normalizer)? == Control::Stop { break; }
+/// }
+/// Ok(run.finish(policy, normalizer))
+/// ```
+pub(crate) struct Run<'a> {
+    algorithm: &'static str,
+    env_id: String,
+    checkpoint_every: u64,
+    checkpoint_path: Option<PathBuf>,
+    seed: u64,
+    num_envs: usize,
+    limit: Limit,
+    /// The current update (1-based inside the loop; 0 before the first).
+    pub update: u64,
+    /// Env steps so far (all envs).
+    pub global_step: u64,
+    first_step: u64,
+    started: Instant,
+    callback: Option<&'a mut dyn Callback>,
+    resume_from: Option<PathBuf>,
+    history: Vec<UpdateMetrics>,
+    stopped_early: bool,
+}
+
+impl Run<'_> {
+    /// Resuming: loads the checkpoint named in the run options (checked against this run:
+    /// algorithm, env, network, number of envs, seed), its weights into `policy`, and the
+    /// counters; returns its state for the loop to restore its optimizer, generator and
+    /// normalizer from. `None` for a fresh start.
+    pub fn resume<C: DeserializeOwned>(
+        &mut self,
+        policy: &mut Policy,
+    ) -> Result<Option<TrainState<C>>> {
+        let Some(path) = self.resume_from.clone() else {
+            return Ok(None);
+        };
+        let ck = checkpoint::load::<C>(&path)?;
+        ck.check_compatible(
+            self.algorithm,
+            &self.env_id,
+            policy,
+            self.num_envs,
+            self.seed,
+        )?;
+        ck.load_weights(policy)?;
+        (self.update, self.global_step) = (ck.state.update, ck.state.global_step);
+        self.first_step = self.global_step;
+        Ok(Some(ck.state))
+    }
+
+    /// The checkpoint file this run resumes from, if any.
+    pub fn resume_path(&self) -> Option<&Path> {
+        self.resume_from.as_deref()
+    }
+
+    /// The seed of the first env reset: the run's seed, or the boundary seed of the update
+    /// a resumed run starts after.
+    pub fn reset_seed(&self) -> u64 {
+        if self.resume_from.is_some() {
+            boundary_seed(self.seed, self.update)
+        } else {
+            self.seed
+        }
+    }
+
+    /// Starts the next update (`update += 1`); false once the run's limit is reached.
+    pub fn next_update(&mut self) -> bool {
+        let more = match self.limit {
+            Limit::Updates(n) => self.update < n,
+            Limit::Steps(n) => self.global_step < n,
+        };
+        if more {
+            self.update += 1;
+        }
+        more
+    }
+
+    /// The fraction of the run still ahead at the start of this update, for linear
+    /// annealing: `1 - (update - 1) / num_updates` (CleanRL's `frac`), or
+    /// `1 - global_step / total` for a step limit.
+    pub fn progress_remaining(&self) -> f64 {
+        match self.limit {
+            Limit::Updates(n) => 1.0 - (self.update - 1) as f64 / n as f64,
+            Limit::Steps(n) => 1.0 - self.global_step as f64 / n as f64,
+        }
+    }
+
+    /// `value` annealed linearly by [`Run::progress_remaining`] if `anneal`, else `value`.
+    pub fn annealed(&self, value: f64, anneal: bool) -> f64 {
+        if anneal {
+            self.progress_remaining() * value
+        } else {
+            value
+        }
+    }
+
+    /// The metrics every update reports: its index, the env steps so far and the env
+    /// steps per second of this run (the rest is filled by the algorithm).
+    pub fn metrics(&self) -> UpdateMetrics {
+        UpdateMetrics {
+            update: self.update,
+            global_step: self.global_step,
+            fps: (self.global_step - self.first_step) as f64
+                / self.started.elapsed().as_secs_f64().max(1e-9),
+            ..UpdateMetrics::default()
+        }
+    }
+
+    /// The checkpoint boundary of this update: at a boundary writes the checkpoint (if a
+    /// path is set) with `config` recorded, and returns the seed the loop resets its envs
+    /// with (see [`Boundary`]); `None` between boundaries.
+    pub fn checkpoint<C: Serialize + Clone>(
+        &self,
+        metrics: &UpdateMetrics,
+        config: &C,
+        learner: Learner<'_>,
+    ) -> Result<Option<u64>> {
+        Boundary {
+            algorithm: self.algorithm,
+            config,
+            env_id: &self.env_id,
+            checkpoint_every: self.checkpoint_every,
+            checkpoint_path: self.checkpoint_path.as_deref(),
+            seed: self.seed,
+            num_envs: self.num_envs,
+        }
+        .checkpoint(metrics, learner)
+    }
+
+    /// The boundary seed of this update (the seed a boundary would reset the envs with).
+    pub fn boundary_seed(&self) -> u64 {
+        boundary_seed(self.seed, self.update)
+    }
+
+    /// Ends the update: the callback sees `metrics` and the agent, the metrics join the
+    /// history. `Control::Stop` (the callback's) ends the run.
+    pub fn notify(
+        &mut self,
+        metrics: UpdateMetrics,
+        policy: &Policy,
+        normalizer: &Normalizer,
+    ) -> Result<Control> {
+        let control = notify(self.callback.as_deref_mut(), &metrics, policy, normalizer)?;
+        self.history.push(metrics);
+        if control == Control::Stop {
+            self.stopped_early = match self.limit {
+                Limit::Updates(n) => self.update < n,
+                Limit::Steps(n) => self.global_step < n,
+            };
+        }
+        Ok(control)
+    }
+
+    /// The result of the run.
+    pub fn finish(self, policy: Policy, normalizer: Normalizer) -> TrainResult {
+        TrainResult {
+            policy,
+            normalizer,
+            history: self.history,
+            global_step: self.global_step,
+            updates: self.update,
+            stopped_early: self.stopped_early,
+        }
+    }
+}
+
+/// Fails with [`AgentsError::Diverged`] naming `what` and the update if `value` is not
+/// finite (a NaN or infinite loss, gradient norm, ...).
+pub fn check_finite(update: u64, what: &'static str, value: f64) -> Result<()> {
+    if value.is_finite() {
+        Ok(())
+    } else {
+        Err(AgentsError::Diverged {
+            update,
+            what,
+            value,
+        })
+    }
 }
 
 /// A `SameStep` vector env of `num_envs` envs from `factory` or, if `None`, from the
@@ -154,15 +373,17 @@ pub struct AgentView<'a> {
 }
 
 /// A logging / early-stopping hook called after every update. Closures taking only the
-/// metrics implement it; implement it on a type to also see the agent.
+/// metrics and returning a [`Control`] implement it; implement it on a type to also see
+/// the agent or to fail the run with an error.
 pub trait Callback {
-    /// Called with the metrics of each update and a view of the agent.
-    fn on_update(&mut self, metrics: &UpdateMetrics, agent: AgentView<'_>) -> Control;
+    /// Called with the metrics of each update and a view of the agent. `Ok(Control::Stop)`
+    /// ends the run normally; an error ends it with that error (no later checkpoint).
+    fn on_update(&mut self, metrics: &UpdateMetrics, agent: AgentView<'_>) -> Result<Control>;
 }
 
 impl<F: FnMut(&UpdateMetrics) -> Control> Callback for F {
-    fn on_update(&mut self, metrics: &UpdateMetrics, _agent: AgentView<'_>) -> Control {
-        self(metrics)
+    fn on_update(&mut self, metrics: &UpdateMetrics, _agent: AgentView<'_>) -> Result<Control> {
+        Ok(self(metrics))
     }
 }
 
@@ -241,10 +462,10 @@ pub fn notify<'c>(
     metrics: &UpdateMetrics,
     policy: &Policy,
     normalizer: &Normalizer,
-) -> Control {
+) -> Result<Control> {
     match callback {
         Some(cb) => cb.on_update(metrics, AgentView { policy, normalizer }),
-        None => Control::Continue,
+        None => Ok(Control::Continue),
     }
 }
 

@@ -68,9 +68,13 @@ fn one_worker_is_a2c_bit_for_bit() {
 struct Views(Vec<Normalizer>);
 
 impl Callback for Views {
-    fn on_update(&mut self, _: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+    fn on_update(
+        &mut self,
+        _: &UpdateMetrics,
+        agent: AgentView<'_>,
+    ) -> rlforge_agents::Result<Control> {
         self.0.push(agent.normalizer.clone());
-        Control::Continue
+        Ok(Control::Continue)
     }
 }
 
@@ -323,9 +327,13 @@ fn callback_sees_the_shared_policy() {
     use rlforge_agents::train::{AgentView, Callback};
     struct Last(u64);
     impl Callback for Last {
-        fn on_update(&mut self, _: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+        fn on_update(
+            &mut self,
+            _: &UpdateMetrics,
+            agent: AgentView<'_>,
+        ) -> rlforge_agents::Result<Control> {
             self.0 = rlforge_agents::train::params_hash(agent.policy.net().params());
-            Control::Continue
+            Ok(Control::Continue)
         }
     }
     let c = A3cConfig {

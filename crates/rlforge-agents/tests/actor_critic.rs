@@ -185,7 +185,7 @@ fn small_online() -> ActorCriticConfig {
     ActorCriticConfig {
         total_timesteps: 2 * 6 * 50,
         num_envs: 2,
-        num_steps: 50,
+        n_steps: 50,
         ..ActorCriticConfig::online()
     }
 }
@@ -349,12 +349,16 @@ struct Views {
 }
 
 impl Callback for Views {
-    fn on_update(&mut self, m: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+    fn on_update(
+        &mut self,
+        m: &UpdateMetrics,
+        agent: AgentView<'_>,
+    ) -> rlforge_agents::Result<Control> {
         self.seen.push(agent.normalizer.clone());
         if m.update == self.stop {
-            Control::Stop
+            Ok(Control::Stop)
         } else {
-            Control::Continue
+            Ok(Control::Continue)
         }
     }
 }

@@ -82,9 +82,13 @@ impl PeriodicEval {
 }
 
 impl Callback for PeriodicEval {
-    fn on_update(&mut self, m: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+    fn on_update(
+        &mut self,
+        m: &UpdateMetrics,
+        agent: AgentView<'_>,
+    ) -> rlforge_agents::Result<Control> {
         if m.global_step < self.next {
-            return Control::Continue;
+            return Ok(Control::Continue);
         }
         while self.next <= m.global_step {
             self.next += EVAL_EVERY;
@@ -105,7 +109,7 @@ impl Callback for PeriodicEval {
         if self.first_hit.is_none() && e.mean >= self.target {
             self.first_hit = Some(m.global_step);
         }
-        Control::Continue
+        Ok(Control::Continue)
     }
 }
 

@@ -73,7 +73,7 @@ fn ppo_run(seed: u64) -> TrainResult {
         env_id: "lecture-3x4".into(),
         total_timesteps: 60_000,
         num_envs: 8,
-        num_steps: 64,
+        n_steps: 64,
         gamma: 0.9,
         gae_lambda: 0.95,
         learning_rate: 3e-3,

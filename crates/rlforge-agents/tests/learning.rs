@@ -48,7 +48,7 @@ fn infinite_value_ppo(handle_timeout: bool) -> f64 {
         env_id: "InfiniteEnv".into(),
         total_timesteps: 20_000,
         num_envs: 4,
-        num_steps: 32,
+        n_steps: 32,
         gamma: 0.98,
         learning_rate: 3e-3,
         anneal_lr: false,
@@ -90,7 +90,7 @@ fn truncation_bootstrap_recovers_infinite_horizon_value() {
 fn small_ppo() -> PpoConfig {
     PpoConfig {
         total_timesteps: 8 * 4 * 64,
-        num_steps: 64,
+        n_steps: 64,
         ..PpoConfig::default()
     }
 }

@@ -198,9 +198,13 @@ struct EvalStop {
 }
 
 impl Callback for EvalStop {
-    fn on_update(&mut self, m: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+    fn on_update(
+        &mut self,
+        m: &UpdateMetrics,
+        agent: AgentView<'_>,
+    ) -> rlforge_agents::Result<Control> {
         if m.global_step < self.next {
-            return Control::Continue;
+            return Ok(Control::Continue);
         }
         self.next += self.every;
         let t = Instant::now();
@@ -221,9 +225,9 @@ impl Callback for EvalStop {
                 self.started.elapsed().as_secs_f64(),
                 thread_cpu_secs() - self.started_cpu,
             ));
-            Control::Stop
+            Ok(Control::Stop)
         } else {
-            Control::Continue
+            Ok(Control::Continue)
         }
     }
 }

@@ -395,7 +395,7 @@ fn gradient_variances(
     let mut venv = make_vector_env("CartPole-v1", None, 1, 1).unwrap();
     let norm = Normalizer::new(4, 1, false, false, 0.99);
     let mut collector = EpisodeCollector::new(venv.as_ref(), 1, norm).unwrap();
-    collector.bootstrap_truncation = true;
+    collector.handle_timeout_termination = true;
     let mut rng = Rng::seed_from_u64(11);
     let np = policy.net().num_params();
     let mut sums = vec![(vec![0.0f64; np], vec![0.0f64; np]); baselines.len()];

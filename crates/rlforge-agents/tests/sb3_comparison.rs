@@ -58,7 +58,11 @@ struct Curve {
 }
 
 impl Callback for Curve {
-    fn on_update(&mut self, m: &UpdateMetrics, agent: AgentView<'_>) -> Control {
+    fn on_update(
+        &mut self,
+        m: &UpdateMetrics,
+        agent: AgentView<'_>,
+    ) -> rlforge_agents::Result<Control> {
         while self.next <= LAST
             && m.global_step < self.next
             && self.next <= m.global_step + self.rollout
@@ -77,7 +81,7 @@ impl Callback for Curve {
             self.points.push((self.next, e.mean));
             self.next += EVERY;
         }
-        Control::Continue
+        Ok(Control::Continue)
     }
 }
 
@@ -90,7 +94,7 @@ fn curve(algo: &str, seed: u64) -> Vec<(u64, f64)> {
         ..A2cConfig::zoo_cartpole()
     };
     let rollout = match algo {
-        "ppo" => ppo_config.num_envs * ppo_config.num_steps,
+        "ppo" => ppo_config.num_envs * ppo_config.n_steps,
         _ => a2c_config.num_envs * a2c_config.n_steps,
     } as u64;
     let mut cb = Curve {

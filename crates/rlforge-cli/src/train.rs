@@ -375,9 +375,9 @@ fn session(s: Session<'_>) -> anyhow::Result<ExitCode> {
         info.finished_utc = Some(runlog::utc_iso(runlog::unix_now()));
         let _ = dir.write_info(&info);
     };
-    let result = match (result, logger.take_error()) {
-        (Ok(r), None) => r,
-        (Err(e), _) | (Ok(_), Some(e)) => {
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
             let e = anyhow::Error::from(e).context(format!("training {}", dir.path().display()));
             failed(&dir, info, &e);
             return Err(e);

@@ -124,7 +124,7 @@ fn train_writes_a_complete_run_folder_and_eval_and_plot_read_it() {
     let config: toml::Table =
         toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
     assert_eq!(config["total_timesteps"].as_integer(), Some(4096));
-    assert_eq!(config["num_steps"].as_integer(), Some(32));
+    assert_eq!(config["n_steps"].as_integer(), Some(32));
     assert_eq!(config["checkpoint_every"].as_integer(), Some(4));
     assert!(!config.contains_key("checkpoint_path"));
     let info: serde_json::Value =
@@ -391,7 +391,7 @@ fn bad_configs_are_rejected_before_any_step() {
     );
     assert_rejected(
         &with(&["--set", "num_minibatches=256"]),
-        &["num_minibatches = 256", "norm_adv"],
+        &["num_minibatches = 256", "normalize_advantage"],
     );
     assert_rejected(&with(&["--set", "gamma=high"]), &["gamma", "high"]);
     assert_rejected(
@@ -501,9 +501,9 @@ fn actor_critic_preset_is_batch_and_mode_online_switches_to_the_online_settings(
         assert_eq!(c.mode, Mode::Online, "{text}");
         assert_eq!(c.num_envs, envs, "{text}");
         assert_eq!(
-            (c.num_steps, c.learning_rate, c.critic_learning_rate),
+            (c.n_steps, c.learning_rate, c.critic_learning_rate),
             (
-                online.num_steps,
+                online.n_steps,
                 online.learning_rate,
                 online.critic_learning_rate
             ),

@@ -36,6 +36,22 @@ pub enum NnError {
         /// Which fork-join.
         what: &'static str,
     },
+    /// A worker thread could not be started.
+    #[error("{what}: could not start a worker thread: {message}")]
+    Thread {
+        /// Which pool.
+        what: &'static str,
+        /// The operating system's message.
+        message: String,
+    },
+    /// A value the update needs finite (e.g. the gradient norm) is NaN or infinite.
+    #[error("{what} is {value}: expected a finite value (the update diverged)")]
+    NonFinite {
+        /// What became non-finite.
+        what: &'static str,
+        /// The value found.
+        value: f64,
+    },
     /// `backward` was called without a preceding `forward` (no cached activations).
     #[error("{what}: backward called before any forward pass")]
     BackwardBeforeForward {

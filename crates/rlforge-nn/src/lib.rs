@@ -61,6 +61,7 @@
 pub mod activation;
 pub mod actor_critic;
 pub mod distributions;
+pub mod engine;
 pub mod error;
 mod gemm;
 pub mod init;

@@ -1,0 +1,583 @@
+//! One minibatch-gradient API for the on-policy updates: an [`Engine`] computes the
+//! gradient of a [`Loss`] on a minibatch of rows, clips it by the global norm and takes the
+//! optimizer step, in one of three ways chosen once at construction ([`EngineConfig`]):
+//!
+//! - **one pass**: forward, loss and backward of the whole minibatch on the calling thread;
+//! - **row shards** (`shards > 1`): the minibatch's rows split into contiguous ranges, each
+//!   differentiated on its own copy of the model on its own thread with the constants of
+//!   the whole minibatch, the gradients then summed in shard order (the results depend on
+//!   the number of shards, through the summation order, but not on the threads);
+//! - **actor/critic split** (separate networks and Adam): the actor's terms and the
+//!   critic's terms of the loss as two jobs, run in turn on this thread (`threads = 1`) or at
+//!   the same time on two (`threads = 2`), each with its own slices of Adam's moments; the
+//!   global norm joins the two networks' sums of squares in a fixed order, so the results
+//!   do not depend on the thread count. A minibatch's Adam step is applied at the start of
+//!   the next job run (or by [`Session::finish`]), which saves one hand-off per minibatch.
+//!
+//! Per network this is exactly the one-pass sequence zero-grad, forward, loss, backward,
+//! clip, step, so one pass and the split give the same parameters bit for bit. Every
+//! fork-join runs on [`rlforge_core::vector::pool::Pool`].
+//!
+//! An update is a [`Session`]: `engine.session(model, optimizer, max_norm)`, then one
+//! [`Session::step`] per minibatch (with that minibatch's loss), then [`Session::finish`].
+
+use std::ops::{AddAssign, Range};
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
+
+use rlforge_core::vector::pool::Pool;
+
+use crate::actor_critic::{ActorCritic, Architecture, NetPart};
+use crate::error::NnError;
+use crate::module::Parameters;
+use crate::optim::{
+    AdamStep, AdamSteps, AnyOptimizer, Optimizer, clip_coefficient, clip_grad_norm, global_norm,
+    scale_grads, sum_of_squares,
+};
+
+/// A model the engine differentiates: an [`ActorCritic`] network plus whatever the loss
+/// needs beside it (e.g. the action distribution), and, for separate networks, its actor
+/// and critic borrowed apart.
+pub trait Model: Clone + Send {
+    /// The actor (with the log-std vector) of a split model.
+    type Actor<'a>: Part<'a>
+    where
+        Self: 'a;
+    /// The critic of a split model.
+    type Critic<'a>: Part<'a>
+    where
+        Self: 'a;
+    /// The network.
+    fn network(&self) -> &ActorCritic;
+    /// The network, mutable.
+    fn network_mut(&mut self) -> &mut ActorCritic;
+    /// The actor and the critic as two parts (separate networks), or `None` (shared trunk).
+    fn split(&mut self) -> Option<(Self::Actor<'_>, Self::Critic<'_>)>;
+}
+
+/// One network of a split [`Model`].
+pub trait Part<'a>: Send {
+    /// Its parameters, gradients and log-std.
+    fn net_part(&mut self) -> &mut NetPart<'a>;
+}
+
+impl<'a> Part<'a> for NetPart<'a> {
+    fn net_part(&mut self) -> &mut NetPart<'a> {
+        self
+    }
+}
+
+impl Model for ActorCritic {
+    type Actor<'a> = NetPart<'a>;
+    type Critic<'a> = NetPart<'a>;
+
+    fn network(&self) -> &ActorCritic {
+        self
+    }
+
+    fn network_mut(&mut self) -> &mut ActorCritic {
+        self
+    }
+
+    fn split(&mut self) -> Option<(NetPart<'_>, NetPart<'_>)> {
+        self.split_mut()
+    }
+}
+
+/// A loss over minibatches of rows (indices into the loss's own batch, e.g. a rollout
+/// buffer). The engine zeroes the gradients before calling any of the `*_gradient`
+/// methods, which run forward, loss and backward and return the row sums of the loss's
+/// statistics. The actor's and the critic's terms must add up to the whole: for separate
+/// networks `actor_gradient` and `critic_gradient` leave in each network exactly the
+/// gradient `gradient` leaves there.
+pub trait Loss<M: Model>: Sync {
+    /// Constants of one minibatch computed over all its rows (e.g. advantage statistics),
+    /// shared by its shards.
+    type Consts: Copy + Send + Sync;
+    /// Row sums of the statistics (losses, KL, ...): added in shard order, and the actor's
+    /// added to the critic's.
+    type Sums: Copy + Default + Send + AddAssign;
+    /// Reused buffers of one gradient computation.
+    type Scratch: Default + Send;
+    /// The loss's error type.
+    type Error: From<NnError> + Send;
+
+    /// The constants of the minibatch `rows`.
+    fn consts(&self, rows: &[usize]) -> Self::Consts;
+    /// Forward, loss and backward of `rows` through the whole model.
+    fn gradient(
+        &self,
+        model: &mut M,
+        rows: &[usize],
+        k: &Self::Consts,
+        s: &mut Self::Scratch,
+    ) -> Result<Self::Sums, Self::Error>;
+    /// The actor's terms of [`Loss::gradient`] (split models only).
+    fn actor_gradient(
+        &self,
+        actor: &mut M::Actor<'_>,
+        rows: &[usize],
+        k: &Self::Consts,
+        s: &mut Self::Scratch,
+    ) -> Result<Self::Sums, Self::Error>;
+    /// The critic's terms of [`Loss::gradient`] (split models only).
+    fn critic_gradient(
+        &self,
+        critic: &mut M::Critic<'_>,
+        rows: &[usize],
+        k: &Self::Consts,
+        s: &mut Self::Scratch,
+    ) -> Result<Self::Sums, Self::Error>;
+}
+
+/// How an [`Engine`] computes its gradients.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct EngineConfig {
+    /// Row shards of each minibatch gradient (1: no sharding).
+    pub shards: usize,
+    /// Threads of the actor/critic split (1 or 2), used when `shards == 1`, the model has
+    /// separate networks and the optimizer is Adam.
+    pub threads: usize,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        Self {
+            shards: 1,
+            threads: 1,
+        }
+    }
+}
+
+/// What one minibatch step computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stepped<S> {
+    /// Row sums of the loss's statistics.
+    pub sums: S,
+    /// The global gradient norm before clipping.
+    pub grad_norm: f32,
+}
+
+/// Computes minibatch gradients and optimizer steps of one model (see the module docs),
+/// for losses whose scratch type is `S` (the loss itself may change every update).
+pub struct Engine<M: Model, S> {
+    inner: Inner<M, S>,
+}
+
+enum Inner<M: Model, S> {
+    OnePass {
+        scratch: S,
+    },
+    Sharded {
+        pool: Pool,
+        shards: Vec<Mutex<Shard<M, S>>>,
+    },
+    Split {
+        pool: Pool,
+        actor: S,
+        critic: S,
+    },
+}
+
+/// One row shard: its copy of the model, its scratch and its rows of the minibatch.
+struct Shard<M, S> {
+    model: M,
+    scratch: S,
+    rows: Vec<usize>,
+}
+
+impl<M: Model, S> std::fmt::Debug for Engine<M, S> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mode = match &self.inner {
+            Inner::OnePass { .. } => "one pass".to_owned(),
+            Inner::Sharded { shards, .. } => format!("{} row shards", shards.len()),
+            Inner::Split { pool, .. } => {
+                format!("actor/critic split, {} threads", pool.workers() + 1)
+            }
+        };
+        f.debug_struct("Engine").field("mode", &mode).finish()
+    }
+}
+
+/// How long idle engine threads spin before parking.
+const SPIN: Duration = Duration::from_micros(100);
+
+/// A pool of `workers` threads for `tasks` tasks; if a thread cannot be started, one that
+/// runs every task on the caller (the same results).
+fn pool(workers: usize, tasks: usize) -> Result<Pool, NnError> {
+    Pool::new(workers, tasks, SPIN)
+        .or_else(|_| Pool::new(0, tasks, SPIN))
+        .map_err(|e| NnError::Thread {
+            what: "gradient engine",
+            message: e.to_string(),
+        })
+}
+
+/// Locks an engine job (never contended: each run works on each job once, on one thread;
+/// a poisoned lock only means a job panicked, which the pool reports).
+fn guard<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Rows of shard `k` of `shards` over a minibatch of `m` rows (contiguous, sizes differ by
+/// at most one).
+pub fn shard_rows(m: usize, shards: usize, k: usize) -> Range<usize> {
+    k * m / shards..(k + 1) * m / shards
+}
+
+impl<M: Model, S: Default + Send> Engine<M, S> {
+    /// The engine `config` selects for `model` and `optimizer` (see [`EngineConfig`]).
+    pub fn new(config: EngineConfig, model: &M, optimizer: &AnyOptimizer) -> Result<Self, NnError> {
+        if config.shards == 0 || !(1..=2).contains(&config.threads) {
+            return Err(NnError::InvalidConfig {
+                field: "engine",
+                value: format!("shards = {}, threads = {}", config.shards, config.threads),
+                expected: "shards >= 1 and threads 1 or 2",
+            });
+        }
+        let inner = if config.shards > 1 {
+            let shards = (0..config.shards)
+                .map(|_| {
+                    Mutex::new(Shard {
+                        model: model.clone(),
+                        scratch: S::default(),
+                        rows: Vec::new(),
+                    })
+                })
+                .collect();
+            Inner::Sharded {
+                pool: pool(config.shards - 1, config.shards)?,
+                shards,
+            }
+        } else if model.network().spec().architecture == Architecture::Separate
+            && matches!(optimizer, AnyOptimizer::Adam(_))
+        {
+            Inner::Split {
+                pool: pool(config.threads - 1, 2)?,
+                actor: S::default(),
+                critic: S::default(),
+            }
+        } else {
+            Inner::OnePass {
+                scratch: S::default(),
+            }
+        };
+        Ok(Self { inner })
+    }
+
+    /// Starts an update of `model` with `optimizer`, clipping each minibatch gradient to
+    /// the global norm `max_norm` (no clipping for `None`).
+    pub fn session<'s, L: Loss<M, Scratch = S>>(
+        &'s mut self,
+        model: &'s mut M,
+        optimizer: &'s mut AnyOptimizer,
+        max_norm: Option<f32>,
+    ) -> Result<Session<'s, M, L>, L::Error> {
+        Ok(Session(match &mut self.inner {
+            Inner::OnePass { scratch } => SessionInner::OnePass {
+                model,
+                optimizer,
+                scratch,
+                max_norm,
+            },
+            Inner::Sharded { pool, shards } => SessionInner::Sharded {
+                model,
+                optimizer,
+                pool,
+                outs: shards.iter().map(|_| Mutex::new(None)).collect(),
+                shards,
+                max_norm,
+            },
+            Inner::Split {
+                pool,
+                actor,
+                critic,
+            } => {
+                let not_split = || NnError::InvalidConfig {
+                    field: "engine",
+                    value: "actor/critic split".into(),
+                    expected: "separate networks and Adam",
+                };
+                let AnyOptimizer::Adam(adam) = optimizer else {
+                    return Err(not_split().into());
+                };
+                let (mut a, c) = model.split().ok_or_else(not_split)?;
+                let (steps, m, v) = adam.split_mut();
+                let (ra, rl) = (a.net_part().range(), a.net_part().log_std_range());
+                // Flat layout: [actor | critic | log_std].
+                let (m_a, rest) = m.split_at_mut(ra.end);
+                let (m_c, m_ls) = rest.split_at_mut(rl.start - ra.end);
+                let (v_a, rest) = v.split_at_mut(ra.end);
+                let (v_c, v_ls) = rest.split_at_mut(rl.start - ra.end);
+                SessionInner::Split(SplitSession {
+                    pool,
+                    steps,
+                    actor: Mutex::new(Job {
+                        part: a,
+                        moments: [m_a, v_a, m_ls, v_ls],
+                        scratch: actor,
+                        out: None,
+                    }),
+                    critic: Mutex::new(Job {
+                        part: c,
+                        moments: [m_c, v_c, &mut [], &mut []],
+                        scratch: critic,
+                        out: None,
+                    }),
+                    pending: None,
+                    max_norm,
+                })
+            }
+        }))
+    }
+}
+
+/// The latest result of a job: `None` until it ran.
+type Outcome<T, E> = Option<Result<T, E>>;
+
+/// One update in progress (see [`Engine::session`]).
+pub struct Session<'s, M: Model + 's, L: Loss<M>>(SessionInner<'s, M, L>);
+
+enum SessionInner<'s, M: Model + 's, L: Loss<M>> {
+    OnePass {
+        model: &'s mut M,
+        optimizer: &'s mut AnyOptimizer,
+        scratch: &'s mut L::Scratch,
+        max_norm: Option<f32>,
+    },
+    Sharded {
+        model: &'s mut M,
+        optimizer: &'s mut AnyOptimizer,
+        pool: &'s mut Pool,
+        shards: &'s [Mutex<Shard<M, L::Scratch>>],
+        /// Each shard's latest result.
+        outs: Vec<Mutex<Outcome<L::Sums, L::Error>>>,
+        max_norm: Option<f32>,
+    },
+    Split(SplitSession<'s, M, L>),
+}
+
+impl<M: Model, L: Loss<M>> std::fmt::Debug for Session<'_, M, L> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Session")
+    }
+}
+
+/// The job of one network of a split session: its part, its slices of the Adam moments
+/// (`[m, v, m_log_std, v_log_std]`), its scratch and its latest result.
+struct Job<'s, P, L: Loss<M>, M: Model> {
+    part: P,
+    moments: [&'s mut [f32]; 4],
+    scratch: &'s mut L::Scratch,
+    out: Outcome<(L::Sums, f64, f64), L::Error>,
+}
+
+/// A split session's state.
+struct SplitSession<'s, M: Model + 's, L: Loss<M>> {
+    pool: &'s mut Pool,
+    steps: AdamSteps<'s>,
+    actor: Mutex<Job<'s, M::Actor<'s>, L, M>>,
+    critic: Mutex<Job<'s, M::Critic<'s>, L, M>>,
+    /// The clip factor and Adam scalars of the minibatch whose step is still to apply.
+    pending: Option<(Option<f32>, AdamStep)>,
+    max_norm: Option<f32>,
+}
+
+/// Clips `grads` to `max_norm` (or only measures them) and fails on a non-finite norm.
+fn clip(grads: &mut [f32], max_norm: Option<f32>) -> Result<f32, NnError> {
+    let norm = match max_norm {
+        Some(m) => clip_grad_norm(grads, m),
+        None => global_norm(grads),
+    };
+    if norm.is_finite() {
+        Ok(norm)
+    } else {
+        Err(NnError::NonFinite {
+            what: "gradient norm",
+            value: norm as f64,
+        })
+    }
+}
+
+impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
+    /// The gradient of `loss` on the minibatch `rows`, clipped, and the optimizer step (in
+    /// a split session the step is applied by the next `step` or by [`Session::finish`]).
+    /// A non-finite gradient norm is an [`NnError::NonFinite`] and no step is taken.
+    pub fn step(&mut self, loss: &L, rows: &[usize]) -> Result<Stepped<L::Sums>, L::Error> {
+        let k = loss.consts(rows);
+        match &mut self.0 {
+            SessionInner::OnePass {
+                model,
+                optimizer,
+                scratch,
+                max_norm,
+            } => {
+                model.network_mut().zero_grad();
+                let sums = loss.gradient(model, rows, &k, scratch)?;
+                let (params, grads) = model.network_mut().params_and_grads_mut();
+                let grad_norm = clip(grads, *max_norm)?;
+                optimizer.step(params, grads)?;
+                Ok(Stepped { sums, grad_norm })
+            }
+            SessionInner::Sharded {
+                model,
+                optimizer,
+                pool,
+                shards,
+                outs,
+                max_norm,
+            } => {
+                let n = shards.len();
+                for (i, sh) in shards.iter().enumerate() {
+                    let mut sh = guard(sh);
+                    sh.rows.clear();
+                    sh.rows
+                        .extend_from_slice(&rows[shard_rows(rows.len(), n, i)]);
+                    sh.model
+                        .network_mut()
+                        .params_mut()
+                        .copy_from_slice(model.network().params());
+                }
+                let outs = &*outs;
+                pool.run(&|t| {
+                    let mut sh = guard(&shards[t]);
+                    let Shard {
+                        model,
+                        scratch,
+                        rows,
+                    } = &mut *sh;
+                    model.network_mut().zero_grad();
+                    *guard(&outs[t]) = Some(loss.gradient(model, rows, &k, scratch));
+                })
+                .map_err(|_| NnError::WorkerPanicked {
+                    what: "gradient engine (row shards)",
+                })?;
+                let mut sums = L::Sums::default();
+                for (i, sh) in shards.iter().enumerate() {
+                    let sh = guard(sh);
+                    let part = guard(&outs[i]).take().ok_or(NnError::WorkerPanicked {
+                        what: "gradient engine (row shards)",
+                    })??;
+                    sums += part;
+                    let g = sh.model.network().grads();
+                    let dst = model.network_mut().grads_mut();
+                    if i == 0 {
+                        dst.copy_from_slice(g);
+                    } else {
+                        for (d, &x) in dst.iter_mut().zip(g) {
+                            *d += x;
+                        }
+                    }
+                }
+                let (params, grads) = model.network_mut().params_and_grads_mut();
+                let grad_norm = clip(grads, *max_norm)?;
+                optimizer.step(params, grads)?;
+                Ok(Stepped { sums, grad_norm })
+            }
+            SessionInner::Split(s) => s.step(loss, Some((rows, &k))),
+        }
+    }
+
+    /// Ends the update: applies a split session's pending step.
+    pub fn finish(self, loss: &L) -> Result<(), L::Error> {
+        match self.0 {
+            SessionInner::Split(mut s) => s.step(loss, None).map(|_| ()),
+            _ => Ok(()),
+        }
+    }
+}
+
+impl<'s, M: Model + 's, L: Loss<M>> SplitSession<'s, M, L> {
+    /// One run of the two jobs: the pending step, then (with `input`) the gradient of the
+    /// minibatch and its sums of squares; the caller then forms the global norm
+    /// `sqrt((actor + critic) + log_std)`, the clip factor and the next Adam scalars.
+    fn step(
+        &mut self,
+        loss: &L,
+        input: Option<(&[usize], &L::Consts)>,
+    ) -> Result<Stepped<L::Sums>, L::Error> {
+        let pending = self.pending.take();
+        let (actor, critic) = (&self.actor, &self.critic);
+        self.pool
+            .run(&|t| {
+                if t == 0 {
+                    let mut job = guard(actor);
+                    job.out = Some(run_job(&mut job, pending, input, |part, rows, k, s| {
+                        loss.actor_gradient(part, rows, k, s)
+                    }));
+                } else {
+                    let mut job = guard(critic);
+                    job.out = Some(run_job(&mut job, pending, input, |part, rows, k, s| {
+                        loss.critic_gradient(part, rows, k, s)
+                    }));
+                }
+            })
+            .map_err(|_| NnError::WorkerPanicked {
+                what: "gradient engine (actor/critic split)",
+            })?;
+        let lost = || NnError::WorkerPanicked {
+            what: "gradient engine (actor/critic split)",
+        };
+        let (a, a_sq, a_sq_ls) = guard(actor).out.take().ok_or_else(lost)??;
+        let (c, c_sq, _) = guard(critic).out.take().ok_or_else(lost)??;
+        if input.is_none() {
+            return Ok(Stepped {
+                sums: L::Sums::default(),
+                grad_norm: 0.0,
+            });
+        }
+        // The global norm over [actor | critic | log_std], in that order.
+        let norm = ((a_sq + c_sq) + a_sq_ls).sqrt() as f32;
+        if !norm.is_finite() {
+            return Err(NnError::NonFinite {
+                what: "gradient norm",
+                value: norm as f64,
+            }
+            .into());
+        }
+        let coef = self.max_norm.and_then(|m| clip_coefficient(norm, m));
+        self.pending = Some((coef, self.steps.begin_step()));
+        let mut sums = a;
+        sums += c;
+        Ok(Stepped {
+            sums,
+            grad_norm: norm,
+        })
+    }
+}
+
+/// One job's share of a split run: the pending (clipped) Adam step on its network and
+/// log-std, then the gradient of its terms and its sums of squares `(network, log-std)`.
+fn run_job<'s, 'p, P: Part<'p>, L: Loss<M>, M: Model>(
+    job: &mut Job<'s, P, L, M>,
+    pending: Option<(Option<f32>, AdamStep)>,
+    input: Option<(&[usize], &L::Consts)>,
+    gradient: impl FnOnce(&mut P, &[usize], &L::Consts, &mut L::Scratch) -> Result<L::Sums, L::Error>,
+) -> Result<(L::Sums, f64, f64), L::Error> {
+    let Job {
+        part,
+        moments: [m, v, m_ls, v_ls],
+        scratch,
+        ..
+    } = job;
+    if let Some((coef, step)) = pending {
+        let (p, g, lp, lg) = part.net_part().params_and_grads_mut();
+        if let Some(c) = coef {
+            scale_grads(g, c);
+            scale_grads(lg, c);
+        }
+        step.apply(p, g, m, v)?;
+        step.apply(lp, lg, m_ls, v_ls)?;
+    }
+    let Some((rows, k)) = input else {
+        return Ok((L::Sums::default(), 0.0, 0.0));
+    };
+    part.net_part().zero_grad();
+    let sums = gradient(part, rows, k, scratch)?;
+    let net = part.net_part();
+    Ok((
+        sums,
+        sum_of_squares(net.grads()),
+        sum_of_squares(net.log_std_grad()),
+    ))
+}
