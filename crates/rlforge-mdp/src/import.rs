@@ -925,14 +925,9 @@ pub fn read_gymnasium(path: impl AsRef<Path>, gamma: f64) -> Result<GymnasiumImp
 /// module docs describe. Without `initial_state_distrib` episodes start uniformly over the
 /// non-terminal states.
 pub fn from_gymnasium(table: &GymnasiumTable, gamma: f64) -> Result<GymnasiumImport> {
+    // An empty table (no states, or no actions) is the builder's NoStates or NoActions.
     let ns = table.p.len();
-    if ns == 0 {
-        return Err(MdpError::NoStates);
-    }
     let na = table.p.iter().map(Vec::len).max().unwrap_or(0);
-    if na == 0 {
-        return Err(MdpError::NoActions);
-    }
     for (s, acts) in table.p.iter().enumerate() {
         for (a, list) in acts.iter().enumerate() {
             for (i, e) in list.iter().enumerate() {

@@ -37,12 +37,17 @@
 //! are [`MdpError::InFile`] values wrapping the variant [`MdpBuilder`] would return, located by
 //! field path and line. [`check_file`] lists every problem of a file; [`read_mdp`] stops at
 //! the first.
+//!
+//! The model is checked once, by [`MdpBuilder::build_or_problems`]: this module checks only
+//! the file's own rules (the format tag, unique names, references to states and actions, the
+//! shapes of `start` and `state_reward`, one table per (state, action) with one of `next` and
+//! `to`) and maps the [`Site`] of each builder problem back to the field it came from.
 
 use crate::error::{MdpError, Result};
-use crate::model::{Mdp, MdpBuilder, PROB_TOLERANCE, Storage, check_gamma};
+use crate::model::{Mdp, MdpBuilder, Site, Storage, action_out_of_range, state_out_of_range};
 use serde::de::{self, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::fmt;
 use std::path::Path;
 
@@ -465,6 +470,20 @@ impl Spans {
     fn line_of(&self, offset: usize) -> usize {
         self.newlines.partition_point(|&n| n < offset) + 1
     }
+    /// A top-level field, with its line where known: "`gamma` (line 2)".
+    fn field(&self, name: &'static str) -> String {
+        match self.fields.get(name) {
+            Some(&o) => format!("`{name}` (line {})", self.line_of(o)),
+            None => format!("`{name}`"),
+        }
+    }
+    /// A part of the `k`-th transition table, with the table's line where known.
+    fn transition(&self, k: usize, sub: &str) -> String {
+        match self.transitions.get(k) {
+            Some(&o) => format!("`transition[{k}]{sub}` (line {})", self.line_of(o)),
+            None => format!("`transition[{k}]{sub}`"),
+        }
+    }
 }
 
 /// Parses the schema, with the field path and the parser's position in the message.
@@ -502,57 +521,71 @@ fn with_path(field: String, message: String) -> String {
     }
 }
 
-/// Collects the problems of one file, wrapped with their location, up to a limit.
-struct Problems<'t> {
-    path: String,
-    text: &'t str,
-    format: Format,
-    /// Computed at the first problem: a valid file is parsed once.
-    spans: std::cell::OnceCell<Spans>,
-    list: Vec<MdpError>,
-    dropped: usize,
+/// Where in a file a problem is. The order of the variants (and of [`Part`]) is the order
+/// [`check_str`] lists problems in: the header fields, then the transitions in file order,
+/// then the states without actions.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Place {
+    Format,
+    States,
+    Actions,
+    Gamma,
+    /// The `i`-th entry of `terminal`.
+    Terminal(usize),
+    StartState,
+    Start,
+    StateReward,
+    /// A part of the `k`-th `[[transition]]` table.
+    Transition(usize, Part),
+    /// A state's action set, reported at `states`.
+    ActionSet,
+    /// The model as a whole (what no field locates).
+    Model,
 }
 
-impl Problems<'_> {
-    fn push(&mut self, location: String, error: MdpError) {
-        if self.list.len() < MAX_REPORTED_PROBLEMS {
-            self.list.push(MdpError::InFile {
-                path: self.path.clone(),
-                location,
-                error: Box::new(error),
-            });
-        } else {
-            self.dropped += 1;
-        }
-    }
-    fn spans(&self) -> &Spans {
-        self.spans.get_or_init(|| spans(self.text, self.format))
-    }
-    fn field(&self, name: &'static str) -> String {
-        let spans = self.spans();
-        match spans.fields.get(name) {
-            Some(&o) => format!("`{name}` (line {})", spans.line_of(o)),
-            None => format!("`{name}`"),
-        }
-    }
-    fn transition(&self, k: usize, sub: &str) -> String {
-        let spans = self.spans();
-        match spans.transitions.get(k) {
-            Some(&o) => format!("`transition[{k}]{sub}` (line {})", spans.line_of(o)),
-            None => format!("`transition[{k}]{sub}`"),
-        }
-    }
-    fn finish(mut self) -> Vec<MdpError> {
-        if self.dropped > 0 {
-            self.list.push(MdpError::Parse {
-                path: self.path.clone(),
-                message: format!(
-                    "{} more problems not listed (only the first {MAX_REPORTED_PROBLEMS} are shown)",
-                    self.dropped
+/// A part of one `[[transition]]` table.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Part {
+    /// The table itself: its state or action reference, or its shape.
+    Table,
+    /// The table repeats the (state, action) of the table with this index.
+    Duplicate(usize),
+    /// `s`.
+    State,
+    /// `reward`.
+    Reward,
+    /// The `j`-th successor (`next[j]`, or `to`).
+    Successor(usize),
+    /// The successors together (`next` or `to`): their sum.
+    Successors,
+}
+
+fn location(place: Place, file: &MdpFile, spans: &Spans) -> String {
+    match place {
+        Place::Format => spans.field("format"),
+        Place::States | Place::ActionSet => spans.field("states"),
+        Place::Actions => spans.field("actions"),
+        Place::Gamma => spans.field("gamma"),
+        Place::Terminal(i) => format!("{}[{i}]", spans.field("terminal")),
+        Place::StartState => spans.field("start_state"),
+        Place::Start => spans.field("start"),
+        Place::StateReward => spans.field("state_reward"),
+        Place::Model => "model".into(),
+        Place::Transition(k, part) => {
+            let next = file.transitions.get(k).is_some_and(|t| t.next.is_some());
+            let list = if next { ".next" } else { ".to" };
+            match part {
+                Part::Table => spans.transition(k, ""),
+                Part::Duplicate(first) => format!(
+                    "{} (first declared in transition[{first}])",
+                    spans.transition(k, "")
                 ),
-            });
+                Part::State => spans.transition(k, ".s"),
+                Part::Reward => spans.transition(k, ".reward"),
+                Part::Successor(j) if next => spans.transition(k, &format!(".next[{j}]")),
+                Part::Successor(_) | Part::Successors => spans.transition(k, list),
+            }
         }
-        self.list
     }
 }
 
@@ -560,21 +593,21 @@ impl Problems<'_> {
 fn name_table(
     names: &Names,
     what: &'static str,
-    problems: &mut Problems<'_>,
+    place: Place,
+    found: &mut Vec<(Place, MdpError)>,
 ) -> HashMap<String, usize> {
     let mut map = HashMap::new();
     if let Names::List(list) = names {
         for (i, n) in list.iter().enumerate() {
             if let Some(&first) = map.get(n) {
-                let location = problems.field(what);
-                problems.push(
-                    location,
+                found.push((
+                    place,
                     MdpError::BadParameter {
                         name: what,
                         value: format!("{n:?} at index {first} and {i}"),
                         expected: "unique names".into(),
                     },
-                );
+                ));
             } else {
                 map.insert(n.clone(), i);
             }
@@ -583,6 +616,7 @@ fn name_table(
     map
 }
 
+/// The index a reference names: an index below `n`, or a name of the list.
 fn resolve(
     r: &Ref,
     names: &HashMap<String, usize>,
@@ -592,19 +626,8 @@ fn resolve(
 ) -> std::result::Result<usize, MdpError> {
     match r {
         Ref::Index(i) if *i < n => Ok(*i),
-        Ref::Index(i) => Err(if kind == "state" {
-            MdpError::StateOutOfRange {
-                what,
-                state: *i,
-                n_states: n,
-            }
-        } else {
-            MdpError::ActionOutOfRange {
-                what,
-                action: *i,
-                n_actions: n,
-            }
-        }),
+        Ref::Index(i) if kind == "state" => Err(state_out_of_range(what, *i, n)),
+        Ref::Index(i) => Err(action_out_of_range(what, *i, n)),
         Ref::Name(name) => names
             .get(name)
             .copied()
@@ -631,270 +654,282 @@ fn resolve(
     }
 }
 
-/// One `[[transition]]` table, resolved to indices.
-struct ResolvedRow {
-    s: usize,
-    a: usize,
-    /// r(s,a) + r(s), added to every successor.
-    extra: f64,
-    /// (s', p, r(s,a,s')).
-    entries: Vec<(usize, f64, f64)>,
-}
-
-/// What a checked file becomes: the builder input, in file order.
-struct Resolved {
-    ns: usize,
-    na: usize,
-    gamma: f64,
+/// Where each builder input of a file came from, to place the builder's problems.
+#[derive(Default)]
+struct Origins {
+    /// Per `terminal` call: the index in `terminal`.
     terminal: Vec<usize>,
-    start: Option<Vec<f64>>,
-    start_state: Option<usize>,
-    rows: Vec<ResolvedRow>,
-    state_names: Option<Vec<String>>,
-    action_names: Option<Vec<String>>,
+    /// Per `transition` call: the table and the successor.
+    entries: Vec<(usize, usize)>,
+    /// Per `action` call: the table.
+    actions: Vec<usize>,
+    /// Per `reward_sa` call: the table.
+    rewards: Vec<usize>,
+    /// The table of each (state, action) row.
+    rows: HashMap<(usize, usize), usize>,
+    /// States with a table the builder did not get (its action, `next` or `to` is wrong):
+    /// "no actions" there would repeat that problem.
+    partial_states: HashSet<usize>,
+    /// Rows with a successor the builder did not get: their sum would repeat that problem.
+    partial_rows: HashSet<(usize, usize)>,
+    /// Whether the file gives the start as a distribution (else as a state).
+    start_is_distribution: bool,
 }
 
-/// Checks everything [`MdpBuilder::build`] checks (and the file-level rules), collecting
-/// every problem. Returns the resolved model when there is none.
-fn check_model(file: &MdpFile, problems: &mut Problems<'_>) -> Option<Resolved> {
-    let before = problems.list.len() + problems.dropped;
+impl Origins {
+    /// The place of a builder problem, or `None` for one that only repeats a file problem.
+    fn place(&self, site: Site) -> Option<Place> {
+        let table =
+            |k: Option<&usize>, part| k.map_or(Place::Model, |&k| Place::Transition(k, part));
+        Some(match site {
+            Site::NStates => Place::States,
+            Site::NActions => Place::Actions,
+            Site::Gamma => Place::Gamma,
+            Site::Terminal(i) => self
+                .terminal
+                .get(i)
+                .map_or(Place::Model, |&t| Place::Terminal(t)),
+            Site::Transition(i) => self.entries.get(i).map_or(Place::Model, |&(k, j)| {
+                Place::Transition(k, Part::Successor(j))
+            }),
+            Site::Action(i) => table(self.actions.get(i), Part::Table),
+            Site::RewardSa(i) => table(self.rewards.get(i), Part::Reward),
+            Site::RowState { state, action } => table(self.rows.get(&(state, action)), Part::State),
+            Site::RowSuccessors { state, action }
+                if self.partial_rows.contains(&(state, action)) =>
+            {
+                return None;
+            }
+            Site::RowSuccessors { state, action } => {
+                table(self.rows.get(&(state, action)), Part::Successors)
+            }
+            Site::State(s) if self.partial_states.contains(&s) => return None,
+            Site::State(_) => Place::ActionSet,
+            Site::Start if self.start_is_distribution => Place::Start,
+            Site::Start => Place::StartState,
+            // (A file cannot set the tolerance.)
+            Site::Tolerance => Place::Model,
+        })
+    }
+}
+
+/// The model of a parsed file, or every problem of it with its place (in no order).
+///
+/// The file's own rules are checked here: the format tag, unique names, references that
+/// name no state or action, the shapes of `start` and `state_reward`, one table per
+/// (state, action) with exactly one of `next` and `to`. Everything else is
+/// [`MdpBuilder`]'s: its problems are placed through [`Origins`].
+fn model_of(file: &MdpFile, storage: Storage) -> std::result::Result<Mdp, Vec<(Place, MdpError)>> {
+    let mut found = Vec::new();
     if file.format != FORMAT_TAG {
-        let location = problems.field("format");
-        problems.push(
-            location,
+        found.push((
+            Place::Format,
             MdpError::BadParameter {
                 name: "format",
                 value: format!("{:?}", file.format),
                 expected: format!("{FORMAT_TAG:?}"),
             },
-        );
+        ));
     }
     let (ns, na) = (file.states.len(), file.actions.len());
-    if ns == 0 {
-        let location = problems.field("states");
-        problems.push(location, MdpError::NoStates);
-    }
-    if na == 0 {
-        let location = problems.field("actions");
-        problems.push(location, MdpError::NoActions);
-    }
-    if ns == 0 || na == 0 {
-        return None;
-    }
+    // Refused before the name tables and the builder's S x A tables are made.
     if ns.saturating_mul(na) > MAX_STATE_ACTION_PAIRS {
-        let location = problems.field("states");
-        problems.push(
-            location,
+        found.push((
+            Place::States,
             MdpError::BadParameter {
                 name: "states * actions",
                 value: format!("{ns} * {na}"),
                 expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
             },
-        );
-        return None;
+        ));
+        return Err(found);
     }
-    let state_names = name_table(&file.states, "states", problems);
-    let action_names = name_table(&file.actions, "actions", problems);
-    if let Err(e) = check_gamma(file.gamma) {
-        let location = problems.field("gamma");
-        problems.push(location, e);
+    let mut b = MdpBuilder::new(ns, na);
+    b.gamma(file.gamma).storage(storage);
+    let mut origins = Origins {
+        start_is_distribution: file.start.is_some(),
+        ..Origins::default()
+    };
+    // With no states or no actions nothing can be resolved: the builder says so alone.
+    if ns > 0 && na > 0 {
+        add_model(file, &mut b, &mut origins, &mut found);
     }
+    let mdp = match b.build_or_problems() {
+        Ok(mdp) => Some(mdp),
+        Err(problems) => {
+            found.extend(
+                problems
+                    .into_iter()
+                    .filter_map(|p| Some((origins.place(p.site)?, p.error))),
+            );
+            None
+        }
+    };
+    let (Some(mut mdp), true) = (mdp, found.is_empty()) else {
+        return Err(found);
+    };
+    let model = |e: MdpError| vec![(Place::Model, e)];
+    if let Names::List(names) = &file.states {
+        mdp = mdp.with_state_labels(names.clone()).map_err(model)?;
+    }
+    if let Names::List(names) = &file.actions {
+        mdp = mdp.with_action_labels(names.clone()).map_err(model)?;
+    }
+    Ok(mdp)
+}
 
-    // Terminal states.
-    let mut terminal = Vec::new();
-    let mut is_terminal = vec![false; ns];
+/// Gives the builder the file's model, resolving its references; records where each input
+/// came from and every problem of the file's own rules.
+fn add_model(
+    file: &MdpFile,
+    b: &mut MdpBuilder,
+    origins: &mut Origins,
+    found: &mut Vec<(Place, MdpError)>,
+) {
+    let (ns, na) = (file.states.len(), file.actions.len());
+    let state_names = name_table(&file.states, "states", Place::States, found);
+    let action_names = name_table(&file.actions, "actions", Place::Actions, found);
+    let state = |r: &Ref, what| resolve(r, &state_names, ns, what, "state");
+
+    let mut terminal = HashSet::new();
     for (i, t) in file.terminal.iter().enumerate() {
-        match resolve(t, &state_names, ns, "terminal", "state") {
+        match state(t, "terminal") {
             Ok(s) => {
-                is_terminal[s] = true;
-                terminal.push(s);
+                b.terminal(s);
+                origins.terminal.push(i);
+                terminal.insert(s);
             }
-            Err(e) => {
-                let location = format!("{}[{i}]", problems.field("terminal"));
-                problems.push(location, e);
-            }
+            Err(e) => found.push((Place::Terminal(i), e)),
         }
     }
 
-    // Start distribution.
-    let mut start_state = None;
     if file.start.is_some() && file.start_state.is_some() {
-        let location = problems.field("start_state");
-        problems.push(
-            location,
+        found.push((
+            Place::StartState,
             MdpError::BadParameter {
                 name: "start_state",
                 value: "given together with `start`".into(),
                 expected: "at most one of `start` (a distribution) and `start_state`".into(),
             },
-        );
+        ));
     } else if let Some(r) = &file.start_state {
-        match resolve(r, &state_names, ns, "start state", "state") {
-            Ok(s) => start_state = Some(s),
-            Err(e) => {
-                let location = problems.field("start_state");
-                problems.push(location, e);
+        match state(r, "start state") {
+            Ok(s) => {
+                b.start_state(s);
             }
+            Err(e) => found.push((Place::StartState, e)),
         }
     }
-    if let Some(d) = &file.start {
-        let location = problems.field("start");
-        if d.len() != ns {
-            problems.push(
-                location,
-                MdpError::ShapeMismatch {
-                    what: "start distribution".into(),
-                    expected: format!("{ns} probabilities (one per state)"),
-                    found: d.len().to_string(),
-                },
-            );
-        } else {
-            let mut entries_ok = true;
-            for (i, &p) in d.iter().enumerate() {
-                if !p.is_finite() {
-                    entries_ok = false;
-                    problems.push(
-                        location.clone(),
-                        MdpError::NonFinite {
-                            what: "start distribution",
-                            location: format!("index {i}"),
-                            value: p,
-                        },
-                    );
-                } else if p < 0.0 {
-                    entries_ok = false;
-                    problems.push(
-                        location.clone(),
-                        MdpError::BadDistribution {
-                            what: "start distribution",
-                            location: format!("index {i}"),
-                            problem: format!("probability {p} is negative"),
-                        },
-                    );
-                }
-            }
-            let sum: f64 = d.iter().sum();
-            if entries_ok && (sum - 1.0).abs() > PROB_TOLERANCE {
-                problems.push(
-                    location,
-                    MdpError::BadDistribution {
-                        what: "start distribution",
-                        location: "all entries".into(),
-                        problem: format!("sums to {sum} (expected 1 within {PROB_TOLERANCE:e})"),
-                    },
-                );
-            }
+    match &file.start {
+        Some(d) if d.len() != ns => found.push((
+            Place::Start,
+            MdpError::ShapeMismatch {
+                what: "start distribution".into(),
+                expected: format!("{ns} probabilities (one per state)"),
+                found: d.len().to_string(),
+            },
+        )),
+        Some(d) => {
+            b.start(d.clone());
         }
+        None => {}
     }
 
-    // State rewards r(s).
-    let mut state_reward = vec![0.0; ns];
+    // State rewards r(s): a file's notion (the builder has r(s,a)), added to each row's r(s,a).
+    let mut state_reward = Vec::new();
     if let Some(r) = &file.state_reward {
-        let location = problems.field("state_reward");
         if r.len() != ns {
-            problems.push(
-                location,
+            found.push((
+                Place::StateReward,
                 MdpError::ShapeMismatch {
                     what: "state_reward".into(),
                     expected: format!("{ns} rewards (one per state)"),
                     found: r.len().to_string(),
                 },
-            );
+            ));
         } else {
             for (s, &v) in r.iter().enumerate() {
-                if !v.is_finite() {
-                    problems.push(
-                        location.clone(),
-                        MdpError::NonFinite {
-                            what: "state reward r(s)",
-                            location: format!("s={s}"),
-                            value: v,
-                        },
-                    );
-                } else if v != 0.0 && is_terminal[s] {
-                    problems.push(
-                        location.clone(),
-                        MdpError::BadParameter {
-                            name: "state_reward",
-                            value: format!("{v} for terminal state {s}"),
-                            expected:
-                                "0 for a terminal state (it is never left; put the reward on the \
-                                       transitions entering it)"
-                                    .into(),
-                        },
-                    );
+                let problem = if !v.is_finite() {
+                    Some(MdpError::NonFinite {
+                        what: "state reward r(s)",
+                        location: format!("s={s}"),
+                        value: v,
+                    })
+                } else if v != 0.0 && terminal.contains(&s) {
+                    Some(MdpError::BadParameter {
+                        name: "state_reward",
+                        value: format!("{v} for terminal state {s}"),
+                        expected:
+                            "0 for a terminal state (it is never left; put the reward on the \
+                                   transitions entering it)"
+                                .into(),
+                    })
                 } else {
-                    state_reward[s] = v;
+                    None
+                };
+                match problem {
+                    Some(e) => {
+                        found.push((Place::StateReward, e));
+                        state_reward.push(0.0);
+                    }
+                    None => state_reward.push(v),
                 }
             }
         }
     }
 
-    // Transitions.
-    let mut first_decl: HashMap<(usize, usize), usize> = HashMap::new();
-    let mut has_row = vec![false; ns];
-    let mut rows = Vec::with_capacity(file.transitions.len());
+    let mut reserve = 0;
+    for t in &file.transitions {
+        reserve += t.next.as_ref().map_or(1, Vec::len);
+    }
+    b.reserve(reserve);
     for (k, t) in file.transitions.iter().enumerate() {
-        let s = resolve(&t.s, &state_names, ns, "transition state", "state");
-        let a = resolve(&t.a, &action_names, na, "transition action", "action");
-        if let Ok(s) = s {
-            // Even when the action is wrong, the state has a row: no cascade of "no actions".
-            has_row[s] = true;
-        }
-        let (s, a) = match (s, a) {
+        let (s, a) = match (
+            state(&t.s, "transition state"),
+            resolve(&t.a, &action_names, na, "transition action", "action"),
+        ) {
             (Ok(s), Ok(a)) => (s, a),
             (s, a) => {
+                if let Ok(s) = s {
+                    origins.partial_states.insert(s);
+                }
                 for e in [s.err(), a.err()].into_iter().flatten() {
-                    let location = problems.transition(k, "");
-                    problems.push(location, e);
+                    found.push((Place::Transition(k, Part::Table), e));
                 }
                 continue;
             }
         };
-        let here = |sub: &str, p: &Problems<'_>| p.transition(k, sub);
-        if is_terminal[s] {
-            let location = here(".s", problems);
-            problems.push(
-                location,
-                MdpError::BadParameter {
-                    name: "transition",
-                    value: format!("from terminal state {s} (action {a})"),
-                    expected: "no transitions out of a terminal state".into(),
-                },
-            );
-        }
-        if let Some(&first) = first_decl.get(&(s, a)) {
-            let location = format!(
-                "{} (first declared in transition[{first}])",
-                here("", problems)
-            );
-            problems.push(
-                location,
+        if let Some(&first) = origins.rows.get(&(s, a)) {
+            found.push((
+                Place::Transition(k, Part::Duplicate(first)),
                 MdpError::DuplicateAction {
                     state: s,
                     action: a,
                 },
-            );
+            ));
             continue;
         }
-        first_decl.insert((s, a), k);
-        has_row[s] = true;
-        let succ: Vec<Successor> = match (&t.next, &t.to) {
-            (Some(next), None) => next.clone(),
-            (None, Some(to)) => vec![Successor {
-                to: to.clone(),
-                p: 1.0,
-                r: 0.0,
-            }],
-            (n, _) => {
-                let location = here("", problems);
-                problems.push(
-                    location,
+        origins.rows.insert((s, a), k);
+        let to;
+        let successors: &[Successor] = match (&t.next, &t.to) {
+            (Some(next), None) => next,
+            (None, Some(r)) => {
+                to = [Successor {
+                    to: r.clone(),
+                    p: 1.0,
+                    r: 0.0,
+                }];
+                &to
+            }
+            (next, _) => {
+                origins.partial_states.insert(s);
+                found.push((
+                    Place::Transition(k, Part::Table),
                     MdpError::BadParameter {
                         name: "transition",
                         value: format!(
                             "s={s}, a={a} with {}",
-                            if n.is_some() {
+                            if next.is_some() {
                                 "both `next` and `to`"
                             } else {
                                 "neither `next` nor `to`"
@@ -904,171 +939,34 @@ fn check_model(file: &MdpFile, problems: &mut Problems<'_>) -> Option<Resolved> 
                             "exactly one of `next` (a list of successors) and `to` (one successor)"
                                 .into(),
                     },
-                );
+                ));
                 continue;
             }
         };
-        let extra = t.reward.unwrap_or(0.0) + state_reward[s];
-        if t.reward.is_some_and(|r| !r.is_finite()) {
-            let r = t.reward.unwrap_or_default();
-            let location = here(".reward", problems);
-            problems.push(
-                location,
-                MdpError::NonFinite {
-                    what: "reward r(s,a)",
-                    location: format!("s={s}, a={a}"),
-                    value: r,
-                },
-            );
+        b.action(s, a);
+        origins.actions.push(k);
+        let reward = t.reward.unwrap_or(0.0) + state_reward.get(s).copied().unwrap_or(0.0);
+        if reward != 0.0 {
+            b.reward_sa(s, a, reward);
+            origins.rewards.push(k);
         }
-        let sub = if t.next.is_some() { ".next" } else { ".to" };
-        let mut entries = Vec::with_capacity(succ.len());
-        let mut entries_ok = true;
-        for (j, e) in succ.iter().enumerate() {
-            let jsub = if t.next.is_some() {
-                format!("{sub}[{j}]")
-            } else {
-                sub.to_string()
-            };
-            let s2 = match resolve(&e.to, &state_names, ns, "transition next state", "state") {
-                Ok(s2) => s2,
-                Err(err) => {
-                    entries_ok = false;
-                    let location = here(&jsub, problems);
-                    problems.push(location, err);
-                    continue;
+        for (j, e) in successors.iter().enumerate() {
+            match state(&e.to, "transition next state") {
+                Ok(s2) => {
+                    b.transition(s, a, s2, e.p, e.r);
+                    origins.entries.push((k, j));
                 }
-            };
-            let loc = format!("s={s}, a={a}, s'={s2}");
-            if !e.p.is_finite() {
-                entries_ok = false;
-                let location = here(&jsub, problems);
-                problems.push(
-                    location,
-                    MdpError::NonFinite {
-                        what: "probability",
-                        location: loc.clone(),
-                        value: e.p,
-                    },
-                );
-            } else if e.p < 0.0 {
-                entries_ok = false;
-                let location = here(&jsub, problems);
-                problems.push(
-                    location,
-                    MdpError::NegativeProbability {
-                        state: s,
-                        action: a,
-                        next: s2,
-                        value: e.p,
-                    },
-                );
-            }
-            if !e.r.is_finite() {
-                let location = here(&jsub, problems);
-                problems.push(
-                    location,
-                    MdpError::NonFinite {
-                        what: "reward",
-                        location: loc,
-                        value: e.r,
-                    },
-                );
-            }
-            entries.push((s2, e.p, e.r));
-        }
-        if entries_ok {
-            // The builder sums a row's probabilities after a stable sort by successor; sum in
-            // the same order so both agree on rows at the edge of the tolerance.
-            let mut by_next: Vec<(usize, f64)> =
-                entries.iter().map(|&(s2, p, _)| (s2, p)).collect();
-            by_next.sort_by_key(|t| t.0);
-            let sum: f64 = by_next.iter().fold(0.0, |acc, t| acc + t.1);
-            if (sum - 1.0).abs() > PROB_TOLERANCE {
-                let location = here(sub, problems);
-                problems.push(
-                    location,
-                    MdpError::RowSum {
-                        state: s,
-                        action: a,
-                        sum,
-                        tolerance: PROB_TOLERANCE,
-                    },
-                );
+                Err(err) => {
+                    origins.partial_rows.insert((s, a));
+                    found.push((Place::Transition(k, Part::Successor(j)), err));
+                }
             }
         }
-        rows.push(ResolvedRow {
-            s,
-            a,
-            extra,
-            entries,
-        });
     }
-    for s in 0..ns {
-        if !is_terminal[s] && !has_row[s] {
-            let location = problems.field("states");
-            problems.push(location, MdpError::EmptyActionSet { state: s });
-        }
-    }
-    if problems.list.len() + problems.dropped > before {
-        return None;
-    }
-    Some(Resolved {
-        ns,
-        na,
-        gamma: file.gamma,
-        terminal,
-        start: file.start.clone(),
-        start_state,
-        rows,
-        state_names: match &file.states {
-            Names::List(v) => Some(v.clone()),
-            Names::Count(_) => None,
-        },
-        action_names: match &file.actions {
-            Names::List(v) => Some(v.clone()),
-            Names::Count(_) => None,
-        },
-    })
 }
 
-fn build(r: Resolved, storage: Storage, path: &str) -> Result<Mdp> {
-    let mut b = MdpBuilder::new(r.ns, r.na);
-    b.gamma(r.gamma).storage(storage);
-    b.reserve(r.rows.iter().map(|row| row.entries.len()).sum());
-    for &t in &r.terminal {
-        b.terminal(t);
-    }
-    if let Some(d) = r.start {
-        b.start(d);
-    } else if let Some(s) = r.start_state {
-        b.start_state(s);
-    }
-    for row in &r.rows {
-        b.action(row.s, row.a);
-        for &(s2, p, rew) in &row.entries {
-            b.transition(row.s, row.a, s2, p, rew);
-        }
-        if row.extra != 0.0 {
-            b.reward_sa(row.s, row.a, row.extra);
-        }
-    }
-    let in_file = |e: MdpError| MdpError::InFile {
-        path: path.to_string(),
-        location: "model".into(),
-        error: Box::new(e),
-    };
-    let mut mdp = b.build().map_err(in_file)?;
-    if let Some(names) = r.state_names {
-        mdp = mdp.with_state_labels(names).map_err(in_file)?;
-    }
-    if let Some(names) = r.action_names {
-        mdp = mdp.with_action_labels(names).map_err(in_file)?;
-    }
-    Ok(mdp)
-}
-
-/// Every problem of a text: a parse error alone, or all model errors. Empty when valid.
+/// Every problem of a text: a parse error alone, or all model errors in file order (at most
+/// [`MAX_REPORTED_PROBLEMS`], then one counting the rest). Empty when valid.
 fn problems_of(
     text: &str,
     format: Format,
@@ -1079,23 +977,34 @@ fn problems_of(
         Ok(f) => f,
         Err(e) => return (None, vec![e]),
     };
-    let mut problems = Problems {
-        path: path.to_string(),
-        text,
-        format,
-        spans: std::cell::OnceCell::new(),
-        list: Vec::new(),
-        dropped: 0,
+    let mut found = match model_of(&file, storage) {
+        Ok(mdp) => return (Some(mdp), Vec::new()),
+        Err(found) => found,
     };
-    match check_model(&file, &mut problems) {
-        Some(resolved) => match build(resolved, storage, path) {
-            Ok(mdp) => (Some(mdp), Vec::new()),
-            Err(e) => (None, vec![e]),
-        },
-        None => (None, problems.finish()),
+    // A stable sort: problems of one place keep the order they were found in.
+    found.sort_by_key(|(place, _)| *place);
+    // Spans are computed only now: a valid file is parsed once.
+    let spans = spans(text, format);
+    let mut list: Vec<MdpError> = found
+        .iter()
+        .take(MAX_REPORTED_PROBLEMS)
+        .map(|(place, e)| MdpError::InFile {
+            path: path.to_string(),
+            location: location(*place, &file, &spans),
+            error: Box::new(e.clone()),
+        })
+        .collect();
+    if found.len() > MAX_REPORTED_PROBLEMS {
+        list.push(MdpError::Parse {
+            path: path.to_string(),
+            message: format!(
+                "{} more problems not listed (only the first {MAX_REPORTED_PROBLEMS} are shown)",
+                found.len() - MAX_REPORTED_PROBLEMS
+            ),
+        });
     }
+    (None, list)
 }
-
 /// Parses a model from text in the given format (storage chosen automatically).
 pub fn from_str(text: &str, format: Format) -> Result<Mdp> {
     from_str_with(text, format, Storage::Auto)

@@ -533,164 +533,224 @@ impl MdpBuilder {
         self
     }
 
-    /// Validates everything and builds the model.
+    /// Validates everything and builds the model; the error is the first problem
+    /// [`MdpBuilder::problems`] lists.
     pub fn build(&self) -> Result<Mdp> {
+        let mut report = Report {
+            all: false,
+            list: Vec::new(),
+        };
+        match self.assemble(&mut report) {
+            Some(mdp) => Ok(mdp),
+            // `assemble` returns `None` only after recording a problem.
+            None => Err(report.list.swap_remove(0).error),
+        }
+    }
+
+    /// Every problem of the model, each with the input it is about, in the order
+    /// [`MdpBuilder::build`] checks them; empty when the model is valid.
+    ///
+    /// A problem that makes others meaningless hides them: with no states nothing else is
+    /// checked, an entry indexing out of range is left out of its row, a row with a negative
+    /// or non-finite probability is not summed, and a row out of a terminal state is reported
+    /// once, not once per entry.
+    ///
+    /// ```
+    /// use rlforge_mdp::model::{MdpBuilder, Site};
+    /// let mut b = MdpBuilder::new(2, 1);
+    /// b.gamma(1.5).terminal(1);
+    /// b.transition(0, 0, 1, 0.5, 0.0); // sums to 0.5
+    /// b.transition(1, 0, 0, 1.0, 0.0); // out of a terminal state
+    /// let sites: Vec<Site> = b.problems().into_iter().map(|p| p.site).collect();
+    /// assert_eq!(
+    ///     sites,
+    ///     [
+    ///         Site::Gamma,
+    ///         Site::RowState { state: 1, action: 0 },
+    ///         Site::RowSuccessors { state: 0, action: 0 },
+    ///     ]
+    /// );
+    /// ```
+    pub fn problems(&self) -> Vec<Problem> {
+        self.build_or_problems().err().unwrap_or_default()
+    }
+
+    /// The model, or every problem of it (as [`MdpBuilder::problems`]) when it is invalid:
+    /// one validation pass for readers that report all problems and then need the model.
+    pub fn build_or_problems(&self) -> std::result::Result<Mdp, Vec<Problem>> {
+        let mut report = Report {
+            all: true,
+            list: Vec::new(),
+        };
+        match self.assemble(&mut report) {
+            Some(mdp) => Ok(mdp),
+            None => Err(report.list),
+        }
+    }
+
+    /// Checks the input and builds the model. Every problem goes to `report`; `None` when
+    /// there was one (or `report` asked to stop at the first).
+    fn assemble(&self, report: &mut Report) -> Option<Mdp> {
         let (ns, na) = (self.n_states, self.n_actions);
+        // Without both sizes nothing else can be checked.
         if ns == 0 {
-            return Err(MdpError::NoStates);
+            report.push(Site::NStates, MdpError::NoStates)?;
         }
         if na == 0 {
-            return Err(MdpError::NoActions);
+            report.push(Site::NActions, MdpError::NoActions)?;
+        }
+        if ns == 0 || na == 0 {
+            return None;
         }
         if ns > u32::MAX as usize || na > u32::MAX as usize {
-            return Err(MdpError::BadParameter {
-                name: "n_states/n_actions",
-                value: format!("{ns}/{na}"),
-                expected: format!("at most {}", u32::MAX),
-            });
+            report.push(
+                Site::NStates,
+                MdpError::BadParameter {
+                    name: "n_states/n_actions",
+                    value: format!("{ns}/{na}"),
+                    expected: format!("at most {}", u32::MAX),
+                },
+            );
+            return None;
         }
         if ns.saturating_mul(na) > MAX_STATE_ACTION_PAIRS {
-            return Err(MdpError::BadParameter {
-                name: "n_states * n_actions",
-                value: format!("{ns} * {na}"),
-                expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
-            });
+            report.push(
+                Site::NStates,
+                MdpError::BadParameter {
+                    name: "n_states * n_actions",
+                    value: format!("{ns} * {na}"),
+                    expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
+                },
+            );
+            return None;
         }
-        check_gamma(self.gamma)?;
+        if let Err(e) = check_gamma(self.gamma) {
+            report.push(Site::Gamma, e)?;
+        }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
-            return Err(MdpError::BadParameter {
-                name: "tolerance",
-                value: self.tolerance.to_string(),
-                expected: "a finite number >= 0".into(),
-            });
+            // Without a tolerance no row can be judged.
+            report.push(
+                Site::Tolerance,
+                MdpError::BadParameter {
+                    name: "tolerance",
+                    value: self.tolerance.to_string(),
+                    expected: "a finite number >= 0".into(),
+                },
+            );
+            return None;
         }
         let mut terminal = vec![false; ns];
-        for &t in &self.terminal {
-            if t >= ns {
-                return Err(MdpError::StateOutOfRange {
-                    what: "terminal",
-                    state: t,
-                    n_states: ns,
-                });
-            }
-            terminal[t] = true;
-        }
-        let loc = |e: &Entry| format!("s={}, a={}, s'={}", e.state, e.action, e.next);
-        for e in &self.entries {
-            if e.state >= ns {
-                return Err(MdpError::StateOutOfRange {
-                    what: "transition state",
-                    state: e.state,
-                    n_states: ns,
-                });
-            }
-            if e.next >= ns {
-                return Err(MdpError::StateOutOfRange {
-                    what: "transition next state",
-                    state: e.next,
-                    n_states: ns,
-                });
-            }
-            if e.action >= na {
-                return Err(MdpError::ActionOutOfRange {
-                    what: "transition action",
-                    action: e.action,
-                    n_actions: na,
-                });
-            }
-            if !e.prob.is_finite() {
-                return Err(MdpError::NonFinite {
-                    what: "probability",
-                    location: loc(e),
-                    value: e.prob,
-                });
-            }
-            if !e.reward.is_finite() {
-                return Err(MdpError::NonFinite {
-                    what: "reward",
-                    location: loc(e),
-                    value: e.reward,
-                });
-            }
-            if e.prob < 0.0 {
-                return Err(MdpError::NegativeProbability {
-                    state: e.state,
-                    action: e.action,
-                    next: e.next,
-                    value: e.prob,
-                });
-            }
-            if terminal[e.state] {
-                return Err(MdpError::BadParameter {
-                    name: "transition",
-                    value: format!("from terminal state {} (action {})", e.state, e.action),
-                    expected: "no transitions out of a terminal state".into(),
-                });
-            }
-        }
-        for &(s, a) in &self.declared {
-            if s >= ns {
-                return Err(MdpError::StateOutOfRange {
-                    what: "action declaration",
-                    state: s,
-                    n_states: ns,
-                });
-            }
-            if a >= na {
-                return Err(MdpError::ActionOutOfRange {
-                    what: "action declaration",
-                    action: a,
-                    n_actions: na,
-                });
-            }
-            if terminal[s] {
-                return Err(MdpError::BadParameter {
-                    name: "action declaration",
-                    value: format!("action {a} in terminal state {s}"),
-                    expected: "no actions in a terminal state".into(),
-                });
-            }
-        }
-        for &(s, a, r) in &self.sa_reward {
-            if s >= ns {
-                return Err(MdpError::StateOutOfRange {
-                    what: "reward r(s,a)",
-                    state: s,
-                    n_states: ns,
-                });
-            }
-            if a >= na {
-                return Err(MdpError::ActionOutOfRange {
-                    what: "reward r(s,a)",
-                    action: a,
-                    n_actions: na,
-                });
-            }
-            if !r.is_finite() {
-                return Err(MdpError::NonFinite {
-                    what: "reward r(s,a)",
-                    location: format!("s={s}, a={a}"),
-                    value: r,
-                });
+        for (i, &t) in self.terminal.iter().enumerate() {
+            if t < ns {
+                terminal[t] = true;
+            } else {
+                report.push(Site::Terminal(i), state_out_of_range("terminal", t, ns))?;
             }
         }
 
-        // Group entries by (state, action) with a counting sort on the row key.
+        // Each (state, action) pair: absent, a row, or a row out of a terminal state. An input
+        // indexing out of range still marks its state `claimed`, so one bad action does not
+        // also read "state s has no actions".
         let key = |s: usize, a: usize| s * na + a;
-        let nkeys = ns.checked_mul(na).ok_or(MdpError::BadParameter {
-            name: "n_states * n_actions",
-            value: format!("{ns} * {na}"),
-            expected: "a product that fits in memory".into(),
-        })?;
-        let mut present = vec![false; nkeys];
-        for e in &self.entries {
-            present[key(e.state, e.action)] = true;
-        }
-        for &(s, a) in &self.declared {
-            if !terminal[s] {
-                present[key(s, a)] = true;
+        let nkeys = ns * na; // at most MAX_STATE_ACTION_PAIRS, checked above
+        let mut pair = vec![Pair::Absent; nkeys];
+        let mut claimed = vec![false; ns];
+        let mut in_range = vec![true; self.entries.len()];
+        let loc = |e: &Entry| format!("s={}, a={}, s'={}", e.state, e.action, e.next);
+        for (i, e) in self.entries.iter().enumerate() {
+            let site = Site::Transition(i);
+            if e.state >= ns {
+                in_range[i] = false;
+                report.push(site, state_out_of_range("transition state", e.state, ns))?;
+            }
+            if e.next >= ns {
+                in_range[i] = false;
+                report.push(
+                    site,
+                    state_out_of_range("transition next state", e.next, ns),
+                )?;
+            }
+            if e.action >= na {
+                in_range[i] = false;
+                report.push(site, action_out_of_range("transition action", e.action, na))?;
+            }
+            if !e.prob.is_finite() {
+                report.push(site, non_finite("probability", loc(e), e.prob))?;
+            }
+            if !e.reward.is_finite() {
+                report.push(site, non_finite("reward", loc(e), e.reward))?;
+            }
+            if e.prob.is_finite() && e.prob < 0.0 {
+                report.push(
+                    site,
+                    MdpError::NegativeProbability {
+                        state: e.state,
+                        action: e.action,
+                        next: e.next,
+                        value: e.prob,
+                    },
+                )?;
+            }
+            if e.state < ns {
+                claimed[e.state] = true;
+            }
+            if !in_range[i] {
+                continue;
+            }
+            let summable = e.prob >= 0.0 && e.prob.is_finite();
+            if pair[key(e.state, e.action)].add(terminal[e.state], summable) {
+                report.push(
+                    Site::RowState {
+                        state: e.state,
+                        action: e.action,
+                    },
+                    MdpError::BadParameter {
+                        name: "transition",
+                        value: format!("from terminal state {} (action {})", e.state, e.action),
+                        expected: "no transitions out of a terminal state".into(),
+                    },
+                )?;
             }
         }
+        let pair_in_range = |report: &mut Report, site: Site, what, s: usize, a: usize| {
+            if s >= ns {
+                report.push(site, state_out_of_range(what, s, ns))?;
+            }
+            if a >= na {
+                report.push(site, action_out_of_range(what, a, na))?;
+            }
+            Some(s < ns && a < na)
+        };
+        for (i, &(s, a)) in self.declared.iter().enumerate() {
+            if s < ns {
+                claimed[s] = true;
+            }
+            let ok = pair_in_range(report, Site::Action(i), "action declaration", s, a)?;
+            if ok && pair[key(s, a)].add(terminal[s], true) {
+                report.push(
+                    Site::RowState {
+                        state: s,
+                        action: a,
+                    },
+                    MdpError::BadParameter {
+                        name: "action declaration",
+                        value: format!("action {a} in terminal state {s}"),
+                        expected: "no actions in a terminal state".into(),
+                    },
+                )?;
+            }
+        }
+        for (i, &(s, a, r)) in self.sa_reward.iter().enumerate() {
+            let site = Site::RewardSa(i);
+            pair_in_range(report, site, "reward r(s,a)", s, a)?;
+            if !r.is_finite() {
+                report.push(
+                    site,
+                    non_finite("reward r(s,a)", format!("s={s}, a={a}"), r),
+                )?;
+            }
+        }
+
         // Row numbering.
         let mut row_of_key = vec![u32::MAX; nkeys];
         let mut state_ptr = Vec::with_capacity(ns + 1);
@@ -698,32 +758,39 @@ impl MdpBuilder {
         state_ptr.push(0);
         for s in 0..ns {
             for a in 0..na {
-                if present[key(s, a)] {
+                if matches!(pair[key(s, a)], Pair::Row | Pair::Unsummable) {
                     row_of_key[key(s, a)] = row_action.len() as u32;
                     row_action.push(a as u32);
                 }
             }
-            if !terminal[s] && row_action.len() == state_ptr[s] {
-                return Err(MdpError::EmptyActionSet { state: s });
+            if !terminal[s] && row_action.len() == state_ptr[s] && !claimed[s] {
+                report.push(Site::State(s), MdpError::EmptyActionSet { state: s })?;
             }
             state_ptr.push(row_action.len());
         }
-        drop(present);
+        drop(claimed);
+        // Group the entries by row with a counting sort on the row key.
+        let kept = |i: usize, e: &Entry| in_range[i] && !terminal[e.state];
         let nrows = row_action.len();
         let mut count = vec![0usize; nrows + 1];
-        for e in &self.entries {
-            count[row_of_key[key(e.state, e.action)] as usize + 1] += 1;
+        for (i, e) in self.entries.iter().enumerate() {
+            if kept(i, e) {
+                count[row_of_key[key(e.state, e.action)] as usize + 1] += 1;
+            }
         }
         for r in 0..nrows {
             count[r + 1] += count[r];
         }
         let row_ptr = count.clone();
         let mut fill = count;
-        let nnz = self.entries.len();
+        let nnz = row_ptr[nrows];
         let mut next = vec![0u32; nnz];
         let mut prob = vec![0.0f64; nnz];
         let mut reward = vec![0.0f64; nnz];
-        for e in &self.entries {
+        for (i, e) in self.entries.iter().enumerate() {
+            if !kept(i, e) {
+                continue;
+            }
             let r = row_of_key[key(e.state, e.action)] as usize;
             let k = fill[r];
             fill[r] += 1;
@@ -731,15 +798,24 @@ impl MdpBuilder {
             prob[k] = e.prob;
             reward[k] = e.reward;
         }
+        drop(in_range);
         let mut extra = vec![0.0f64; nrows];
-        for &(s, a, r) in &self.sa_reward {
+        for (i, &(s, a, r)) in self.sa_reward.iter().enumerate() {
+            if s >= ns || a >= na {
+                continue;
+            }
             match row_of_key[key(s, a)] {
+                // A row out of a terminal state is reported already.
+                u32::MAX if pair[key(s, a)] == Pair::FromTerminal => {}
                 u32::MAX => {
-                    return Err(MdpError::BadParameter {
-                        name: "reward r(s,a)",
-                        value: format!("for s={s}, a={a}"),
-                        expected: "a reward only for an available (state, action)".into(),
-                    });
+                    report.push(
+                        Site::RewardSa(i),
+                        MdpError::BadParameter {
+                            name: "reward r(s,a)",
+                            value: format!("for s={s}, a={a}"),
+                            expected: "a reward only for an available (state, action)".into(),
+                        },
+                    )?;
                 }
                 row => extra[row as usize] += r,
             }
@@ -761,15 +837,19 @@ impl MdpBuilder {
                         reward[lo + j] = r2;
                     }
                 }
+                let action = row_action[row] as usize;
                 // fold from +0: `Sum` for f64 starts at -0.0, so a row with no entries read "sum to -0".
                 let sum: f64 = prob[lo..hi].iter().fold(0.0, |acc, p| acc + p);
-                if (sum - 1.0).abs() > self.tolerance {
-                    return Err(MdpError::RowSum {
-                        state: s,
-                        action: row_action[row] as usize,
-                        sum,
-                        tolerance: self.tolerance,
-                    });
+                if (sum - 1.0).abs() > self.tolerance && pair[key(s, action)] != Pair::Unsummable {
+                    report.push(
+                        Site::RowSuccessors { state: s, action },
+                        MdpError::RowSum {
+                            state: s,
+                            action,
+                            sum,
+                            tolerance: self.tolerance,
+                        },
+                    )?;
                 }
                 let er: f64 = (lo..hi).map(|k| prob[k] * reward[k]).sum();
                 row_reward[row] = er + extra[row];
@@ -780,55 +860,11 @@ impl MdpBuilder {
                 }
             }
         }
-        // Start distribution.
-        let start = match &self.start {
-            Some(StartSpec::State(s0)) => {
-                if *s0 >= ns {
-                    return Err(MdpError::StateOutOfRange {
-                        what: "start state",
-                        state: *s0,
-                        n_states: ns,
-                    });
-                }
-                if terminal[*s0] && terminal.iter().any(|t| !t) {
-                    return Err(MdpError::BadDistribution {
-                        what: "start state",
-                        location: format!("state {s0}"),
-                        problem: "the start state is terminal".into(),
-                    });
-                }
-                let mut d = vec![0.0; ns];
-                d[*s0] = 1.0;
-                d
-            }
-            Some(StartSpec::Dist(d)) => {
-                if d.len() != ns {
-                    return Err(shape("start distribution", ns, d.len()));
-                }
-                check_distribution("start distribution", d, self.tolerance.max(PROB_TOLERANCE))?;
-                // (A model whose states are all terminal has nowhere else to start.)
-                let any_live = terminal.iter().any(|t| !t);
-                if let Some(t) = (0..ns).find(|&s| any_live && terminal[s] && d[s] > 0.0) {
-                    return Err(MdpError::BadDistribution {
-                        what: "start distribution",
-                        location: format!("state {t}"),
-                        problem: format!("probability {} on a terminal state (expected 0)", d[t]),
-                    });
-                }
-                d.clone()
-            }
-            None => {
-                let live = terminal.iter().filter(|t| !**t).count();
-                if live == 0 {
-                    vec![1.0 / ns as f64; ns]
-                } else {
-                    terminal
-                        .iter()
-                        .map(|&t| if t { 0.0 } else { 1.0 / live as f64 })
-                        .collect()
-                }
-            }
-        };
+        drop(pair);
+        let start = self.start_distribution(&terminal, report)?;
+        if !report.list.is_empty() {
+            return None;
+        }
         let dense_bytes = nrows.saturating_mul(ns).saturating_mul(16);
         let dense = match self.storage {
             Storage::Dense => true,
@@ -874,7 +910,7 @@ impl MdpBuilder {
                 reward,
             })
         };
-        Ok(Mdp {
+        Some(Mdp {
             n_states: ns,
             n_actions: na,
             state_ptr,
@@ -888,6 +924,188 @@ impl MdpBuilder {
             action_labels: (0..na).map(|a| a.to_string()).collect(),
         })
     }
+
+    /// The start distribution, checked against the terminal states; `None` to stop.
+    fn start_distribution(&self, terminal: &[bool], report: &mut Report) -> Option<Vec<f64>> {
+        let ns = terminal.len();
+        // (A model whose states are all terminal has nowhere else to start.)
+        let any_live = terminal.iter().any(|t| !t);
+        match &self.start {
+            Some(StartSpec::State(s0)) => {
+                let s0 = *s0;
+                if s0 >= ns {
+                    report.push(Site::Start, state_out_of_range("start state", s0, ns))?;
+                } else if terminal[s0] && any_live {
+                    report.push(
+                        Site::Start,
+                        MdpError::BadDistribution {
+                            what: "start state",
+                            location: format!("state {s0}"),
+                            problem: "the start state is terminal".into(),
+                        },
+                    )?;
+                }
+                let mut d = vec![0.0; ns];
+                if let Some(p) = d.get_mut(s0) {
+                    *p = 1.0;
+                }
+                Some(d)
+            }
+            Some(StartSpec::Dist(d)) => {
+                if d.len() != ns {
+                    report.push(Site::Start, shape("start distribution", ns, d.len()))?;
+                    return Some(Vec::new());
+                }
+                let tol = self.tolerance.max(PROB_TOLERANCE);
+                for e in distribution_problems("start distribution", d, tol) {
+                    report.push(Site::Start, e)?;
+                }
+                for t in (0..ns).filter(|&s| any_live && terminal[s] && d[s] > 0.0) {
+                    report.push(
+                        Site::Start,
+                        MdpError::BadDistribution {
+                            what: "start distribution",
+                            location: format!("state {t}"),
+                            problem: format!(
+                                "probability {} on a terminal state (expected 0)",
+                                d[t]
+                            ),
+                        },
+                    )?;
+                }
+                Some(d.clone())
+            }
+            None => {
+                let live = terminal.iter().filter(|t| !**t).count();
+                Some(if live == 0 {
+                    vec![1.0 / ns as f64; ns]
+                } else {
+                    terminal
+                        .iter()
+                        .map(|&t| if t { 0.0 } else { 1.0 / live as f64 })
+                        .collect()
+                })
+            }
+        }
+    }
+}
+
+/// Which input of an [`MdpBuilder`] a [`Problem`] is about. `i` counts the calls of one
+/// builder method from 0, so whoever made the calls can map a problem back to its source
+/// (`io` maps them to field paths and lines of a file).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Site {
+    /// The number of states given to [`MdpBuilder::new`] (or the size of the model).
+    NStates,
+    /// The number of actions given to [`MdpBuilder::new`].
+    NActions,
+    /// The discount, [`MdpBuilder::gamma`].
+    Gamma,
+    /// The row-sum tolerance, [`MdpBuilder::tolerance`].
+    Tolerance,
+    /// The `i`-th [`MdpBuilder::terminal`] call.
+    Terminal(usize),
+    /// The `i`-th [`MdpBuilder::transition`] call: one successor entry.
+    Transition(usize),
+    /// The `i`-th [`MdpBuilder::action`] call.
+    Action(usize),
+    /// The `i`-th [`MdpBuilder::reward_sa`] call.
+    RewardSa(usize),
+    /// The state of the row (state, action): the row is out of a terminal state.
+    RowState {
+        /// The state.
+        state: usize,
+        /// The action.
+        action: usize,
+    },
+    /// The successors of the row (state, action) together: their probabilities' sum.
+    RowSuccessors {
+        /// The state.
+        state: usize,
+        /// The action.
+        action: usize,
+    },
+    /// The action set of a state.
+    State(usize),
+    /// The start distribution or start state.
+    Start,
+}
+
+/// One problem of an [`MdpBuilder`]'s input: where it is, and the error [`MdpBuilder::build`]
+/// returns for it (which says what was found and what was expected).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// The input the problem is about.
+    pub site: Site,
+    /// What is wrong.
+    pub error: MdpError,
+}
+
+/// Where [`MdpBuilder`]'s checks put their problems: the first only, or all of them.
+struct Report {
+    all: bool,
+    list: Vec<Problem>,
+}
+
+impl Report {
+    /// Records a problem; `None` tells the check to stop (only the first was asked for).
+    fn push(&mut self, site: Site, error: MdpError) -> Option<()> {
+        self.list.push(Problem { site, error });
+        self.all.then_some(())
+    }
+}
+
+/// What a (state, action) pair is while a builder checks its input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Pair {
+    /// Neither declared nor given a transition.
+    Absent,
+    /// An available row.
+    Row,
+    /// A row with a negative or non-finite probability (reported): its sum is not checked.
+    Unsummable,
+    /// A row out of a terminal state (reported once): left out of the model.
+    FromTerminal,
+}
+
+impl Pair {
+    /// An input names this pair (its state `terminal` or not, its probability fine or not).
+    /// `true` when the pair has just become a row out of a terminal state, to report once.
+    fn add(&mut self, terminal: bool, summable: bool) -> bool {
+        let was = *self;
+        *self = match was {
+            _ if terminal => Pair::FromTerminal,
+            _ if !summable => Pair::Unsummable,
+            Pair::Absent => Pair::Row,
+            other => other,
+        };
+        terminal && was != Pair::FromTerminal
+    }
+}
+
+pub(crate) fn state_out_of_range(what: &'static str, state: usize, n_states: usize) -> MdpError {
+    MdpError::StateOutOfRange {
+        what,
+        state,
+        n_states,
+    }
+}
+
+pub(crate) fn action_out_of_range(what: &'static str, action: usize, n_actions: usize) -> MdpError {
+    MdpError::ActionOutOfRange {
+        what,
+        action,
+        n_actions,
+    }
+}
+
+fn non_finite(what: &'static str, location: String, value: f64) -> MdpError {
+    MdpError::NonFinite {
+        what,
+        location,
+        value,
+    }
 }
 
 /// Whether some row lists the same successor twice with different rewards (entries of a row
@@ -899,17 +1117,23 @@ fn has_conflicting_duplicates(row_ptr: &[usize], next: &[u32], reward: &[f64]) -
 }
 
 /// Checks that `d` is a probability vector: finite, non-negative, summing to 1 within `tol`.
+/// The error is the first of [`distribution_problems`].
 pub fn check_distribution(what: &'static str, d: &[f64], tol: f64) -> Result<()> {
+    match distribution_problems(what, d, tol).into_iter().next() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Every problem of `d` as a probability vector: each non-finite or negative entry, or, when
+/// the entries are fine, a sum off 1 by more than `tol`.
+pub fn distribution_problems(what: &'static str, d: &[f64], tol: f64) -> Vec<MdpError> {
+    let mut out = Vec::new();
     for (i, &p) in d.iter().enumerate() {
         if !p.is_finite() {
-            return Err(MdpError::NonFinite {
-                what,
-                location: format!("index {i}"),
-                value: p,
-            });
-        }
-        if p < 0.0 {
-            return Err(MdpError::BadDistribution {
+            out.push(non_finite(what, format!("index {i}"), p));
+        } else if p < 0.0 {
+            out.push(MdpError::BadDistribution {
                 what,
                 location: format!("index {i}"),
                 problem: format!("probability {p} is negative"),
@@ -917,12 +1141,12 @@ pub fn check_distribution(what: &'static str, d: &[f64], tol: f64) -> Result<()>
         }
     }
     let sum: f64 = d.iter().sum();
-    if (sum - 1.0).abs() > tol {
-        return Err(MdpError::BadDistribution {
+    if out.is_empty() && (sum - 1.0).abs() > tol {
+        out.push(MdpError::BadDistribution {
             what,
             location: "all entries".into(),
             problem: format!("sums to {sum} (expected 1 within {tol:e})"),
         });
     }
-    Ok(())
+    out
 }

@@ -409,6 +409,117 @@ fn check_file_lists_every_problem_with_its_line() {
     assert!(io::check_file(data("russell_norvig_4x3.toml")).is_empty());
 }
 
+/// One problem of each kind only the builder checks, plus two of the file's own: `check`
+/// lists every one at its field and line, in file order, through the one validator (the
+/// builder), without the cascades a missing piece would cause.
+#[test]
+fn check_places_every_builder_problem_at_its_field() {
+    let text = r#"format = "rlforge-mdp/1"
+gamma = -0.5
+states = ["a", "b", "c", "d"]
+actions = ["stay", "go"]
+terminal = ["d"]
+start_state = "d"
+
+[[transition]]
+s = "a"
+a = "stay"
+next = [["a", 0.5], ["b", 0.25]]
+
+[[transition]]
+s = "a"
+a = "go"
+next = [["b", 0.5], ["c", nan]]
+reward = inf
+
+[[transition]]
+s = "b"
+a = "go"
+to = "nowhere"
+
+[[transition]]
+s = "d"
+a = "go"
+to = "a"
+"#;
+    let line = |prefix: &str| text.lines().position(|l| l.starts_with(prefix)).unwrap() + 1;
+    let headers: Vec<usize> = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| *l == "[[transition]]")
+        .map(|(i, _)| i + 1)
+        .collect();
+    let errors = io::check_str(text, Format::Toml, "m.toml");
+    let got: Vec<(&str, &MdpError)> = errors
+        .iter()
+        .map(|e| {
+            let (path, location, inner) = in_file(e);
+            assert_eq!(path, "m.toml");
+            (location, inner)
+        })
+        .collect();
+    let want_locations = [
+        format!("`gamma` (line {})", line("gamma")),
+        format!("`start_state` (line {})", line("start_state")),
+        format!("`transition[0].next` (line {})", headers[0]),
+        format!("`transition[1].reward` (line {})", headers[1]),
+        format!("`transition[1].next[1]` (line {})", headers[1]),
+        format!("`transition[2].to` (line {})", headers[2]),
+        format!("`transition[3].s` (line {})", headers[3]),
+        format!("`states` (line {})", line("states")),
+    ];
+    assert_eq!(
+        got.iter().map(|g| g.0).collect::<Vec<_>>(),
+        want_locations,
+        "{errors:#?}"
+    );
+    assert_eq!(got[0].1, &MdpError::Gamma { value: -0.5 });
+    assert!(
+        matches!(got[1].1, MdpError::BadDistribution { what: "start state", problem, .. }
+            if problem.contains("terminal")),
+        "{:?}",
+        got[1].1
+    );
+    assert_eq!(
+        got[2].1,
+        &MdpError::RowSum {
+            state: 0,
+            action: 0,
+            sum: 0.75,
+            tolerance: 1e-9
+        }
+    );
+    assert!(
+        matches!(got[3].1, MdpError::NonFinite { what: "reward r(s,a)", value, .. } if value.is_infinite())
+    );
+    assert!(
+        matches!(got[4].1, MdpError::NonFinite { what: "probability", location, value }
+            if location == "s=0, a=1, s'=2" && value.is_nan())
+    );
+    assert!(
+        matches!(got[5].1, MdpError::BadParameter { name: "transition next state", value, .. } if value == "\"nowhere\"")
+    );
+    assert!(
+        matches!(got[6].1, MdpError::BadParameter { name: "transition", value, .. }
+            if value == "from terminal state 3 (action 1)")
+    );
+    assert_eq!(got[7].1, &MdpError::EmptyActionSet { state: 2 });
+    // Reading stops at the first; each message is the file, the place and the builder's own.
+    let first = io::from_str(text, Format::Toml).unwrap_err();
+    assert_eq!(
+        Some(&first),
+        io::check_str(text, Format::Toml, "<input>").first()
+    );
+    assert_eq!(
+        errors[0].to_string(),
+        format!(
+            "m.toml: `gamma` (line {}): {}",
+            line("gamma"),
+            MdpError::Gamma { value: -0.5 }
+        )
+    );
+}
+
 #[test]
 fn model_errors_in_json_have_lines_too() {
     let text = "{\n\"format\": \"rlforge-mdp/1\",\n\"gamma\": 0.9,\n\"states\": 2,\n\"actions\": 1,\n\
@@ -1272,6 +1383,18 @@ fn gymnasium_json_errors_name_the_entry() {
         from_gymnasium(&t, 0.9).unwrap_err(),
         MdpError::ShapeMismatch { .. }
     ));
+}
+
+#[test]
+fn an_empty_gymnasium_table_is_the_builders_error() {
+    assert_eq!(
+        from_gymnasium(&table(vec![], None), 0.9).unwrap_err(),
+        MdpError::NoStates
+    );
+    assert_eq!(
+        from_gymnasium(&table(vec![vec![], vec![]], None), 0.9).unwrap_err(),
+        MdpError::NoActions
+    );
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Contract tests of `MdpBuilder::build`: every way a model can be invalid gives its own
 //! `MdpError` variant, with the state, action and value in the message.
 
+use rlforge_mdp::model::{Problem, Site};
 use rlforge_mdp::{MdpBuilder, MdpError, Storage};
 
 /// A valid 3-state, 2-action chain: 0 -> 1 -> 2 (terminal); action 0 stays, action 1 moves.
@@ -19,6 +20,17 @@ type Case = (&'static str, fn(&mut MdpBuilder));
 
 fn err(b: &MdpBuilder) -> (MdpError, String) {
     let e = b.build().expect_err("the model should be rejected");
+    // `build` reports the first of the problems the one validator lists (compared as text:
+    // NaN != NaN).
+    let problems = format!("{:?}", b.problems());
+    assert_eq!(
+        format!("{:?}", b.problems().first().map(|p| &p.error)),
+        format!("{:?}", Some(&e))
+    );
+    assert_eq!(
+        format!("{:?}", b.build_or_problems().unwrap_err()),
+        problems
+    );
     let msg = e.to_string();
     (e, msg)
 }
@@ -547,4 +559,123 @@ fn the_same_rules_hold_in_both_storages() {
             "{storage:?}: {e:?}"
         );
     }
+}
+
+#[test]
+fn problems_lists_every_problem_with_its_site() {
+    let mut b = MdpBuilder::new(4, 2);
+    b.gamma(2.0).terminal(3).terminal(9);
+    b.transition(0, 0, 1, 0.5, 0.0); // 0: the row (0, 0) sums to 0.5
+    b.transition(1, 0, 2, f64::NAN, 0.0); // 1: NaN, and its row is not summed
+    b.transition(1, 1, 2, -0.5, 0.0); // 2: negative, and its row is not summed
+    b.transition(1, 1, 0, 1.5, 0.0);
+    b.transition(3, 0, 0, 1.0, 0.0); // 4, 5: a row out of a terminal state, reported once
+    b.transition(3, 0, 1, 0.0, 0.0);
+    b.transition(0, 5, 0, 1.0, 0.0); // 6: no action 5
+    b.reward_sa(3, 0, 1.0); // on the terminal row: not reported again
+    b.start_state(3); // state 2 has no actions; the start is terminal
+    let want = vec![
+        (Site::Gamma, MdpError::Gamma { value: 2.0 }),
+        (
+            Site::Terminal(1),
+            MdpError::StateOutOfRange {
+                what: "terminal",
+                state: 9,
+                n_states: 4,
+            },
+        ),
+        (
+            Site::Transition(1),
+            MdpError::NonFinite {
+                what: "probability",
+                location: "s=1, a=0, s'=2".into(),
+                value: f64::NAN,
+            },
+        ),
+        (
+            Site::Transition(2),
+            MdpError::NegativeProbability {
+                state: 1,
+                action: 1,
+                next: 2,
+                value: -0.5,
+            },
+        ),
+        (
+            Site::RowState {
+                state: 3,
+                action: 0,
+            },
+            MdpError::BadParameter {
+                name: "transition",
+                value: "from terminal state 3 (action 0)".into(),
+                expected: "no transitions out of a terminal state".into(),
+            },
+        ),
+        (
+            Site::Transition(6),
+            MdpError::ActionOutOfRange {
+                what: "transition action",
+                action: 5,
+                n_actions: 2,
+            },
+        ),
+        (Site::State(2), MdpError::EmptyActionSet { state: 2 }),
+        (
+            Site::RowSuccessors {
+                state: 0,
+                action: 0,
+            },
+            MdpError::RowSum {
+                state: 0,
+                action: 0,
+                sum: 0.5,
+                tolerance: 1e-9,
+            },
+        ),
+        (
+            Site::Start,
+            MdpError::BadDistribution {
+                what: "start state",
+                location: "state 3".into(),
+                problem: "the start state is terminal".into(),
+            },
+        ),
+    ];
+    let got = b.problems();
+    let sites: Vec<Site> = got.iter().map(|p| p.site).collect();
+    assert_eq!(sites, want.iter().map(|w| w.0).collect::<Vec<_>>());
+    for (p, (_, e)) in got.iter().zip(&want) {
+        // NaN != NaN: compare the messages, which carry every field.
+        assert_eq!(p.error.to_string(), e.to_string(), "{:?}", p.site);
+    }
+    assert_eq!(b.build().unwrap_err(), MdpError::Gamma { value: 2.0 });
+    assert!(chain().problems().is_empty());
+}
+
+#[test]
+fn every_bad_start_entry_is_listed() {
+    let mut b = chain();
+    b.start(vec![f64::NAN, -0.5, 0.0]);
+    let got: Vec<Problem> = b.problems();
+    let msgs: Vec<String> = got.iter().map(|p| p.error.to_string()).collect();
+    assert_eq!(
+        got.iter().filter(|p| p.site == Site::Start).count(),
+        2,
+        "{msgs:?}"
+    );
+    assert!(
+        msgs[0].contains("index 0") && msgs[1].contains("index 1"),
+        "{msgs:?}"
+    );
+    // With finite non-negative entries: the sum, and each terminal state given mass.
+    let mut b = chain();
+    b.start(vec![0.5, 0.0, 0.25]);
+    let msgs: Vec<String> = b.problems().iter().map(|p| p.error.to_string()).collect();
+    assert_eq!(msgs.len(), 2, "{msgs:?}");
+    assert!(msgs[0].contains("sums to 0.75"), "{msgs:?}");
+    assert!(
+        msgs[1].contains("state 2") && msgs[1].contains("terminal"),
+        "{msgs:?}"
+    );
 }
