@@ -24,7 +24,7 @@
 //! lists the outcomes of slipping separately) add up as they do in Gymnasium's sampling.
 
 use crate::error::{MdpError, Result};
-use crate::io::write_atomic;
+use crate::io::{read_text, write_atomic};
 use crate::model::{Mdp, MdpBuilder};
 use serde_json::Value;
 use std::path::Path;
@@ -644,11 +644,7 @@ pub fn pymdptoolbox_from_json_str(text: &str, origin: &str) -> Result<Mdp> {
 /// Reads [`pymdptoolbox_from_json_str`]'s layout from a file.
 pub fn read_pymdptoolbox_json(path: impl AsRef<Path>) -> Result<Mdp> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|e| MdpError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    pymdptoolbox_from_json_str(&text, &path.display().to_string())
+    pymdptoolbox_from_json_str(&read_text(path)?, &path.display().to_string())
 }
 
 /// The shape and C-order elements of a rectangular nested JSON array of numbers.
@@ -913,12 +909,11 @@ pub fn parse_gymnasium_json(text: &str, origin: &str) -> Result<GymnasiumTable> 
 /// Reads a Gymnasium table file (see [`parse_gymnasium_json`]) and imports it.
 pub fn read_gymnasium(path: impl AsRef<Path>, gamma: f64) -> Result<GymnasiumImport> {
     let path = path.as_ref();
-    let origin = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| MdpError::Io {
-        path: origin.clone(),
-        message: e.to_string(),
-    })?;
-    from_gymnasium(&parse_gymnasium_json(&text, &origin)?, gamma)
+    let text = read_text(path)?;
+    from_gymnasium(
+        &parse_gymnasium_json(&text, &path.display().to_string())?,
+        gamma,
+    )
 }
 
 /// The model of a Gymnasium table, with `terminated` mapped onto terminal states as the

@@ -1026,7 +1026,8 @@ fn parse_text(text: &str, format: Format, path: &str, storage: Storage) -> Resul
     }
 }
 
-fn read_text(path: &Path) -> Result<String> {
+/// The text of a file, or an [`MdpError::Io`] naming it.
+pub(crate) fn read_text(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|e| MdpError::Io {
         path: path.display().to_string(),
         message: e.to_string(),

@@ -364,12 +364,8 @@ impl GridWorld {
     /// Reads and parses a map file.
     pub fn from_file(path: impl AsRef<std::path::Path>) -> Result<Self> {
         let path = path.as_ref();
-        let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| MdpError::Io {
-            path: shown.clone(),
-            message: e.to_string(),
-        })?;
-        parse::parse(&text, &shown)
+        let text = crate::io::read_text(path)?;
+        parse::parse(&text, &path.display().to_string())
     }
 
     /// The map in the text format; [`GridWorld::parse`] of it gives back an equal world.
