@@ -24,7 +24,7 @@
 //! lists the outcomes of slipping separately) add up as they do in Gymnasium's sampling.
 
 use crate::error::{MdpError, Result};
-use crate::io::write_atomic;
+use crate::io::{read_text, write_atomic};
 use crate::model::{Mdp, MdpBuilder};
 use serde_json::Value;
 use std::path::Path;
@@ -644,11 +644,7 @@ pub fn pymdptoolbox_from_json_str(text: &str, origin: &str) -> Result<Mdp> {
 /// Reads [`pymdptoolbox_from_json_str`]'s layout from a file.
 pub fn read_pymdptoolbox_json(path: impl AsRef<Path>) -> Result<Mdp> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|e| MdpError::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    pymdptoolbox_from_json_str(&text, &path.display().to_string())
+    pymdptoolbox_from_json_str(&read_text(path)?, &path.display().to_string())
 }
 
 /// The shape and C-order elements of a rectangular nested JSON array of numbers.
@@ -913,26 +909,20 @@ pub fn parse_gymnasium_json(text: &str, origin: &str) -> Result<GymnasiumTable> 
 /// Reads a Gymnasium table file (see [`parse_gymnasium_json`]) and imports it.
 pub fn read_gymnasium(path: impl AsRef<Path>, gamma: f64) -> Result<GymnasiumImport> {
     let path = path.as_ref();
-    let origin = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| MdpError::Io {
-        path: origin.clone(),
-        message: e.to_string(),
-    })?;
-    from_gymnasium(&parse_gymnasium_json(&text, &origin)?, gamma)
+    let text = read_text(path)?;
+    from_gymnasium(
+        &parse_gymnasium_json(&text, &path.display().to_string())?,
+        gamma,
+    )
 }
 
 /// The model of a Gymnasium table, with `terminated` mapped onto terminal states as the
 /// module docs describe. Without `initial_state_distrib` episodes start uniformly over the
 /// non-terminal states.
 pub fn from_gymnasium(table: &GymnasiumTable, gamma: f64) -> Result<GymnasiumImport> {
+    // An empty table (no states, or no actions) is the builder's NoStates or NoActions.
     let ns = table.p.len();
-    if ns == 0 {
-        return Err(MdpError::NoStates);
-    }
     let na = table.p.iter().map(Vec::len).max().unwrap_or(0);
-    if na == 0 {
-        return Err(MdpError::NoActions);
-    }
     for (s, acts) in table.p.iter().enumerate() {
         for (a, list) in acts.iter().enumerate() {
             for (i, e) in list.iter().enumerate() {
