@@ -13,19 +13,17 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use rlforge_nn::Parameters;
-use rlforge_nn::optim::{
-    AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_grad_norm,
-};
+use rlforge_nn::engine::{Engine, EngineConfig, Loss};
+use rlforge_nn::optim::{AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle};
 
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_unit, set_field};
-use crate::error::{Result, invalid};
-use crate::gae::explained_variance;
-use crate::policy::{Policy, PolicyConfig};
+use crate::error::{AgentsError, Result, invalid};
+use crate::gae::{advantage_stats, explained_variance, normalize, normalize_advantages};
+use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{
-    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, check_finite,
-    setup,
+    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -76,6 +74,10 @@ pub struct A2cConfig {
     pub handle_timeout_termination: bool,
     /// Threads stepping the envs (results do not depend on it).
     pub env_threads: usize,
+    /// Row shards of the update's gradient, each on its own thread (see
+    /// [`PpoConfig::update_shards`](crate::ppo::PpoConfig::update_shards)); 1 computes it in
+    /// one pass. The results depend on this number, not on the threads.
+    pub update_shards: usize,
     /// Checkpoint boundary every this many updates (0: never); envs are reset there.
     pub checkpoint_every: u64,
     /// Where checkpoints are written at each boundary, if anywhere.
@@ -107,6 +109,7 @@ impl Default for A2cConfig {
             normalize_reward: false,
             handle_timeout_termination: true,
             env_threads: 1,
+            update_shards: 1,
             checkpoint_every: 0,
             checkpoint_path: None,
             policy: PolicyConfig::default(),
@@ -133,6 +136,7 @@ impl A2cConfig {
             counts: &[
                 ("num_envs", self.num_envs as u64),
                 ("n_steps", self.n_steps as u64),
+                ("update_shards", self.update_shards as u64),
             ],
             learning_rate: self.learning_rate,
             gamma: self.gamma,
@@ -151,6 +155,13 @@ impl A2cConfig {
                 "n_steps",
                 self.n_steps,
                 "a rollout of at least 2 rows when normalize_advantage = true",
+            ));
+        }
+        if self.update_shards > batch {
+            return Err(invalid(
+                "update_shards",
+                self.update_shards,
+                &format!("at most num_envs * n_steps = {batch} (one row per shard)"),
             ));
         }
         let num_updates = self.total_timesteps / batch as u64;
@@ -247,7 +258,12 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
     }
     collector.reset(venv.as_mut(), Some(run.reset_seed()))?;
     let coefs = LossCoefs::of(config.ent_coef, config.vf_coef, config.normalize_advantage);
-    let mut scratch = LossScratch::new(batch);
+    let engine_config = EngineConfig {
+        shards: config.update_shards,
+        threads: 1,
+    };
+    let mut engine = Engine::new(engine_config, &policy, &optimizer)?;
+    let rows: Vec<usize> = (0..batch).collect();
 
     while run.next_update() {
         let lr = run.annealed(config.learning_rate, config.anneal_lr);
@@ -262,11 +278,17 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
         b.compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
 
         // Update: one clipped gradient step on the whole rollout.
-        let loss = a2c_gradient(&mut policy, &collector.buffer, &coefs, &mut scratch)?;
-        let (params, grads) = policy.net_mut().params_and_grads_mut();
-        let norm = clip_grad_norm(grads, config.max_grad_norm as f32);
-        check_finite(run.update, "gradient norm", norm as f64)?;
-        optimizer.step(params, grads)?;
+        let a2c_loss = A2cLoss {
+            buf: &collector.buffer,
+            coefs,
+        };
+        let max_norm = Some(config.max_grad_norm as f32);
+        let mut session = engine.session(&mut policy, &mut optimizer, max_norm)?;
+        let step = session
+            .step(&a2c_loss, &rows)
+            .map_err(|e| e.at_update(run.update))?;
+        session.finish(&a2c_loss)?;
+        let (loss, norm) = (step.sums.mean(batch), step.grad_norm);
 
         // Logging.
         let b = &collector.buffer;
@@ -320,9 +342,12 @@ impl LossCoefs {
     }
 }
 
-/// Reused vectors of [`a2c_gradient`], one entry per rollout row.
-#[derive(Clone, Debug)]
+/// Reused vectors of A2C's loss, one entry per row.
+#[derive(Clone, Debug, Default)]
 pub(crate) struct LossScratch {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    ret: Vec<f32>,
     logp: Vec<f32>,
     ent: Vec<f32>,
     v: Vec<f32>,
@@ -335,79 +360,218 @@ pub(crate) struct LossScratch {
 impl LossScratch {
     /// Scratch for rollouts of `rows` rows.
     pub(crate) fn new(rows: usize) -> Self {
-        let z = || vec![0.0f32; rows];
-        Self {
-            logp: z(),
-            ent: z(),
-            v: z(),
-            adv: z(),
-            d_logp: z(),
-            d_ent: z(),
-            d_v: z(),
+        let mut s = Self::default();
+        s.resize(rows);
+        s
+    }
+
+    fn resize(&mut self, rows: usize) {
+        for v in [
+            &mut self.logp,
+            &mut self.ent,
+            &mut self.v,
+            &mut self.d_logp,
+            &mut self.d_ent,
+            &mut self.d_v,
+        ] {
+            v.resize(rows, 0.0);
         }
     }
 }
 
-/// The losses of one gradient, means over the rollout.
-#[derive(Clone, Copy, Debug)]
+/// Row sums of A2C's losses (means once divided by the rows).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct Losses {
-    /// `−mean(A log π)`.
+    /// `−Σ A log π`.
     pub(crate) policy: f64,
-    /// `mean((V − R)²)`.
+    /// `Σ (V − R)²`.
     pub(crate) value: f64,
-    /// `mean(H)`.
+    /// `Σ H`.
     pub(crate) entropy: f64,
+}
+
+impl std::ops::AddAssign for Losses {
+    fn add_assign(&mut self, o: Losses) {
+        self.policy += o.policy;
+        self.value += o.value;
+        self.entropy += o.entropy;
+    }
+}
+
+impl Losses {
+    /// The means over `rows` rows.
+    pub(crate) fn mean(self, rows: usize) -> Losses {
+        let r = rows as f64;
+        Losses {
+            policy: self.policy / r,
+            value: self.value / r,
+            entropy: self.entropy / r,
+        }
+    }
+}
+
+/// The actor's terms of A2C's loss, `−A log π − c_e H` per row (times `inv`, the `1/m` of
+/// the mean), with their gradients.
+fn policy_terms(coefs: &LossCoefs, inv: f32, s: &mut LossScratch) -> Losses {
+    let mut out = Losses::default();
+    for i in 0..s.logp.len() {
+        out.policy -= (s.adv[i] * s.logp[i]) as f64;
+        out.entropy += s.ent[i] as f64;
+        s.d_logp[i] = -s.adv[i] * inv;
+        s.d_ent[i] = -coefs.ent_coef * inv;
+    }
+    out
+}
+
+/// The critic's terms, `c_v (V − R)²` per row (SB3's `F.mse_loss`, no ½), with their
+/// gradients.
+fn value_terms(coefs: &LossCoefs, inv: f32, returns: &[f32], s: &mut LossScratch) -> Losses {
+    let mut out = Losses::default();
+    for i in 0..s.v.len() {
+        let err = s.v[i] - returns[i];
+        out.value += (err * err) as f64;
+        s.d_v[i] = coefs.vf_coef * 2.0 * err * inv;
+    }
+    out
 }
 
 /// Zeroes the policy's gradients and accumulates the gradient of A2C's loss on the rollout
 /// `b` (advantages and returns already computed):
 /// `L = −mean(A log π) − c_e mean(H) + c_v mean((V − R)²)` (SB3's `F.mse_loss`, no ½), the
-/// advantages optionally normalised over the rollout (sample std, `+ 1e-8`).
+/// advantages optionally normalised over the rollout (sample std, `+ 1e-8`). A3C's
+/// per-worker gradient; A2C runs the same terms through the network engine ([`A2cLoss`]).
 pub(crate) fn a2c_gradient(
     policy: &mut Policy,
     b: &RolloutBuffer,
     coefs: &LossCoefs,
-    sc: &mut LossScratch,
+    s: &mut LossScratch,
 ) -> Result<Losses> {
     let batch = b.len();
-    let LossScratch {
-        logp,
-        ent,
-        v,
-        adv,
-        d_logp,
-        d_ent,
-        d_v,
-    } = sc;
+    s.resize(batch);
     policy.net_mut().zero_grad();
-    policy.evaluate_actions(&b.obs, &b.actions, batch, logp, ent, v)?;
-    adv.copy_from_slice(&b.advantages);
+    policy.evaluate_actions(&b.obs, &b.actions, batch, &mut s.logp, &mut s.ent, &mut s.v)?;
+    s.adv.clear();
+    s.adv.extend_from_slice(&b.advantages);
     if coefs.normalize_advantage {
-        let mean = adv.iter().map(|&a| a as f64).sum::<f64>() / batch as f64;
-        let var = adv.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (batch - 1) as f64;
-        let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
-        for a in adv.iter_mut() {
-            *a = (*a - mean) / denom;
-        }
+        normalize(&mut s.adv);
     }
     let inv = 1.0 / batch as f32;
-    let (ent_coef, vf_coef) = (coefs.ent_coef, coefs.vf_coef);
-    let (mut pl, mut vl, mut el) = (0.0f64, 0.0f64, 0.0f64);
-    for i in 0..batch {
-        pl -= (adv[i] * logp[i]) as f64;
-        let err = v[i] - b.returns[i];
-        vl += (err * err) as f64;
-        el += ent[i] as f64;
-        d_logp[i] = -adv[i] * inv;
-        d_ent[i] = -ent_coef * inv;
-        d_v[i] = vf_coef * 2.0 * err * inv;
+    let mut out = policy_terms(coefs, inv, s);
+    out += value_terms(coefs, inv, &b.returns, s);
+    policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
+    Ok(out.mean(batch))
+}
+
+/// A2C's loss on rows of one rollout, for the network engine.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct A2cLoss<'b> {
+    buf: &'b RolloutBuffer,
+    coefs: LossCoefs,
+}
+
+/// The constants of a minibatch: advantage statistics and `1/m`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct A2cConsts {
+    adv: Option<(f32, f32)>,
+    inv: f32,
+}
+
+impl A2cLoss<'_> {
+    /// Gathers the actor's columns of `rows` into `s` (advantages normalised).
+    fn gather_actor(&self, rows: &[usize], k: &A2cConsts, s: &mut LossScratch) {
+        let (b, od, ad) = (self.buf, self.buf.obs_dim, self.buf.action_dim);
+        s.obs.clear();
+        s.actions.clear();
+        s.adv.clear();
+        for &i in rows {
+            s.obs.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
+            s.actions
+                .extend_from_slice(&b.actions[i * ad..(i + 1) * ad]);
+            s.adv.push(b.advantages[i]);
+        }
+        if let Some(stats) = k.adv {
+            normalize_advantages(&mut s.adv, stats);
+        }
+        s.resize(rows.len());
     }
-    policy.backward(d_logp, d_ent, d_v)?;
-    Ok(Losses {
-        policy: pl / batch as f64,
-        value: vl / batch as f64,
-        entropy: el / batch as f64,
-    })
+
+    /// Gathers the critic's columns of `rows` into `s`.
+    fn gather_critic(&self, rows: &[usize], s: &mut LossScratch, with_obs: bool) {
+        let (b, od) = (self.buf, self.buf.obs_dim);
+        if with_obs {
+            s.obs.clear();
+            for &i in rows {
+                s.obs.extend_from_slice(&b.obs[i * od..(i + 1) * od]);
+            }
+        }
+        s.ret.clear();
+        s.ret.extend(rows.iter().map(|&i| b.returns[i]));
+        s.resize(rows.len());
+    }
+}
+
+impl Loss<Policy> for A2cLoss<'_> {
+    type Consts = A2cConsts;
+    type Sums = Losses;
+    type Scratch = LossScratch;
+    type Error = AgentsError;
+
+    fn consts(&self, rows: &[usize]) -> A2cConsts {
+        let adv = rows.iter().map(|&i| self.buf.advantages[i]);
+        A2cConsts {
+            adv: self.coefs.normalize_advantage.then(|| advantage_stats(adv)),
+            inv: 1.0 / rows.len() as f32,
+        }
+    }
+
+    fn gradient(
+        &self,
+        policy: &mut Policy,
+        rows: &[usize],
+        k: &A2cConsts,
+        s: &mut LossScratch,
+    ) -> Result<Losses> {
+        self.gather_actor(rows, k, s);
+        self.gather_critic(rows, s, false);
+        let m = rows.len();
+        policy.evaluate_actions(&s.obs, &s.actions, m, &mut s.logp, &mut s.ent, &mut s.v)?;
+        let ret = std::mem::take(&mut s.ret);
+        let mut out = policy_terms(&self.coefs, k.inv, s);
+        out += value_terms(&self.coefs, k.inv, &ret, s);
+        s.ret = ret;
+        policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
+        Ok(out)
+    }
+
+    fn actor_gradient(
+        &self,
+        actor: &mut ActorPart<'_>,
+        rows: &[usize],
+        k: &A2cConsts,
+        s: &mut LossScratch,
+    ) -> Result<Losses> {
+        self.gather_actor(rows, k, s);
+        actor.evaluate_actions(&s.obs, &s.actions, rows.len(), &mut s.logp, &mut s.ent)?;
+        let out = policy_terms(&self.coefs, k.inv, s);
+        actor.backward(&s.d_logp, &s.d_ent)?;
+        Ok(out)
+    }
+
+    fn critic_gradient(
+        &self,
+        critic: &mut CriticPart<'_>,
+        rows: &[usize],
+        k: &A2cConsts,
+        s: &mut LossScratch,
+    ) -> Result<Losses> {
+        self.gather_critic(rows, s, true);
+        critic.values(&s.obs, rows.len(), &mut s.v)?;
+        let ret = std::mem::take(&mut s.ret);
+        let out = value_terms(&self.coefs, k.inv, &ret, s);
+        s.ret = ret;
+        critic.backward(&s.d_v)?;
+        Ok(out)
+    }
 }
 
 // ---------------------------------------------------------------------------------------

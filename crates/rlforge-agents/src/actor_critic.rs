@@ -693,12 +693,7 @@ fn td_advantages(buf: &Transitions, values: &[f32], gamma: f32, normalize: bool,
         out[i] = buf.rewards[i] + gamma * bootstrap(buf.statuses[i], values[rows + i]) - values[i];
     }
     if normalize && rows > 1 {
-        let mean = out.iter().map(|&a| a as f64).sum::<f64>() / rows as f64;
-        let var = out.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (rows - 1) as f64;
-        let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
-        for a in out.iter_mut() {
-            *a = (*a - mean) / denom;
-        }
+        crate::gae::normalize(&mut out[..rows]);
     }
 }
 

@@ -155,6 +155,32 @@ pub fn explained_variance(y_pred: &[f32], y_true: &[f32]) -> f64 {
     if vy == 0.0 { f64::NAN } else { 1.0 - vd / vy }
 }
 
+/// Torch's `(A - A.mean()) / (A.std() + 1e-8)` statistics of `adv` (unbiased std; 0
+/// for a single value): `(mean, std + 1e-8)`, summed in f64 in order.
+pub fn advantage_stats(adv: impl Iterator<Item = f32> + Clone) -> (f32, f32) {
+    let m = adv.clone().count();
+    let mean = adv.clone().map(|a| a as f64).sum::<f64>() / m as f64;
+    let var = if m > 1 {
+        adv.map(|a| (a as f64 - mean).powi(2)).sum::<f64>() / (m - 1) as f64
+    } else {
+        0.0
+    };
+    (mean as f32, (var.sqrt() + 1e-8) as f32)
+}
+
+/// Normalises advantages in place with `(mean, denom)` from [`advantage_stats`].
+pub fn normalize_advantages(adv: &mut [f32], (mean, denom): (f32, f32)) {
+    for a in adv {
+        *a = (*a - mean) / denom;
+    }
+}
+
+/// Normalises `adv` in place by its own statistics ([`advantage_stats`]).
+pub fn normalize(adv: &mut [f32]) {
+    let stats = advantage_stats(adv.iter().copied());
+    normalize_advantages(adv, stats);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -28,7 +28,7 @@ use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer};
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_unit, set_field};
 use crate::error::{AgentsError, Result, invalid};
-use crate::gae::explained_variance;
+use crate::gae::{advantage_stats, explained_variance, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{
@@ -470,22 +470,6 @@ fn clip_of(config: &PpoConfig, frac: f64) -> f32 {
 // ---------------------------------------------------------------------------------------
 // Loss
 // ---------------------------------------------------------------------------------------
-
-/// Torch's `(A - A.mean()) / (A.std() + 1e-8)` statistics of `adv` (unbiased std):
-/// `(mean, std + 1e-8)`, summed in f64 in row order.
-pub fn advantage_stats(adv: impl Iterator<Item = f32> + Clone) -> (f32, f32) {
-    let m = adv.clone().count();
-    let mean = adv.clone().map(|a| a as f64).sum::<f64>() / m as f64;
-    let var = adv.map(|a| (a as f64 - mean).powi(2)).sum::<f64>() / (m - 1) as f64;
-    (mean as f32, (var.sqrt() + 1e-8) as f32)
-}
-
-/// Normalises advantages in place with `(mean, denom)` from [`advantage_stats`].
-pub fn normalize_advantages(adv: &mut [f32], (mean, denom): (f32, f32)) {
-    for a in adv {
-        *a = (*a - mean) / denom;
-    }
-}
 
 /// One row's clipped surrogate `max(-A r, -A clip(r, 1 ± ε))` with `r = exp(log π - log
 /// π_old)`, its gradient with respect to `log π` (scaled by `inv_m`, the `1/m` of the

@@ -758,7 +758,7 @@ pub fn reinforce_gradient(
                 }
             }
             if config.normalize_advantage {
-                normalize(&mut s.adv);
+                crate::gae::normalize(&mut s.adv);
             }
             let mut pl = 0.0f64;
             for i in 0..m {
@@ -877,22 +877,6 @@ pub fn reinforce_gradient(
                 explained_variance: ev,
             })
         }
-    }
-}
-
-/// `x ← (x − mean) / (std + 1e-8)` with the unbiased std (torch's `std()`); a single value
-/// is only centred.
-fn normalize(x: &mut [f32]) {
-    let n = x.len();
-    let mean = x.iter().map(|&a| a as f64).sum::<f64>() / n as f64;
-    let var = if n > 1 {
-        x.iter().map(|&a| (a as f64 - mean).powi(2)).sum::<f64>() / (n - 1) as f64
-    } else {
-        0.0
-    };
-    let (mean, denom) = (mean as f32, (var.sqrt() + 1e-8) as f32);
-    for a in x {
-        *a = (*a - mean) / denom;
     }
 }
 

@@ -30,7 +30,7 @@ pub enum NnError {
         /// What a valid value looks like.
         expected: &'static str,
     },
-    /// A job run by [`crate::par`] panicked (a bug in the job, reported instead of hanging).
+    /// A job on a worker thread panicked (a bug in the job, reported instead of hanging).
     #[error("{what}: a job on a worker thread panicked (expected every job to finish)")]
     WorkerPanicked {
         /// Which fork-join.

@@ -18,11 +18,11 @@
 //!   entropies and their gradients with respect to the network outputs.
 //! - [`io`]: safetensors checkpoints, written atomically, loaded strictly.
 //! - [`init`]: orthogonal (as `torch.nn.init.orthogonal_`) and PyTorch-default init.
-//! - [`par`]: a fork-join over per-shard worker states (e.g. the row shards of one minibatch
-//!   gradient, summed in a fixed order), with the caller taking over work a helper thread
-//!   has not started.
+//! - [`engine`]: one minibatch-gradient API for the on-policy updates (one pass, row
+//!   shards, or the actor and the critic on two threads) with the clipped optimizer step,
+//!   on `rlforge_core`'s fork-join pool.
 //!
-//! The network code is single-threaded and deterministic: the same parameters and inputs give
+//! The network code is deterministic: the same parameters and inputs give
 //! bit-identical results on a given machine (`sgemm` picks its kernel by CPU features; the
 //! elementwise code gives the same bits on every vector width).
 //!
@@ -69,7 +69,6 @@ pub mod io;
 pub mod mlp;
 pub mod module;
 pub mod optim;
-pub mod par;
 
 pub use activation::Activation;
 pub use actor_critic::{ActorCritic, ActorCriticSpec, Architecture, NetPart};
