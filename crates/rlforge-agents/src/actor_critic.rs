@@ -72,24 +72,22 @@
 //! update per step on their batch of transitions); set them after the switch
 //! (`--set mode=online --set num_envs=4`, or `--envs 4`, which the CLI applies last).
 
-use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
-use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm, global_norm};
-use rlforge_nn::{ActorCritic as Network, Architecture, Parameters};
+use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, GroupOptimizer, Optimizer};
+use rlforge_nn::{Architecture, Parameters};
 
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_resumed_normalizer, set_field};
-use crate::error::{Result, invalid};
+use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{explained_variance, n_step_returns};
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{
-    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, check_finite,
-    setup,
+    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -512,106 +510,50 @@ impl Sampler {
     }
 }
 
-/// Some parameters of the policy's flat buffer (possibly several ranges) with their own
-/// optimizer: gathered, clipped, stepped, scattered back.
-#[derive(Clone, Debug)]
-struct ParamGroup {
-    ranges: Vec<Range<usize>>,
-    optimizer: AnyOptimizer,
-    params: Vec<f32>,
-    grads: Vec<f32>,
-}
-
-impl ParamGroup {
-    fn new(ranges: Vec<Range<usize>>, lr: f64, eps: f64) -> Result<Self> {
-        let len = ranges.iter().map(|r| r.len()).sum();
-        let adam = AdamConfig {
-            eps,
-            ..AdamConfig::cleanrl(lr)
-        };
-        Ok(Self {
-            ranges,
-            optimizer: AnyOptimizer::Adam(Adam::new(adam, len)?),
-            params: vec![0.0; len],
-            grads: vec![0.0; len],
-        })
-    }
-
-    /// Clips the group's gradient to `max_norm` (if any), takes one optimizer step and
-    /// returns the norm before clipping.
-    fn step(&mut self, net: &mut Network, max_norm: Option<f32>, update: u64) -> Result<f32> {
-        let (params, grads) = net.params_and_grads_mut();
-        let mut k = 0;
-        for r in &self.ranges {
-            let m = r.len();
-            self.params[k..k + m].copy_from_slice(&params[r.clone()]);
-            self.grads[k..k + m].copy_from_slice(&grads[r.clone()]);
-            k += m;
-        }
-        let norm = match max_norm {
-            Some(m) => clip_grad_norm(&mut self.grads, m),
-            None => global_norm(&self.grads),
-        };
-        check_finite(update, "gradient norm", norm as f64)?;
-        self.optimizer.step(&mut self.params, &self.grads)?;
-        let mut k = 0;
-        for r in &self.ranges {
-            let m = r.len();
-            params[r.clone()].copy_from_slice(&self.params[k..k + m]);
-            k += m;
-        }
-        Ok(norm)
-    }
-}
-
-/// The flat-buffer ranges of the tensors whose names pass `keep`, adjacent ones merged.
-fn tensor_ranges(net: &Network, keep: impl Fn(&str) -> bool) -> Vec<Range<usize>> {
-    let mut out: Vec<Range<usize>> = Vec::new();
-    let mut tensors = net.tensors();
-    tensors.sort_by_key(|t| t.offset);
-    for t in tensors.iter().filter(|t| keep(&t.name)) {
-        let r = t.range();
-        match out.last_mut() {
-            Some(last) if last.end == r.start => last.end = r.end,
-            _ => out.push(r),
-        }
-    }
-    out
-}
-
-/// The optimizers: actor and critic groups (separate networks) or one group (shared).
+/// The optimizers: actor and critic groups (separate networks) or one group (shared), each
+/// an Adam over its slices of the flat buffer ([`ActorCritic::param_groups`]).
 #[derive(Clone, Debug)]
 struct Optimizers {
-    actor: ParamGroup,
-    critic: Option<ParamGroup>,
+    actor: GroupOptimizer,
+    critic: Option<GroupOptimizer>,
 }
 
 impl Optimizers {
     fn new(policy: &Policy, config: &ActorCriticConfig) -> Result<Self> {
-        let net = policy.net();
-        Ok(match net.spec().architecture {
-            Architecture::Separate => Self {
-                actor: ParamGroup::new(
-                    tensor_ranges(net, |n| n.starts_with("actor.") || n == "log_std"),
-                    config.learning_rate,
-                    config.adam_eps,
-                )?,
-                critic: Some(ParamGroup::new(
-                    tensor_ranges(net, |n| n.starts_with("critic.")),
-                    config.critic_learning_rate,
-                    config.adam_eps,
+        let adam = |lr: f64| {
+            move |n: usize| {
+                let c = AdamConfig {
+                    eps: config.adam_eps,
+                    ..AdamConfig::cleanrl(lr)
+                };
+                Ok(AnyOptimizer::Adam(Adam::new(c, n)?))
+            }
+        };
+        let (actor, critic) = policy.net().param_groups();
+        Ok(Self {
+            actor: GroupOptimizer::new(actor, adam(config.learning_rate))?,
+            critic: match critic.is_empty() {
+                true => None,
+                false => Some(GroupOptimizer::new(
+                    critic,
+                    adam(config.critic_learning_rate),
                 )?),
-            },
-            Architecture::Shared => Self {
-                actor: ParamGroup::new(
-                    tensor_ranges(net, |_| true),
-                    config.learning_rate,
-                    config.adam_eps,
-                )?,
-                critic: None,
             },
         })
     }
+}
+
+/// One clipped step of `group` on the policy's network.
+fn step_group(
+    group: &mut GroupOptimizer,
+    policy: &mut Policy,
+    max_norm: Option<f32>,
+    update: u64,
+) -> Result<f32> {
+    let (params, grads) = policy.net_mut().params_and_grads_mut();
+    group
+        .step(params, grads, max_norm)
+        .map_err(|e| AgentsError::from(e).at_update(update))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -816,7 +758,7 @@ fn update_on(
                     ev.1.extend_from_slice(&sc.targets);
                 }
                 out.value = vl;
-                critic.step(policy.net_mut(), max_norm, update)?;
+                step_group(critic, policy, max_norm, update)?;
             }
             policy.net_mut().zero_grad();
             let (pl, _, el) = actor_backward(policy, buf, config, 0.0, sc)?;
@@ -830,7 +772,7 @@ fn update_on(
             (out.policy, out.value, out.entropy) = (pl, vl, el);
         }
     }
-    out.grad_norm = opt.actor.step(policy.net_mut(), max_norm, update)? as f64;
+    out.grad_norm = step_group(&mut opt.actor, policy, max_norm, update)? as f64;
     Ok(out)
 }
 
@@ -1316,22 +1258,22 @@ mod tests {
         let critic = opt.critic.as_ref().unwrap();
         let n = p.net().num_params();
         let mut covered = vec![0u8; n];
-        for r in opt.actor.ranges.iter().chain(&critic.ranges) {
+        for r in opt.actor.ranges().iter().chain(critic.ranges()) {
             for c in &mut covered[r.clone()] {
                 *c += 1;
             }
         }
         assert!(covered.iter().all(|&c| c == 1));
         // The actor group is the actor net plus the log-std at the end of the buffer.
-        assert_eq!(opt.actor.ranges.len(), 2);
-        assert_eq!(opt.actor.ranges[1].end, n);
+        assert_eq!(opt.actor.ranges().len(), 2);
+        assert_eq!(opt.actor.ranges()[1].end, n);
         // A shared trunk has one group covering the whole buffer.
         let shared = tiny_policy(Architecture::Shared, &cont);
         let one = Optimizers::new(&shared, &ActorCriticConfig::default()).unwrap();
         assert!(one.critic.is_none());
-        assert_eq!(one.actor.ranges.len(), 1);
-        assert_eq!(one.actor.ranges[0], 0..shared.net().num_params());
-        let lr = |g: &ParamGroup| g.optimizer.lr();
+        assert_eq!(one.actor.ranges().len(), 1);
+        assert_eq!(one.actor.ranges()[0], 0..shared.net().num_params());
+        let lr = |g: &GroupOptimizer| g.optimizer.lr();
         assert_eq!((lr(&opt.actor), lr(critic)), (1e-3, 1e-3));
 
         // A critic-only step leaves the actor's parameters exactly as they were.
@@ -1343,12 +1285,12 @@ mod tests {
         p.net_mut().zero_grad();
         critic_backward(&mut p, &b, CriticTarget::Bootstrap, 0.9, &mut sc).unwrap();
         let c = opt.critic.as_mut().unwrap();
-        c.step(p.net_mut(), Some(0.5), 1).unwrap();
+        step_group(c, &mut p, Some(0.5), 1).unwrap();
         let after = p.net().params();
-        for r in &opt.actor.ranges {
+        for r in opt.actor.ranges() {
             assert_eq!(&before[r.clone()], &after[r.clone()]);
         }
-        let cr = opt.critic.as_ref().unwrap().ranges[0].clone();
+        let cr = opt.critic.as_ref().unwrap().ranges()[0].clone();
         assert_ne!(&before[cr.clone()], &after[cr]);
     }
 }

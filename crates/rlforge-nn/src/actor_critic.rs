@@ -247,6 +247,21 @@ impl ActorCritic {
         start..self.params.len()
     }
 
+    /// The flat-buffer ranges of the actor's parameters (its network, then the log-std
+    /// vector) and of the critic's, for per-network optimizers; for a shared trunk every
+    /// parameter is the actor's and the critic has none.
+    pub fn param_groups(&self) -> (Vec<std::ops::Range<usize>>, Vec<std::ops::Range<usize>>) {
+        let o = &self.offsets;
+        let ls = self.log_std_range();
+        let nonempty = |rs: Vec<std::ops::Range<usize>>| -> Vec<_> {
+            rs.into_iter().filter(|r| !r.is_empty()).collect()
+        };
+        match self.nets {
+            Nets::Separate { .. } => (nonempty(vec![o[0]..o[1], ls]), nonempty(vec![o[1]..o[2]])),
+            Nets::Shared { .. } => (nonempty(vec![0..self.params.len()]), Vec::new()),
+        }
+    }
+
     /// The state-independent log-std vector (empty if `log_std_dim == 0`).
     pub fn log_std(&self) -> &[f32] {
         &self.params[self.log_std_range()]

@@ -641,6 +641,78 @@ impl Optimizer for AnyOptimizer {
     }
 }
 
+/// Some parameters of a flat buffer (possibly several ranges) with an optimizer of their
+/// own: gathered, clipped by their own norm, stepped and scattered back (e.g. an actor's
+/// and a critic's parameters with two learning rates, as
+/// [`ActorCritic::param_groups`](crate::ActorCritic::param_groups) splits them). The
+/// update is elementwise, so the bits are those of the optimizer on the gathered slice.
+#[derive(Clone, Debug)]
+pub struct GroupOptimizer {
+    ranges: Vec<std::ops::Range<usize>>,
+    /// The group's optimizer (its state covers the gathered parameters).
+    pub optimizer: AnyOptimizer,
+    params: Vec<f32>,
+    grads: Vec<f32>,
+}
+
+impl GroupOptimizer {
+    /// A group over `ranges` of the flat buffer; `make` builds its optimizer for the
+    /// group's number of parameters.
+    pub fn new(
+        ranges: Vec<std::ops::Range<usize>>,
+        make: impl FnOnce(usize) -> Result<AnyOptimizer>,
+    ) -> Result<Self> {
+        let len = ranges.iter().map(|r| r.len()).sum();
+        Ok(Self {
+            ranges,
+            optimizer: make(len)?,
+            params: vec![0.0; len],
+            grads: vec![0.0; len],
+        })
+    }
+
+    /// The group's ranges of the flat buffer.
+    pub fn ranges(&self) -> &[std::ops::Range<usize>] {
+        &self.ranges
+    }
+
+    /// Clips the group's gradient to `max_norm` (if any), takes one optimizer step on the
+    /// group's parameters in `params` and returns the norm before clipping; a non-finite
+    /// norm is [`NnError::NonFinite`] and nothing changes.
+    pub fn step(
+        &mut self,
+        params: &mut [f32],
+        grads: &[f32],
+        max_norm: Option<f32>,
+    ) -> Result<f32> {
+        let mut k = 0;
+        for r in &self.ranges {
+            let m = r.len();
+            self.params[k..k + m].copy_from_slice(&params[r.clone()]);
+            self.grads[k..k + m].copy_from_slice(&grads[r.clone()]);
+            k += m;
+        }
+        let norm = match max_norm {
+            Some(m) => clip_grad_norm(&mut self.grads, m),
+            None => global_norm(&self.grads),
+        };
+        if !norm.is_finite() {
+            return Err(NnError::NonFinite {
+                what: "gradient norm",
+                value: norm as f64,
+            });
+        }
+        self.optimizer.step(&mut self.params, &self.grads)?;
+        let mut k = 0;
+        for r in &self.ranges {
+            let m = r.len();
+            params[r.clone()].copy_from_slice(&self.params[k..k + m]);
+            k += m;
+        }
+        Ok(norm)
+    }
+}
+
 /// The Euclidean norm of the whole flat gradient (squares accumulated in f64 in 8 lanes, in
 /// a fixed order, so the result does not depend on the CPU's vector width).
 pub fn global_norm(grads: &[f32]) -> f32 {
