@@ -14,11 +14,12 @@ mod bench_env;
 mod chain;
 mod check_env;
 mod envs;
-mod eval_cmd;
+mod eval;
 mod load;
-mod mdp_cmd;
+mod mdp;
 mod output;
-mod plot_cmd;
+mod plot;
+mod presets;
 mod render;
 mod run_policy;
 mod solve;
@@ -38,7 +39,7 @@ enum Command {
     Solve(solve::Args),
     /// Check or convert MDP files.
     #[command(subcommand)]
-    Mdp(mdp_cmd::MdpCommand),
+    Mdp(mdp::MdpCommand),
     /// Propagate a state distribution through the Markov chain a policy induces.
     Chain(chain::Args),
     /// List the registered environments.
@@ -54,18 +55,18 @@ enum Command {
     /// Continue a run from its latest checkpoint.
     Resume(train::ResumeArgs),
     /// Evaluate a run's policy over N episodes.
-    Eval(eval_cmd::Args),
+    Eval(eval::Args),
     /// Overlay the evaluation curves of runs in one PNG.
-    Plot(plot_cmd::Args),
+    Plot(plot::Args),
     /// List the shipped hyperparameter presets.
-    Presets(train::PresetsArgs),
+    Presets(presets::PresetsArgs),
 }
 
 fn run() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
         Command::Solve(args) => solve::run(args),
-        Command::Mdp(cmd) => mdp_cmd::run(cmd),
+        Command::Mdp(cmd) => mdp::run(cmd),
         Command::Chain(args) => chain::run(args),
         Command::Envs(args) => envs::run(args),
         Command::CheckEnv(args) => check_env::run(args),
@@ -73,9 +74,9 @@ fn run() -> anyhow::Result<ExitCode> {
         Command::BenchEnv(args) => bench_env::run(args),
         Command::Train(args) => train::run(args),
         Command::Resume(args) => train::resume(args),
-        Command::Eval(args) => eval_cmd::run(args),
-        Command::Plot(args) => plot_cmd::run(args),
-        Command::Presets(args) => train::presets(args),
+        Command::Eval(args) => eval::run(args),
+        Command::Plot(args) => plot::run(args),
+        Command::Presets(args) => presets::run(args),
     }
 }
 

@@ -1,4 +1,5 @@
-//! `rlforge train <algo> <env>`, `rlforge resume <run>` and `rlforge presets`: build the
+//! `rlforge train <algo> <env>` and `rlforge resume <run>` (which continues a train run
+//! through the same session code): build the
 //! config (preset or defaults, then `--config`, `--set`, `--steps`, `--envs`), validate it
 //! before any step, train into a run folder with periodic deterministic evaluation and a
 //! progress bar, and print a summary.
@@ -23,7 +24,7 @@ use crate::output::print;
 /// Checkpoint boundaries (and env resets) about every this many env steps by default.
 const CHECKPOINT_STEPS: u64 = 10_000;
 
-fn parse_algo(s: &str) -> Result<Algo, String> {
+pub(crate) fn parse_algo(s: &str) -> Result<Algo, String> {
     s.parse::<Algo>().map_err(|e| e.to_string())
 }
 
@@ -100,16 +101,6 @@ pub struct ResumeArgs {
     /// Pause again at this many env steps (see `train --stop-after-steps`).
     #[arg(long, hide = true)]
     stop_after_steps: Option<u64>,
-}
-
-/// Arguments of `rlforge presets`.
-#[derive(Debug, clap::Args)]
-pub struct PresetsArgs {
-    /// Print the resolved config of this algorithm (with ENV) as TOML instead of the list.
-    #[arg(long, value_parser = parse_algo, requires = "env")]
-    show: Option<Algo>,
-    /// The env of --show.
-    env: Option<String>,
 }
 
 /// The config of `rlforge train`'s arguments, validated, and where it started from.
@@ -448,46 +439,6 @@ fn session(s: Session<'_>) -> anyhow::Result<ExitCode> {
             e.global_step, e.wall_time_s
         ));
     }
-    print(&text)?;
-    Ok(ExitCode::SUCCESS)
-}
-
-/// Runs `rlforge presets`.
-pub fn presets(args: PresetsArgs) -> anyhow::Result<ExitCode> {
-    if let (Some(algo), Some(env)) = (args.show, &args.env) {
-        registry::spec(env)?;
-        let (config, source) = presets::resolve(algo, env)?;
-        let head = match source {
-            Source::Preset(p) => {
-                format!("# presets/{}/{}.toml: {}\n", p.algo, p.env_id, p.summary())
-            }
-            Source::Defaults => format!("# no preset for {algo} on {env}: {algo} defaults\n"),
-        };
-        print(&format!("{head}{}", config.to_toml()?))?;
-        return Ok(ExitCode::SUCCESS);
-    }
-    let list = presets::list();
-    let w = list
-        .iter()
-        .map(|p| p.env_id.len())
-        .max()
-        .unwrap_or(3)
-        .max(3);
-    let a = list.iter().map(|p| p.algo.len()).max().unwrap_or(4).max(4);
-    let mut text = format!("{:<a$} {:<w$}  source\n", "algo", "env");
-    for p in &list {
-        text.push_str(&format!(
-            "{:<a$} {:<w$}  {}\n",
-            p.algo,
-            p.env_id,
-            p.summary()
-        ));
-    }
-    let names: Vec<&str> = Algo::ALL.iter().map(|a| a.name()).collect();
-    text.push_str(&format!(
-        "\nOther (algorithm, env) pairs use the algorithm's defaults ({}); `rlforge presets --show <algo> <env>` prints a resolved config.\n",
-        names.join(", ")
-    ));
     print(&text)?;
     Ok(ExitCode::SUCCESS)
 }

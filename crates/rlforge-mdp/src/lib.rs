@@ -3,6 +3,7 @@
 //!
 //! The central type is [`Mdp`], a validated finite MDP built with [`MdpBuilder`]; see
 //! [`model`] for its layout. Policies are [`Policy`] values aligned with a model's rows.
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod chain;
