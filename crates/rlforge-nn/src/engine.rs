@@ -581,3 +581,309 @@ fn run_job<'s, 'p, P: Part<'p>, L: Loss<M>, M: Model>(
         sum_of_squares(net.log_std_grad()),
     ))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ActorCriticSpec;
+    use crate::optim::{Adam, AdamConfig, Sgd, SgdConfig};
+    use rlforge_core::Rng;
+
+    /// `L = ½ mean(|π(x)|²) + ½ mean((V(x) − y)²)` over rows of fixed inputs `x`, targets `y`.
+    struct Quadratic {
+        obs: Vec<f32>,
+        y: Vec<f32>,
+        /// Make every gradient NaN (to test the non-finite check).
+        poison: bool,
+    }
+
+    #[derive(Default)]
+    struct Scratch {
+        x: Vec<f32>,
+        d_pi: Vec<f32>,
+        d_v: Vec<f32>,
+    }
+
+    #[derive(Clone, Copy, Default, Debug, PartialEq)]
+    struct Sums(f64, f64);
+
+    impl AddAssign for Sums {
+        fn add_assign(&mut self, o: Sums) {
+            self.0 += o.0;
+            self.1 += o.1;
+        }
+    }
+
+    const OBS: usize = 3;
+    const PI: usize = 2;
+
+    impl Quadratic {
+        fn gather(&self, rows: &[usize], s: &mut Scratch) {
+            s.x.clear();
+            for &i in rows {
+                s.x.extend_from_slice(&self.obs[i * OBS..(i + 1) * OBS]);
+            }
+        }
+
+        fn policy_terms(&self, out: &[f32], inv: f32, s: &mut Scratch) -> Sums {
+            let scale = if self.poison { f32::NAN } else { inv };
+            s.d_pi = out.iter().map(|o| o * scale).collect();
+            Sums(out.iter().map(|&o| 0.5 * (o * o) as f64).sum(), 0.0)
+        }
+
+        fn value_terms(&self, rows: &[usize], v: &[f32], inv: f32, s: &mut Scratch) -> Sums {
+            s.d_v = rows
+                .iter()
+                .zip(v)
+                .map(|(&i, &v)| (v - self.y[i]) * inv)
+                .collect();
+            Sums(
+                0.0,
+                rows.iter()
+                    .zip(v)
+                    .map(|(&i, &v)| 0.5 * ((v - self.y[i]) as f64).powi(2))
+                    .sum(),
+            )
+        }
+    }
+
+    impl Loss<ActorCritic> for Quadratic {
+        type Consts = f32;
+        type Sums = Sums;
+        type Scratch = Scratch;
+        type Error = NnError;
+
+        fn consts(&self, rows: &[usize]) -> f32 {
+            1.0 / rows.len() as f32
+        }
+
+        fn gradient(
+            &self,
+            net: &mut ActorCritic,
+            rows: &[usize],
+            inv: &f32,
+            s: &mut Scratch,
+        ) -> Result<Sums, NnError> {
+            self.gather(rows, s);
+            let (pi, v) = net.forward(&s.x, rows.len())?;
+            let (pi, v) = (pi.to_vec(), v.to_vec());
+            let mut out = self.policy_terms(&pi, *inv, s);
+            out += self.value_terms(rows, &v, *inv, s);
+            net.backward(Some(&s.d_pi), Some(&s.d_v))?;
+            Ok(out)
+        }
+
+        fn actor_gradient(
+            &self,
+            actor: &mut NetPart<'_>,
+            rows: &[usize],
+            inv: &f32,
+            s: &mut Scratch,
+        ) -> Result<Sums, NnError> {
+            self.gather(rows, s);
+            let pi = actor.forward(&s.x, rows.len())?.to_vec();
+            let out = self.policy_terms(&pi, *inv, s);
+            actor.backward(&s.d_pi)?;
+            Ok(out)
+        }
+
+        fn critic_gradient(
+            &self,
+            critic: &mut NetPart<'_>,
+            rows: &[usize],
+            inv: &f32,
+            s: &mut Scratch,
+        ) -> Result<Sums, NnError> {
+            self.gather(rows, s);
+            let v = critic.forward(&s.x, rows.len())?.to_vec();
+            let out = self.value_terms(rows, &v, *inv, s);
+            critic.backward(&s.d_v)?;
+            Ok(out)
+        }
+    }
+
+    fn setup(n: usize) -> (ActorCritic, Quadratic) {
+        let spec = ActorCriticSpec {
+            obs_dim: OBS,
+            policy_dim: PI,
+            hidden: vec![8],
+            log_std_dim: 0,
+            ..ActorCriticSpec::default()
+        };
+        let net = ActorCritic::new(spec, &mut Rng::seed_from_u64(3)).unwrap();
+        let obs = (0..n * OBS).map(|i| (i as f32 * 0.37).sin()).collect();
+        let y = (0..n).map(|i| (i as f32 * 0.9).cos()).collect();
+        (
+            net,
+            Quadratic {
+                obs,
+                y,
+                poison: false,
+            },
+        )
+    }
+
+    /// Runs `batches` through an engine of `config` with Adam; returns the parameters and
+    /// the per-step results.
+    fn run(
+        config: EngineConfig,
+        batches: &[Vec<usize>],
+        max_norm: Option<f32>,
+    ) -> (Vec<f32>, Vec<Stepped<Sums>>) {
+        let (mut net, loss) = setup(32);
+        let mut opt =
+            AnyOptimizer::Adam(Adam::new(AdamConfig::cleanrl(1e-2), net.num_params()).unwrap());
+        let mut engine: Engine<ActorCritic, Scratch> = Engine::new(config, &net, &opt).unwrap();
+        let mut session = engine.session(&mut net, &mut opt, max_norm).unwrap();
+        let steps = batches
+            .iter()
+            .map(|rows| session.step(&loss, rows).unwrap())
+            .collect();
+        session.finish(&loss).unwrap();
+        (net.params().to_vec(), steps)
+    }
+
+    fn batches() -> Vec<Vec<usize>> {
+        let mut order: Vec<usize> = (0..32).collect();
+        let mut rng = Rng::seed_from_u64(8);
+        let mut out = Vec::new();
+        for _ in 0..3 {
+            rng.shuffle(&mut order);
+            out.extend(order.chunks(8).map(<[usize]>::to_vec));
+        }
+        out
+    }
+
+    /// The split (at 1 and 2 threads) leaves the same parameters as the one pass bit for
+    /// bit; the sharded sum is the one-pass gradient up to rounding.
+    #[test]
+    fn every_engine_computes_the_one_pass_update() {
+        let b = batches();
+        // The one-pass reference: a shared-trunk net would change the model, so run the one
+        // pass by hand with the same clip and Adam.
+        let (mut net, loss) = setup(32);
+        let mut adam = Adam::new(AdamConfig::cleanrl(1e-2), net.num_params()).unwrap();
+        let mut s = Scratch::default();
+        let mut want = Vec::new();
+        for rows in &b {
+            net.zero_grad();
+            let sums = loss
+                .gradient(&mut net, rows, &loss.consts(rows), &mut s)
+                .unwrap();
+            let (p, g) = net.params_and_grads_mut();
+            let norm = clip_grad_norm(g, 0.5);
+            adam.step(p, g).unwrap();
+            want.push((sums, norm));
+        }
+        for threads in [1, 2] {
+            let (params, steps) = run(EngineConfig { shards: 1, threads }, &b, Some(0.5));
+            assert_eq!(params, net.params(), "split, {threads} threads");
+            for (s, (w, wn)) in steps.iter().zip(&want) {
+                assert_eq!(s.sums, *w);
+                assert!((s.grad_norm - wn).abs() <= 1e-6 * wn);
+            }
+        }
+        let (params, _) = run(
+            EngineConfig {
+                shards: 3,
+                threads: 1,
+            },
+            &b,
+            Some(0.5),
+        );
+        for (a, w) in params.iter().zip(net.params()) {
+            assert!((a - w).abs() < 1e-4, "3 shards: {a} vs {w}");
+        }
+        // Two runs of the same engine give the same bits.
+        assert_eq!(
+            run(
+                EngineConfig {
+                    shards: 3,
+                    threads: 1
+                },
+                &b,
+                Some(0.5)
+            )
+            .0,
+            params
+        );
+    }
+
+    #[test]
+    fn one_pass_for_other_optimizers_and_no_clip_without_a_limit() {
+        let (mut net, loss) = setup(16);
+        let mut opt = AnyOptimizer::Sgd(
+            Sgd::new(
+                SgdConfig {
+                    lr: 0.0,
+                    ..SgdConfig::default()
+                },
+                net.num_params(),
+            )
+            .unwrap(),
+        );
+        let mut engine: Engine<ActorCritic, Scratch> =
+            Engine::new(EngineConfig::default(), &net, &opt).unwrap();
+        assert!(format!("{engine:?}").contains("one pass"));
+        let rows: Vec<usize> = (0..16).collect();
+        let mut session = engine.session(&mut net, &mut opt, None).unwrap();
+        let step = session.step(&loss, &rows).unwrap();
+        session.finish(&loss).unwrap();
+        // Without a limit the gradient is left unclipped: its norm is the reported one.
+        let norm = global_norm(net.grads());
+        assert_eq!(norm, step.grad_norm);
+        assert!(norm > 0.5, "{norm}");
+    }
+
+    #[test]
+    fn a_non_finite_gradient_is_an_error_and_no_step() {
+        for config in [
+            EngineConfig::default(),
+            EngineConfig {
+                shards: 2,
+                threads: 1,
+            },
+            EngineConfig {
+                shards: 1,
+                threads: 2,
+            },
+        ] {
+            let (mut net, mut loss) = setup(8);
+            loss.poison = true;
+            let before = net.params().to_vec();
+            let mut opt =
+                AnyOptimizer::Adam(Adam::new(AdamConfig::cleanrl(1e-2), net.num_params()).unwrap());
+            let mut engine: Engine<ActorCritic, Scratch> = Engine::new(config, &net, &opt).unwrap();
+            let mut session = engine.session(&mut net, &mut opt, Some(0.5)).unwrap();
+            let e = session
+                .step(&loss, &(0..8).collect::<Vec<_>>())
+                .unwrap_err();
+            assert!(
+                matches!(
+                    e,
+                    NnError::NonFinite {
+                        what: "gradient norm",
+                        ..
+                    }
+                ),
+                "{config:?}: {e}"
+            );
+            session.finish(&loss).unwrap();
+            assert_eq!(net.params(), &before[..], "{config:?}");
+        }
+        let (net, _) = setup(4);
+        let opt = AnyOptimizer::Adam(Adam::new(AdamConfig::default(), net.num_params()).unwrap());
+        for bad in [
+            EngineConfig {
+                shards: 0,
+                threads: 1,
+            },
+            EngineConfig {
+                shards: 1,
+                threads: 3,
+            },
+        ] {
+            assert!(Engine::<ActorCritic, Scratch>::new(bad, &net, &opt).is_err());
+        }
+    }
+}
