@@ -253,12 +253,12 @@ impl ActorCritic {
     pub fn param_groups(&self) -> (Vec<std::ops::Range<usize>>, Vec<std::ops::Range<usize>>) {
         let o = &self.offsets;
         let ls = self.log_std_range();
-        let nonempty = |rs: Vec<std::ops::Range<usize>>| -> Vec<_> {
-            rs.into_iter().filter(|r| !r.is_empty()).collect()
+        let nonempty = |rs: &[std::ops::Range<usize>]| -> Vec<_> {
+            rs.iter().filter(|r| !r.is_empty()).cloned().collect()
         };
         match self.nets {
-            Nets::Separate { .. } => (nonempty(vec![o[0]..o[1], ls]), nonempty(vec![o[1]..o[2]])),
-            Nets::Shared { .. } => (nonempty(vec![0..self.params.len()]), Vec::new()),
+            Nets::Separate { .. } => (nonempty(&[o[0]..o[1], ls]), nonempty(&[o[1]..o[2]])),
+            Nets::Shared { .. } => (nonempty(&[0..self.params.len()]), Vec::new()),
         }
     }
 
