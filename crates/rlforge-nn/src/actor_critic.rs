@@ -253,13 +253,16 @@ impl ActorCritic {
     pub fn param_groups(&self) -> (Vec<std::ops::Range<usize>>, Vec<std::ops::Range<usize>>) {
         let o = &self.offsets;
         let ls = self.log_std_range();
-        let nonempty = |rs: &[std::ops::Range<usize>]| -> Vec<_> {
-            rs.iter().filter(|r| !r.is_empty()).cloned().collect()
+        let all = 0..self.params.len();
+        let (actor, critic) = match self.nets {
+            Nets::Separate { .. } => (vec![o[0]..o[1], ls], Some(o[1]..o[2])),
+            Nets::Shared { .. } => (vec![all], None),
         };
-        match self.nets {
-            Nets::Separate { .. } => (nonempty(&[o[0]..o[1], ls]), nonempty(&[o[1]..o[2]])),
-            Nets::Shared { .. } => (nonempty(&[0..self.params.len()]), Vec::new()),
-        }
+        let actor = actor.into_iter().filter(|r| !r.is_empty()).collect();
+        (
+            actor,
+            critic.into_iter().filter(|r| !r.is_empty()).collect(),
+        )
     }
 
     /// The state-independent log-std vector (empty if `log_std_dim == 0`).
