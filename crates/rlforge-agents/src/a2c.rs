@@ -22,9 +22,7 @@ use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{advantage_stats, explained_variance, normalize, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
-use crate::train::{
-    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, setup,
-};
+use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -202,7 +200,7 @@ impl Algorithm for A2c {
     }
 }
 
-crate::run_config!(A2cConfig);
+crate::run_config!(A2cConfig, envs);
 
 /// Trains A2C from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
@@ -212,24 +210,8 @@ pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
 /// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
 pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
     let (batch, num_updates) = config.validate()?;
-    let env = EnvShape {
-        env_id: &config.env_id,
-        num_envs: config.num_envs,
-        env_threads: config.env_threads,
-    };
-    let Setup {
-        mut venv,
-        mut policy,
-        mut rng,
-        mut run,
-    } = setup(
-        A2c::NAME,
-        config,
-        env,
-        Limit::Updates(num_updates),
-        seed,
-        opts,
-    )?;
+    let (mut venv, mut policy, mut rng, mut run) =
+        setup::<A2c>(config, Limit::Updates(num_updates), seed, opts)?;
     let rms = RmsPropConfig {
         lr: config.learning_rate,
         alpha: config.rms_prop_alpha,

@@ -86,9 +86,7 @@ use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{explained_variance, n_step_returns};
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
-use crate::train::{
-    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, setup,
-};
+use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -806,7 +804,7 @@ impl Algorithm for ActorCritic {
     }
 }
 
-crate::run_config!(ActorCriticConfig);
+crate::run_config!(ActorCriticConfig, envs);
 
 /// Trains actor-critic from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &ActorCriticConfig, seed: u64) -> Result<TrainResult> {
@@ -821,24 +819,8 @@ pub fn train_with(
 ) -> Result<TrainResult> {
     let sizes = config.validate()?;
     let num_updates = sizes.num_iterations;
-    let env = EnvShape {
-        env_id: &config.env_id,
-        num_envs: config.num_envs,
-        env_threads: config.env_threads,
-    };
-    let Setup {
-        mut venv,
-        mut policy,
-        mut rng,
-        mut run,
-    } = setup(
-        ActorCritic::NAME,
-        config,
-        env,
-        Limit::Updates(num_updates),
-        seed,
-        opts,
-    )?;
+    let (mut venv, mut policy, mut rng, mut run) =
+        setup::<ActorCritic>(config, Limit::Updates(num_updates), seed, opts)?;
     let mut opt = Optimizers::new(&policy, config)?;
     let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let mut sampler = Sampler {

@@ -112,11 +112,32 @@ pub trait RunConfig:
     }
 }
 
+/// The env fields of a single-learner config (one vector env of `num_envs` envs stepped
+/// on `env_threads` threads).
+pub trait EnvConfig: RunConfig {
+    /// Parallel envs.
+    fn num_envs(&self) -> usize;
+    /// Threads stepping the envs.
+    fn env_threads(&self) -> usize;
+}
+
 /// Implements [`RunConfig`] for a config struct with the common fields `env_id`,
-/// `total_timesteps`, `checkpoint_every`, `checkpoint_path` and `policy`.
+/// `total_timesteps`, `checkpoint_every`, `checkpoint_path` and `policy` (and, with `envs`,
+/// [`EnvConfig`] from `num_envs` and `env_threads`).
 #[macro_export]
 #[doc(hidden)]
 macro_rules! run_config {
+    ($t:ty, envs) => {
+        $crate::run_config!($t);
+        impl $crate::config::EnvConfig for $t {
+            fn num_envs(&self) -> usize {
+                self.num_envs
+            }
+            fn env_threads(&self) -> usize {
+                self.env_threads
+            }
+        }
+    };
     ($t:ty) => {
         impl $crate::config::RunConfig for $t {
             fn env_id(&self) -> &str {

@@ -31,9 +31,7 @@ use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{advantage_stats, explained_variance, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
-use crate::train::{
-    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, setup,
-};
+use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -316,7 +314,7 @@ impl Algorithm for Ppo {
     }
 }
 
-crate::run_config!(PpoConfig);
+crate::run_config!(PpoConfig, envs);
 
 /// Trains PPO from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &PpoConfig, seed: u64) -> Result<TrainResult> {
@@ -330,24 +328,8 @@ pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result
         minibatch_size,
         num_updates,
     } = config.validate()?;
-    let env = EnvShape {
-        env_id: &config.env_id,
-        num_envs: config.num_envs,
-        env_threads: config.env_threads,
-    };
-    let Setup {
-        mut venv,
-        mut policy,
-        mut rng,
-        mut run,
-    } = setup(
-        Ppo::NAME,
-        config,
-        env,
-        Limit::Updates(num_updates),
-        seed,
-        opts,
-    )?;
+    let (mut venv, mut policy, mut rng, mut run) =
+        setup::<Ppo>(config, Limit::Updates(num_updates), seed, opts)?;
     let adam = AdamConfig {
         eps: config.adam_eps,
         ..AdamConfig::cleanrl(config.learning_rate)

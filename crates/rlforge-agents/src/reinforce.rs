@@ -89,8 +89,7 @@ use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{
-    Control, EnvShape, Learner, Limit, RunOptions, Setup, TrainResult, UpdateMetrics, check_finite,
-    setup,
+    Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, check_finite, setup,
 };
 
 // ---------------------------------------------------------------------------------------
@@ -510,7 +509,7 @@ impl Algorithm for Reinforce {
     }
 }
 
-crate::run_config!(ReinforceConfig);
+crate::run_config!(ReinforceConfig, envs);
 
 /// Trains REINFORCE from scratch: a pure function of `(config, seed)`.
 pub fn train(config: &ReinforceConfig, seed: u64) -> Result<TrainResult> {
@@ -524,18 +523,8 @@ pub fn train_with(
     opts: RunOptions<'_>,
 ) -> Result<TrainResult> {
     config.validate()?;
-    let env = EnvShape {
-        env_id: &config.env_id,
-        num_envs: config.num_envs,
-        env_threads: config.env_threads,
-    };
     let limit = Limit::Steps(config.total_timesteps);
-    let Setup {
-        mut venv,
-        mut policy,
-        mut rng,
-        mut run,
-    } = setup(Reinforce::NAME, config, env, limit, seed, opts)?;
+    let (mut venv, mut policy, mut rng, mut run) = setup::<Reinforce>(config, limit, seed, opts)?;
     let adam = AdamConfig {
         lr: config.learning_rate,
         eps: config.adam_eps,

@@ -12,8 +12,9 @@ use rlforge_envs::registry::{MakeOptions, make};
 use rlforge_nn::Parameters;
 use rlforge_nn::optim::AnyOptimizer;
 
+use crate::algo::Algorithm;
 use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
-pub use crate::config::RunConfig;
+pub use crate::config::{EnvConfig, RunConfig};
 use crate::error::{AgentsError, Result};
 use crate::policy::Policy;
 use crate::rollout::Normalizer;
@@ -22,37 +23,29 @@ use crate::rollout::Normalizer;
 pub type EnvFactory<'a> = &'a (dyn Fn(usize) -> Result<Box<dyn Env>> + Sync);
 
 /// What the single-learner loops (PPO, A2C, actor-critic, REINFORCE) build first, the same
-/// way for all: the vector env, the policy initialised from generator stream 0 of the seed,
-/// stream 1 for actions (and shuffles), and the [`Run`] harness holding the run options.
-pub(crate) struct Setup<'a> {
-    pub venv: Box<dyn VectorEnv>,
-    pub policy: Policy,
-    pub rng: Rng,
-    pub run: Run<'a>,
-}
-
-/// The env part of a config: registry id, number of envs, env threads.
-pub(crate) struct EnvShape<'c> {
-    pub env_id: &'c str,
-    pub num_envs: usize,
-    pub env_threads: usize,
-}
-
-/// Builds the [`Setup`] of a run of `algorithm` (after the caller validated its config).
-pub(crate) fn setup<'a, C: RunConfig>(
-    algorithm: &'static str,
-    config: &C,
-    env: EnvShape<'_>,
+/// way for all (after the caller validated its config): the vector env, the policy
+/// initialised from generator stream 0 of the seed, stream 1 for actions (and shuffles),
+/// and the [`Run`] harness holding the run options.
+pub(crate) fn setup<'a, A: Algorithm>(
+    config: &A::Config,
     limit: Limit,
     seed: u64,
     opts: RunOptions<'a>,
-) -> Result<Setup<'a>> {
+) -> Result<(Box<dyn VectorEnv>, Policy, Rng, Run<'a>)>
+where
+    A::Config: EnvConfig,
+{
     let RunOptions {
         callback,
         env_factory,
         resume_from,
     } = opts;
-    let venv = make_vector_env(env.env_id, env_factory, env.num_envs, env.env_threads)?;
+    let venv = make_vector_env(
+        config.env_id(),
+        env_factory,
+        config.num_envs(),
+        config.env_threads(),
+    )?;
     let policy = Policy::new(
         venv.single_observation_space(),
         venv.single_action_space(),
@@ -60,7 +53,7 @@ pub(crate) fn setup<'a, C: RunConfig>(
         &mut Rng::child(seed, 0),
     )?;
     let run = Run {
-        algorithm,
+        algorithm: A::NAME,
         env_id: config.env_id().to_owned(),
         checkpoint_every: config.checkpoint_every(),
         checkpoint_path: config.checkpoint_path().map(Path::to_path_buf),
@@ -76,12 +69,7 @@ pub(crate) fn setup<'a, C: RunConfig>(
         history: Vec::new(),
         stopped_early: false,
     };
-    Ok(Setup {
-        venv,
-        policy,
-        rng: Rng::child(seed, 1),
-        run,
-    })
+    Ok((venv, policy, Rng::child(seed, 1), run))
 }
 
 /// When a run ends: after a number of updates, or once the env steps reach a total.
