@@ -5,9 +5,9 @@
 
 use std::f64::consts::PI;
 
-use rlforge_core::{ActionRef, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo};
+use rlforge_core::{Rng, Space};
 
-use crate::classic::{self, DEFAULT_SEED};
+use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
 use crate::numerics::pow2;
 use crate::render::{RgbFrame, render_acrobot};
@@ -224,61 +224,42 @@ impl AcrobotDynamics {
     }
 }
 
-/// Acrobot as an [`Env`]: `Discrete(3)` actions (torque -1, 0, +1 on the middle joint),
-/// observation `[cos t1, sin t1, cos t2, sin t2, dt1, dt2]` in
+/// Acrobot as an [`Env`](rlforge_core::Env): `Discrete(3)` actions (torque -1, 0, +1 on the
+/// middle joint), observation `[cos t1, sin t1, cos t2, sin t2, dt1, dt2]` in
 /// `Box(-[1, 1, 1, 1, 4pi, 9pi], [1, 1, 1, 1, 4pi, 9pi], f32)`, reward -1 per step (0 on
-/// the terminal step), terminated when the tip is above the target height. No time
-/// limit: use [`make`](crate::make) (`Acrobot-v1`, 500 steps) or wrap it in a `TimeLimit`.
-#[derive(Clone, Debug)]
-pub struct Acrobot {
-    /// The physics; set `dynamics.state` to start from a chosen state.
-    pub dynamics: AcrobotDynamics,
-    reset_low: f64,
-    reset_high: f64,
-    rng: Rng,
-    observation_space: Space,
-    action_space: Space,
-}
+/// the terminal step), terminated when the tip is above the target height.
+/// `Acrobot::new()` has Gymnasium's book dynamics and reset `U(-0.1, 0.1)^4` cast to
+/// float32; `with_params` takes other constants (e.g. NIPS dynamics, another `dt`;
+/// erroring on non-finite values or negative torque noise) and `with_reset_bounds(low,
+/// high)` another reset range. No time limit: use [`make`](crate::make) (`Acrobot-v1`, 500
+/// steps) or wrap it in a `TimeLimit`.
+pub type Acrobot = ClassicControl<AcrobotDynamics>;
 
-impl Default for Acrobot {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+impl Dynamics for AcrobotDynamics {
+    const NAME: &'static str = "Acrobot";
+    const RESET_BOUNDS: (f64, f64) = (-0.1, 0.1);
+    type Params = AcrobotParams;
+    type Action = i64;
+    type Observation = [f32; 6];
 
-impl Acrobot {
-    /// Gymnasium's Acrobot (book dynamics, reset `U(-0.1, 0.1)^4` cast to float32).
-    pub fn new() -> Self {
-        Self::with_params(AcrobotParams::default())
-            .expect("Gymnasium's default Acrobot constants are valid")
-    }
-
-    /// Acrobot with other constants (e.g. NIPS dynamics, another `dt`); errors on
-    /// non-finite values or negative torque noise.
-    pub fn with_params(params: AcrobotParams) -> Result<Self, EnvsError> {
-        for (field, v) in [
-            ("dt", params.dt),
-            ("link_length_1", params.link_length_1),
-            ("link_length_2", params.link_length_2),
-            ("link_mass_1", params.link_mass_1),
-            ("link_mass_2", params.link_mass_2),
-            ("link_com_pos_1", params.link_com_pos_1),
-            ("link_com_pos_2", params.link_com_pos_2),
-            ("link_moi", params.link_moi),
-            ("max_vel_1", params.max_vel_1),
-            ("max_vel_2", params.max_vel_2),
-            ("torque_noise_max", params.torque_noise_max),
-        ] {
-            classic::check_finite("Acrobot", field, v)?;
-        }
-        if params.torque_noise_max < 0.0 {
-            return Err(EnvsError::InvalidParam {
-                id: "Acrobot".to_owned(),
-                field: "torque_noise_max".to_owned(),
-                value: params.torque_noise_max.to_string(),
-                expected: "a number >= 0".to_owned(),
-            });
-        }
+    fn build(params: AcrobotParams) -> Result<(Self, Spaces), EnvsError> {
+        classic::check_finite(
+            Self::NAME,
+            &[
+                ("dt", params.dt),
+                ("link_length_1", params.link_length_1),
+                ("link_length_2", params.link_length_2),
+                ("link_mass_1", params.link_mass_1),
+                ("link_mass_2", params.link_mass_2),
+                ("link_com_pos_1", params.link_com_pos_1),
+                ("link_com_pos_2", params.link_com_pos_2),
+                ("link_moi", params.link_moi),
+                ("max_vel_1", params.max_vel_1),
+                ("max_vel_2", params.max_vel_2),
+                ("torque_noise_max", params.torque_noise_max),
+            ],
+        )?;
+        classic::check_non_negative(Self::NAME, &[("torque_noise_max", params.torque_noise_max)])?;
         let high = [
             1.0,
             1.0,
@@ -288,84 +269,38 @@ impl Acrobot {
             params.max_vel_2 as f32,
         ];
         let low = high.map(|h| -h);
-        Ok(Self {
-            dynamics: AcrobotDynamics::new(params),
-            reset_low: -0.1,
-            reset_high: 0.1,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
-            observation_space: Space::box_f32(&low, &high)?,
-            action_space: Space::discrete(3)?,
-        })
+        let spaces = Spaces {
+            observation: Space::box_f32(&low, &high)?,
+            action: Space::discrete(3)?,
+        };
+        Ok((Self::new(params), spaces))
     }
 
-    /// Draws reset states from `U(low, high)^4` instead (Gymnasium's reset options).
-    pub fn with_reset_bounds(mut self, low: f64, high: f64) -> Result<Self, EnvsError> {
-        classic::check_reset_bounds("Acrobot", low, high)?;
-        self.reset_low = low;
-        self.reset_high = high;
-        Ok(self)
-    }
-
-    /// Gymnasium's `rgb_array` picture of the current state (500x500).
-    pub fn render_frame(&self) -> Result<RgbFrame, EnvsError> {
-        render_acrobot(&self.dynamics.state, &self.dynamics.params)
-    }
-}
-
-impl Env for Acrobot {
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
-
-    fn reset_into(
-        &mut self,
-        seed: Option<u64>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<()> {
-        rlforge_core::error::check_len("observation", obs.len(), 6)?;
-        if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
-        }
+    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
         // self.np_random.uniform(low, high, size=(4,)).astype(np.float32)
-        for v in self.dynamics.state.iter_mut() {
-            *v = self.rng.uniform_range(self.reset_low, self.reset_high) as f32 as f64;
+        for v in self.state.iter_mut() {
+            *v = rng.uniform_range(low, high) as f32 as f64;
         }
-        classic::write_obs(obs, self.dynamics.observation())
     }
 
     #[inline]
-    fn step_into(
-        &mut self,
-        action: ActionRef<'_>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<StepInfo> {
-        rlforge_core::error::check_len("observation", obs.len(), 6)?;
-        let a = classic::discrete_action(&self.action_space, action)?;
-        let p = &self.dynamics.params;
-        let mut torque = p.avail_torque[a as usize];
+    fn step(&mut self, action: i64, rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+        let p = &self.params;
+        let mut torque = p.avail_torque[action as usize];
         if p.torque_noise_max > 0.0 {
-            torque += self
-                .rng
-                .uniform_range(-p.torque_noise_max, p.torque_noise_max);
+            torque += rng.uniform_range(-p.torque_noise_max, p.torque_noise_max);
         }
-        let terminated = self.dynamics.step_dynamics(torque);
-        let reward = if terminated { 0.0 } else { -1.0 };
-        classic::write_obs(obs, self.dynamics.observation())?;
-        Ok(StepInfo::new(reward, Status::from_flags(terminated, false)))
+        let terminated = self.step_dynamics(torque);
+        (if terminated { 0.0 } else { -1.0 }, terminated)
     }
 
-    fn render_modes(&self) -> &[RenderMode] {
-        classic::RGB_ONLY
+    #[inline]
+    fn observe(&self) -> [f32; 6] {
+        self.observation()
     }
 
-    fn render(&mut self, mode: RenderMode) -> rlforge_core::error::Result<Render> {
-        classic::render_rgb("Acrobot", mode, || self.render_frame())
+    fn render(&self) -> Result<RgbFrame, EnvsError> {
+        render_acrobot(&self.state, &self.params)
     }
 }
 

@@ -5,9 +5,9 @@
 //! Python (`np.square(x)` is `x * x`; NumPy float64 scalar math is IEEE), so one step from the
 //! same state gives the same bits as Gymnasium.
 
-use rlforge_core::{ActionRef, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo};
+use rlforge_core::{Rng, Space};
 
-use crate::classic::{self, DEFAULT_SEED};
+use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
 use crate::render::{RgbFrame, render_cartpole};
 
@@ -168,49 +168,36 @@ impl CartPoleDynamics {
     }
 }
 
-/// CartPole as an [`Env`]: `Discrete(2)` actions (0 push left, 1 push right), observation
-/// `Box([-4.8, -inf, -0.419, -inf], [4.8, inf, 0.419, inf], f32)`, reward +1 per step,
-/// terminated when the pole passes ±12° or the cart ±2.4. No time limit: use
+/// CartPole as an [`Env`](rlforge_core::Env): `Discrete(2)` actions (0 push left, 1 push
+/// right), observation `Box([-4.8, -inf, -0.419, -inf], [4.8, inf, 0.419, inf], f32)`, reward
+/// +1 per step, terminated when the pole passes ±12° or the cart ±2.4. `CartPole::new()` has
+/// Gymnasium's constants and reset range `U(-0.05, 0.05)^4`; `with_params` takes others
+/// (erroring on non-finite values) and `with_reset_bounds(low, high)` draws from
+/// `U(low, high)^4` (Gymnasium's `options={"low", "high"}`). No time limit: use
 /// [`make`](crate::make) (`CartPole-v1`, 500 steps) or wrap it in a `TimeLimit`.
-#[derive(Clone, Debug)]
-pub struct CartPole {
-    /// The physics; set `dynamics.state` to start from a chosen state.
-    pub dynamics: CartPoleDynamics,
-    reset_low: f64,
-    reset_high: f64,
-    rng: Rng,
-    steps_beyond_terminated: Option<u64>,
-    observation_space: Space,
-    action_space: Space,
-}
+pub type CartPole = ClassicControl<CartPoleDynamics>;
 
-impl Default for CartPole {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+impl Dynamics for CartPoleDynamics {
+    const NAME: &'static str = "CartPole";
+    const RESET_BOUNDS: (f64, f64) = (-0.05, 0.05);
+    type Params = CartPoleParams;
+    type Action = i64;
+    type Observation = [f32; 4];
 
-impl CartPole {
-    /// Gymnasium's CartPole (default constants, reset range `U(-0.05, 0.05)^4`).
-    pub fn new() -> Self {
-        Self::with_params(CartPoleParams::default())
-            .expect("Gymnasium's default CartPole constants are valid")
-    }
-
-    /// CartPole with other constants; errors on non-finite values.
-    pub fn with_params(params: CartPoleParams) -> Result<Self, EnvsError> {
-        for (field, v) in [
-            ("gravity", params.gravity),
-            ("masscart", params.masscart),
-            ("masspole", params.masspole),
-            ("length", params.length),
-            ("force_mag", params.force_mag),
-            ("tau", params.tau),
-            ("x_threshold", params.x_threshold),
-            ("theta_threshold_radians", params.theta_threshold_radians),
-        ] {
-            classic::check_finite("CartPole", field, v)?;
-        }
+    fn build(params: CartPoleParams) -> Result<(Self, Spaces), EnvsError> {
+        classic::check_finite(
+            Self::NAME,
+            &[
+                ("gravity", params.gravity),
+                ("masscart", params.masscart),
+                ("masspole", params.masspole),
+                ("length", params.length),
+                ("force_mag", params.force_mag),
+                ("tau", params.tau),
+                ("x_threshold", params.x_threshold),
+                ("theta_threshold_radians", params.theta_threshold_radians),
+            ],
+        )?;
         let high = [
             (params.x_threshold * 2.0) as f32,
             f32::INFINITY,
@@ -218,96 +205,43 @@ impl CartPole {
             f32::INFINITY,
         ];
         let low = high.map(|h| -h);
-        Ok(Self {
-            dynamics: CartPoleDynamics::new(params),
-            reset_low: -0.05,
-            reset_high: 0.05,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
-            steps_beyond_terminated: None,
-            observation_space: Space::box_f32(&low, &high)?,
-            action_space: Space::discrete(2)?,
-        })
+        let spaces = Spaces {
+            observation: Space::box_f32(&low, &high)?,
+            action: Space::discrete(2)?,
+        };
+        Ok((Self::new(params), spaces))
     }
 
-    /// Draws reset states from `U(low, high)^4` instead (Gymnasium's `options={"low", "high"}`).
-    pub fn with_reset_bounds(mut self, low: f64, high: f64) -> Result<Self, EnvsError> {
-        classic::check_reset_bounds("CartPole", low, high)?;
-        self.reset_low = low;
-        self.reset_high = high;
-        Ok(self)
-    }
-
-    /// The current observation.
-    #[inline]
-    pub fn observation(&self) -> [f32; 4] {
-        self.dynamics.observation()
-    }
-
-    /// Gymnasium's `rgb_array` picture of the current state (600x400).
-    pub fn render_frame(&self) -> Result<RgbFrame, EnvsError> {
-        render_cartpole(&self.dynamics.state, &self.dynamics.params)
-    }
-}
-
-impl Env for CartPole {
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
-
-    fn reset_into(
-        &mut self,
-        seed: Option<u64>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<()> {
-        rlforge_core::error::check_len("observation", obs.len(), 4)?;
-        if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
-        }
+    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
         // self.np_random.uniform(low=low, high=high, size=(4,))
-        for v in self.dynamics.state.iter_mut() {
-            *v = self.rng.uniform_range(self.reset_low, self.reset_high);
+        for v in self.state.iter_mut() {
+            *v = rng.uniform_range(low, high);
         }
-        self.steps_beyond_terminated = None;
-        classic::write_obs(obs, self.dynamics.observation())
     }
 
     #[inline]
-    fn step_into(
-        &mut self,
-        action: ActionRef<'_>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<StepInfo> {
-        rlforge_core::error::check_len("observation", obs.len(), 4)?;
-        let a = classic::discrete_action(&self.action_space, action)?;
-        let terminated = self.dynamics.step_dynamics(a == 1);
-        let sutton_barto = self.dynamics.params.sutton_barto_reward;
+    fn step(&mut self, action: i64, _rng: &mut Rng, terminated_before: bool) -> (f64, bool) {
+        let terminated = self.step_dynamics(action == 1);
+        let sutton_barto = self.params.sutton_barto_reward;
         let reward = if !terminated {
             if sutton_barto { 0.0 } else { 1.0 }
-        } else if self.steps_beyond_terminated.is_none() {
+        } else if !terminated_before {
             // The pole just fell.
-            self.steps_beyond_terminated = Some(0);
             if sutton_barto { -1.0 } else { 1.0 }
         } else {
             // Stepping a terminated episode: undefined in Gymnasium, which pays 0 (or -1).
-            self.steps_beyond_terminated = self.steps_beyond_terminated.map(|n| n + 1);
             if sutton_barto { -1.0 } else { 0.0 }
         };
-        classic::write_obs(obs, self.dynamics.observation())?;
-        Ok(StepInfo::new(reward, Status::from_flags(terminated, false)))
+        (reward, terminated)
     }
 
-    fn render_modes(&self) -> &[RenderMode] {
-        classic::RGB_ONLY
+    #[inline]
+    fn observe(&self) -> [f32; 4] {
+        self.observation()
     }
 
-    fn render(&mut self, mode: RenderMode) -> rlforge_core::error::Result<Render> {
-        classic::render_rgb("CartPole", mode, || self.render_frame())
+    fn render(&self) -> Result<RgbFrame, EnvsError> {
+        render_cartpole(&self.state, &self.params)
     }
 }
 

@@ -31,6 +31,9 @@
 //!   [`list`] and [`spec`] describe the registry.
 //! * [`make_typed`] returns the concrete `TimeLimit<E>` for monomorphised hot paths (vector
 //!   envs); `CartPole::new()` etc. give the bare env.
+//! * The five classic-control types are aliases of one generic env, [`ClassicControl`]`<D>`,
+//!   which owns the seeding, reset, step and render plumbing around a [`Dynamics`] (the
+//!   physics, spaces and reset distribution that each env's module defines).
 //! * [`CartPoleVec`] is a struct-of-arrays batch of CartPole-v1 envs implementing
 //!   `VectorEnv` directly, bit-identical to `SyncVectorEnv<TimeLimit<CartPole>>`.
 //! * [`render`] draws Gymnasium-like `rgb_array` frames with tiny-skia and writes PNG and
@@ -43,7 +46,7 @@
 pub mod acrobot;
 pub mod cartpole;
 pub mod cartpole_vec;
-mod classic;
+pub mod classic;
 pub mod error;
 pub mod mountain_car;
 pub mod mountain_car_continuous;
@@ -57,6 +60,7 @@ pub mod toy_text;
 pub use acrobot::Acrobot;
 pub use cartpole::CartPole;
 pub use cartpole_vec::CartPoleVec;
+pub use classic::{ClassicControl, Dynamics};
 pub use error::EnvsError;
 pub use mountain_car::MountainCar;
 pub use mountain_car_continuous::MountainCarContinuous;

@@ -1,9 +1,9 @@
 //! MountainCar-v0 (Moore 1990), numerically identical to Gymnasium 1.x
 //! `gymnasium/envs/classic_control/mountain_car.py`.
 
-use rlforge_core::{ActionRef, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo};
+use rlforge_core::{Rng, Space};
 
-use crate::classic::{self, DEFAULT_SEED};
+use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
 use crate::numerics::np_clip;
 use crate::render::{RgbFrame, render_mountain_car};
@@ -104,26 +104,14 @@ pub fn track_height(x: f64) -> f64 {
     (3.0 * x).sin() * 0.45 + 0.55
 }
 
-/// MountainCar as an [`Env`]: `Discrete(3)` actions (push left, none, push right),
-/// observation `Box([-1.2, -0.07], [0.6, 0.07], f32)`, reward -1 per step, terminated at
-/// the flag (`position >= 0.5`). No time limit: use [`make`](crate::make)
-/// (`MountainCar-v0`, 200 steps) or wrap it in a `TimeLimit`.
-#[derive(Clone, Debug)]
-pub struct MountainCar {
-    /// The physics; set `dynamics.state` to start from a chosen state.
-    pub dynamics: MountainCarDynamics,
-    reset_low: f64,
-    reset_high: f64,
-    rng: Rng,
-    observation_space: Space,
-    action_space: Space,
-}
-
-impl Default for MountainCar {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+/// MountainCar as an [`Env`](rlforge_core::Env): `Discrete(3)` actions (push left, none,
+/// push right), observation `Box([-1.2, -0.07], [0.6, 0.07], f32)`, reward -1 per step,
+/// terminated at the flag (`position >= 0.5`). `MountainCar::new()` has Gymnasium's
+/// constants and reset position `U(-0.6, -0.4)` (velocity 0); `with_params` takes others
+/// (e.g. `goal_velocity`; erroring on non-finite values) and `with_reset_bounds(low, high)`
+/// another reset range. No time limit: use [`make`](crate::make) (`MountainCar-v0`, 200
+/// steps) or wrap it in a `TimeLimit`.
+pub type MountainCar = ClassicControl<MountainCarDynamics>;
 
 /// Observation box shared by both mountain cars.
 pub(crate) fn mountain_car_obs_space(
@@ -137,103 +125,59 @@ pub(crate) fn mountain_car_obs_space(
     )?)
 }
 
-impl MountainCar {
-    /// Gymnasium's MountainCar (reset position `U(-0.6, -0.4)`, velocity 0).
-    pub fn new() -> Self {
-        Self::with_params(MountainCarParams::default())
-            .expect("Gymnasium's default MountainCar constants are valid")
-    }
+impl Dynamics for MountainCarDynamics {
+    const NAME: &'static str = "MountainCar";
+    const RESET_BOUNDS: (f64, f64) = (-0.6, -0.4);
+    type Params = MountainCarParams;
+    type Action = i64;
+    type Observation = [f32; 2];
 
-    /// MountainCar with other constants (e.g. `goal_velocity`); errors on non-finite values.
-    pub fn with_params(params: MountainCarParams) -> Result<Self, EnvsError> {
-        for (field, v) in [
-            ("min_position", params.min_position),
-            ("max_position", params.max_position),
-            ("max_speed", params.max_speed),
-            ("goal_position", params.goal_position),
-            ("goal_velocity", params.goal_velocity),
-            ("force", params.force),
-            ("gravity", params.gravity),
-        ] {
-            classic::check_finite("MountainCar", field, v)?;
-        }
-        Ok(Self {
-            observation_space: mountain_car_obs_space(
+    fn build(params: MountainCarParams) -> Result<(Self, Spaces), EnvsError> {
+        classic::check_finite(
+            Self::NAME,
+            &[
+                ("min_position", params.min_position),
+                ("max_position", params.max_position),
+                ("max_speed", params.max_speed),
+                ("goal_position", params.goal_position),
+                ("goal_velocity", params.goal_velocity),
+                ("force", params.force),
+                ("gravity", params.gravity),
+            ],
+        )?;
+        let spaces = Spaces {
+            observation: mountain_car_obs_space(
                 params.min_position,
                 params.max_position,
                 params.max_speed,
             )?,
-            dynamics: MountainCarDynamics::new(params),
-            reset_low: -0.6,
-            reset_high: -0.4,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
-            action_space: Space::discrete(3)?,
-        })
+            action: Space::discrete(3)?,
+        };
+        Ok((Self::new(params), spaces))
     }
 
-    /// Draws the reset position from `U(low, high)` instead (Gymnasium's reset options).
-    pub fn with_reset_bounds(mut self, low: f64, high: f64) -> Result<Self, EnvsError> {
-        classic::check_reset_bounds("MountainCar", low, high)?;
-        self.reset_low = low;
-        self.reset_high = high;
-        Ok(self)
+    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
+        self.state = [rng.uniform_range(low, high), 0.0];
     }
 
-    /// Gymnasium's `rgb_array` picture of the current state (600x400).
-    pub fn render_frame(&self) -> Result<RgbFrame, EnvsError> {
-        let p = &self.dynamics.params;
+    #[inline]
+    fn step(&mut self, action: i64, _rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+        (-1.0, self.step_dynamics(action))
+    }
+
+    #[inline]
+    fn observe(&self) -> [f32; 2] {
+        self.observation()
+    }
+
+    fn render(&self) -> Result<RgbFrame, EnvsError> {
+        let p = &self.params;
         render_mountain_car(
-            self.dynamics.state[0],
+            self.state[0],
             p.min_position,
             p.max_position,
             p.goal_position,
         )
-    }
-}
-
-impl Env for MountainCar {
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
-
-    fn reset_into(
-        &mut self,
-        seed: Option<u64>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<()> {
-        rlforge_core::error::check_len("observation", obs.len(), 2)?;
-        if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
-        }
-        self.dynamics.state = [self.rng.uniform_range(self.reset_low, self.reset_high), 0.0];
-        classic::write_obs(obs, self.dynamics.observation())
-    }
-
-    #[inline]
-    fn step_into(
-        &mut self,
-        action: ActionRef<'_>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<StepInfo> {
-        rlforge_core::error::check_len("observation", obs.len(), 2)?;
-        let a = classic::discrete_action(&self.action_space, action)?;
-        let terminated = self.dynamics.step_dynamics(a);
-        classic::write_obs(obs, self.dynamics.observation())?;
-        Ok(StepInfo::new(-1.0, Status::from_flags(terminated, false)))
-    }
-
-    fn render_modes(&self) -> &[RenderMode] {
-        classic::RGB_ONLY
-    }
-
-    fn render(&mut self, mode: RenderMode) -> rlforge_core::error::Result<Render> {
-        classic::render_rgb("MountainCar", mode, || self.render_frame())
     }
 }
 

@@ -14,9 +14,9 @@
 //! implementation already drifts by 1e-10 on the third step of a trace episode. The reward
 //! uses the *unclipped* action, like Gymnasium.
 
-use rlforge_core::{ActionRef, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo};
+use rlforge_core::{Rng, Space};
 
-use crate::classic::{self, DEFAULT_SEED};
+use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
 use crate::mountain_car::mountain_car_obs_space;
 use crate::numerics::pow2;
@@ -225,128 +225,72 @@ impl MountainCarContinuousDynamics {
     }
 }
 
-/// MountainCarContinuous as an [`Env`]: action `Box(-1, 1, (1,), f32)` (values outside are
-/// clipped, as in Gymnasium), observation `Box([-1.2, -0.07], [0.6, 0.07], f32)`, reward
-/// `-0.1 a^2` per step plus 100 at the flag (`position >= 0.45`). No time limit: use
-/// [`make`](crate::make) (`MountainCarContinuous-v0`, 999 steps) or wrap it in a `TimeLimit`.
-#[derive(Clone, Debug)]
-pub struct MountainCarContinuous {
-    /// The physics; set `dynamics.state` (and `state_is_f32`) to start from a chosen state.
-    pub dynamics: MountainCarContinuousDynamics,
-    reset_low: f64,
-    reset_high: f64,
-    rng: Rng,
-    observation_space: Space,
-    action_space: Space,
-}
+/// MountainCarContinuous as an [`Env`](rlforge_core::Env): action `Box(-1, 1, (1,), f32)`
+/// (values outside are clipped, as in Gymnasium), observation
+/// `Box([-1.2, -0.07], [0.6, 0.07], f32)`, reward `-0.1 a^2` per step plus 100 at the flag
+/// (`position >= 0.45`). `MountainCarContinuous::new()` has Gymnasium's constants and reset
+/// position `U(-0.6, -0.4)` (velocity 0); `with_params` takes others (erroring on non-finite
+/// values) and `with_reset_bounds(low, high)` another reset range. No time limit: use
+/// [`make`](crate::make) (`MountainCarContinuous-v0`, 999 steps) or wrap it in a
+/// `TimeLimit`. Set `dynamics.state` (and `state_is_f32`) to start from a chosen state.
+pub type MountainCarContinuous = ClassicControl<MountainCarContinuousDynamics>;
 
-impl Default for MountainCarContinuous {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+impl Dynamics for MountainCarContinuousDynamics {
+    const NAME: &'static str = "MountainCarContinuous";
+    const RESET_BOUNDS: (f64, f64) = (-0.6, -0.4);
+    type Params = MountainCarContinuousParams;
+    type Action = f32;
+    type Observation = [f32; 2];
 
-impl MountainCarContinuous {
-    /// Gymnasium's MountainCarContinuous (reset position `U(-0.6, -0.4)`, velocity 0).
-    pub fn new() -> Self {
-        Self::with_params(MountainCarContinuousParams::default())
-            .expect("Gymnasium's default MountainCarContinuous constants are valid")
-    }
-
-    /// MountainCarContinuous with other constants; errors on non-finite values or
-    /// `min_action > max_action`.
-    pub fn with_params(params: MountainCarContinuousParams) -> Result<Self, EnvsError> {
-        for (field, v) in [
-            ("min_action", params.min_action),
-            ("max_action", params.max_action),
-            ("min_position", params.min_position),
-            ("max_position", params.max_position),
-            ("max_speed", params.max_speed),
-            ("goal_position", params.goal_position),
-            ("goal_velocity", params.goal_velocity),
-            ("power", params.power),
-        ] {
-            classic::check_finite("MountainCarContinuous", field, v)?;
-        }
-        Ok(Self {
-            observation_space: mountain_car_obs_space(
+    fn build(params: MountainCarContinuousParams) -> Result<(Self, Spaces), EnvsError> {
+        classic::check_finite(
+            Self::NAME,
+            &[
+                ("min_action", params.min_action),
+                ("max_action", params.max_action),
+                ("min_position", params.min_position),
+                ("max_position", params.max_position),
+                ("max_speed", params.max_speed),
+                ("goal_position", params.goal_position),
+                ("goal_velocity", params.goal_velocity),
+                ("power", params.power),
+            ],
+        )?;
+        let spaces = Spaces {
+            observation: mountain_car_obs_space(
                 params.min_position,
                 params.max_position,
                 params.max_speed,
             )?,
-            action_space: Space::box_f32(&[params.min_action as f32], &[params.max_action as f32])?,
-            dynamics: MountainCarContinuousDynamics::new(params),
-            reset_low: -0.6,
-            reset_high: -0.4,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
-        })
+            action: Space::box_f32(&[params.min_action as f32], &[params.max_action as f32])?,
+        };
+        Ok((Self::new(params), spaces))
     }
 
-    /// Draws the reset position from `U(low, high)` instead (Gymnasium's reset options).
-    pub fn with_reset_bounds(mut self, low: f64, high: f64) -> Result<Self, EnvsError> {
-        classic::check_reset_bounds("MountainCarContinuous", low, high)?;
-        self.reset_low = low;
-        self.reset_high = high;
-        Ok(self)
+    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
+        // np.array([self.np_random.uniform(low=low, high=high), 0]): a float64 state.
+        self.state = [rng.uniform_range(low, high), 0.0];
+        self.state_is_f32 = false;
     }
 
-    /// Gymnasium's `rgb_array` picture of the current state (600x400).
-    pub fn render_frame(&self) -> Result<RgbFrame, EnvsError> {
-        let p = &self.dynamics.params;
+    #[inline]
+    fn step(&mut self, action: f32, _rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+        self.step_dynamics(action)
+    }
+
+    #[inline]
+    fn observe(&self) -> [f32; 2] {
+        self.observation()
+    }
+
+    fn render(&self) -> Result<RgbFrame, EnvsError> {
+        let p = &self.params;
         render_mountain_car(
-            self.dynamics.state[0],
+            self.state[0],
             p.min_position,
             p.max_position,
             p.goal_position,
         )
-    }
-}
-
-impl Env for MountainCarContinuous {
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
-
-    fn reset_into(
-        &mut self,
-        seed: Option<u64>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<()> {
-        rlforge_core::error::check_len("observation", obs.len(), 2)?;
-        if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
-        }
-        // np.array([self.np_random.uniform(low=low, high=high), 0]): a float64 state.
-        self.dynamics.state = [self.rng.uniform_range(self.reset_low, self.reset_high), 0.0];
-        self.dynamics.state_is_f32 = false;
-        classic::write_obs(obs, self.dynamics.observation())
-    }
-
-    #[inline]
-    fn step_into(
-        &mut self,
-        action: ActionRef<'_>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<StepInfo> {
-        rlforge_core::error::check_len("observation", obs.len(), 2)?;
-        let a = classic::scalar_action(&self.action_space, action)?;
-        let (reward, terminated) = self.dynamics.step_dynamics(a);
-        classic::write_obs(obs, self.dynamics.observation())?;
-        Ok(StepInfo::new(reward, Status::from_flags(terminated, false)))
-    }
-
-    fn render_modes(&self) -> &[RenderMode] {
-        classic::RGB_ONLY
-    }
-
-    fn render(&mut self, mode: RenderMode) -> rlforge_core::error::Result<Render> {
-        classic::render_rgb("MountainCarContinuous", mode, || self.render_frame())
     }
 }
 

@@ -7,9 +7,9 @@
 
 use std::f64::consts::PI;
 
-use rlforge_core::{ActionRef, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo};
+use rlforge_core::{Rng, Space};
 
-use crate::classic::{self, DEFAULT_SEED};
+use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
 use crate::numerics::{np_clip, np_remainder, pow2, pow2_f32};
 use crate::render::{RgbFrame, render_pendulum};
@@ -116,136 +116,80 @@ impl PendulumDynamics {
     }
 }
 
-/// Pendulum as an [`Env`]: action `Box(-2, 2, (1,), f32)` (values outside are clipped, as
-/// in Gymnasium), observation `[cos th, sin th, th_dot]` in `Box(-[1, 1, 8], [1, 1, 8], f32)`,
-/// reward `-(th^2 + 0.1 th_dot^2 + 0.001 u^2)`, never terminates. No time limit: use
-/// [`make`](crate::make) (`Pendulum-v1`, 200 steps) or wrap it in a `TimeLimit`.
-#[derive(Clone, Debug)]
-pub struct Pendulum {
-    /// The physics; set `dynamics.state` to start from a chosen state.
-    pub dynamics: PendulumDynamics,
-    x_init: f64,
-    y_init: f64,
-    rng: Rng,
-    observation_space: Space,
-    action_space: Space,
-}
+/// Pendulum as an [`Env`](rlforge_core::Env): action `Box(-2, 2, (1,), f32)` (values outside
+/// are clipped, as in Gymnasium), observation `[cos th, sin th, th_dot]` in
+/// `Box(-[1, 1, 8], [1, 1, 8], f32)`, reward `-(th^2 + 0.1 th_dot^2 + 0.001 u^2)`, never
+/// terminates. `Pendulum::new()` has Gymnasium's constants (`g = 10`) and reset
+/// `th ~ U(-pi, pi)`, `th_dot ~ U(-1, 1)`; `with_params` takes others (e.g. `g = 9.81`;
+/// erroring on non-finite values or negative limits) and `with_reset_bounds(x_init, y_init)`
+/// draws from `U(-x_init, x_init) x U(-y_init, y_init)` (Gymnasium's
+/// `options={"x_init", "y_init"}`). No time limit: use [`make`](crate::make)
+/// (`Pendulum-v1`, 200 steps) or wrap it in a `TimeLimit`.
+pub type Pendulum = ClassicControl<PendulumDynamics>;
 
-impl Default for Pendulum {
-    fn default() -> Self {
-        Self::new()
-    }
-}
+impl Dynamics for PendulumDynamics {
+    const NAME: &'static str = "Pendulum";
+    /// `(x_init, y_init)`.
+    const RESET_BOUNDS: (f64, f64) = (PI, 1.0);
+    type Params = PendulumParams;
+    type Action = f32;
+    type Observation = [f32; 3];
 
-impl Pendulum {
-    /// Gymnasium's Pendulum (`g = 10`, reset `th ~ U(-pi, pi)`, `th_dot ~ U(-1, 1)`).
-    pub fn new() -> Self {
-        Self::with_params(PendulumParams::default())
-            .expect("Gymnasium's default Pendulum constants are valid")
-    }
-
-    /// Pendulum with other constants (e.g. `g = 9.81`); errors on non-finite values or
-    /// negative limits.
-    pub fn with_params(params: PendulumParams) -> Result<Self, EnvsError> {
-        for (field, v) in [
-            ("max_speed", params.max_speed),
-            ("max_torque", params.max_torque),
-            ("dt", params.dt),
-            ("g", params.g),
-            ("m", params.m),
-            ("l", params.l),
-        ] {
-            classic::check_finite("Pendulum", field, v)?;
-        }
-        for (field, v) in [
-            ("max_speed", params.max_speed),
-            ("max_torque", params.max_torque),
-        ] {
-            if v < 0.0 {
-                return Err(EnvsError::InvalidParam {
-                    id: "Pendulum".to_owned(),
-                    field: field.to_owned(),
-                    value: v.to_string(),
-                    expected: "a number >= 0".to_owned(),
-                });
-            }
-        }
+    fn build(params: PendulumParams) -> Result<(Self, Spaces), EnvsError> {
+        classic::check_finite(
+            Self::NAME,
+            &[
+                ("max_speed", params.max_speed),
+                ("max_torque", params.max_torque),
+                ("dt", params.dt),
+                ("g", params.g),
+                ("m", params.m),
+                ("l", params.l),
+            ],
+        )?;
+        classic::check_non_negative(
+            Self::NAME,
+            &[
+                ("max_speed", params.max_speed),
+                ("max_torque", params.max_torque),
+            ],
+        )?;
         let high = [1.0, 1.0, params.max_speed as f32];
         let low = high.map(|h| -h);
         let t = params.max_torque as f32;
-        Ok(Self {
-            dynamics: PendulumDynamics::new(params),
-            x_init: PI,
-            y_init: 1.0,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
-            observation_space: Space::box_f32(&low, &high)?,
-            action_space: Space::box_f32(&[-t], &[t])?,
-        })
+        let spaces = Spaces {
+            observation: Space::box_f32(&low, &high)?,
+            action: Space::box_f32(&[-t], &[t])?,
+        };
+        Ok((Self::new(params), spaces))
     }
 
-    /// Draws reset states from `U(-x_init, x_init) x U(-y_init, y_init)` instead
-    /// (Gymnasium's `options={"x_init", "y_init"}`).
-    pub fn with_reset_bounds(mut self, x_init: f64, y_init: f64) -> Result<Self, EnvsError> {
-        classic::check_reset_bounds("Pendulum", -x_init.abs(), x_init.abs())?;
-        classic::check_reset_bounds("Pendulum", -y_init.abs(), y_init.abs())?;
-        self.x_init = x_init;
-        self.y_init = y_init;
-        Ok(self)
+    /// Checks `x_init` and `y_init`: each `[-|v|, |v|]` must be a valid range.
+    fn check_reset_bounds(x_init: f64, y_init: f64) -> Result<(), EnvsError> {
+        classic::check_reset_bounds(Self::NAME, -x_init.abs(), x_init.abs())?;
+        classic::check_reset_bounds(Self::NAME, -y_init.abs(), y_init.abs())
     }
 
-    /// Gymnasium's `rgb_array` picture of the current state (500x500).
-    pub fn render_frame(&self) -> Result<RgbFrame, EnvsError> {
-        render_pendulum(self.dynamics.state[0], self.dynamics.last_u)
-    }
-}
-
-impl Env for Pendulum {
-    fn observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-
-    fn action_space(&self) -> &Space {
-        &self.action_space
-    }
-
-    fn reset_into(
-        &mut self,
-        seed: Option<u64>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<()> {
-        rlforge_core::error::check_len("observation", obs.len(), 3)?;
-        if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
-        }
+    fn reset(&mut self, rng: &mut Rng, (x_init, y_init): (f64, f64)) {
         // high = [x_init, y_init]; low = -high; self.np_random.uniform(low=low, high=high)
-        let th = self.rng.uniform_range(-self.x_init, self.x_init);
-        let thdot = self.rng.uniform_range(-self.y_init, self.y_init);
-        self.dynamics.state = [th, thdot];
-        self.dynamics.last_u = None;
-        classic::write_obs(obs, self.dynamics.observation())
+        let th = rng.uniform_range(-x_init, x_init);
+        let thdot = rng.uniform_range(-y_init, y_init);
+        self.state = [th, thdot];
+        self.last_u = None;
     }
 
     #[inline]
-    fn step_into(
-        &mut self,
-        action: ActionRef<'_>,
-        obs: &mut [f32],
-        _info: &mut Info,
-    ) -> rlforge_core::error::Result<StepInfo> {
-        rlforge_core::error::check_len("observation", obs.len(), 3)?;
-        let u = classic::scalar_action(&self.action_space, action)?;
-        let reward = self.dynamics.step_dynamics(u);
-        classic::write_obs(obs, self.dynamics.observation())?;
-        Ok(StepInfo::new(reward, Status::Running))
+    fn step(&mut self, u: f32, _rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+        (self.step_dynamics(u), false)
     }
 
-    fn render_modes(&self) -> &[RenderMode] {
-        classic::RGB_ONLY
+    #[inline]
+    fn observe(&self) -> [f32; 3] {
+        self.observation()
     }
 
-    fn render(&mut self, mode: RenderMode) -> rlforge_core::error::Result<Render> {
-        classic::render_rgb("Pendulum", mode, || self.render_frame())
+    fn render(&self) -> Result<RgbFrame, EnvsError> {
+        render_pendulum(self.state[0], self.last_u)
     }
 }
 
