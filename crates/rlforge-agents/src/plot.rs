@@ -610,4 +610,49 @@ mod tests {
         chart.width = 0;
         assert!(chart.render().is_err());
     }
+    /// FNV-1a (64-bit) of `bytes`: a stable fingerprint for pinned pixels.
+    fn fnv1a64(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    /// The pixels (and PNG bytes) of one chart with bands, a broken line and a lone point,
+    /// pinned before the drawing code moved to `rlforge-draw`: the move must not change a
+    /// pixel.
+    #[test]
+    fn chart_pixels_are_pinned() {
+        let xs: Vec<f64> = (0..=40).map(|i| i as f64 * 2500.0).collect();
+        let mut chart = LineChart::new("CARTPOLE-V1 PPO", "env steps", "episode return");
+        chart.series.push(
+            Series::new(
+                "seed 0",
+                PALETTE[0],
+                xs.iter().map(|&x| (x, 20.0 + 4.5e-3 * x)).collect(),
+            )
+            .with_band(
+                xs.iter()
+                    .map(|&x| (x, 10.0 + 3e-3 * x, 30.0 + 5e-3 * x))
+                    .collect(),
+            ),
+        );
+        let wobble = |x: f64| 250.0 + 150.0 * (x / 9000.0).sin();
+        let mut broken: Vec<(f64, f64)> = xs.iter().map(|&x| (x, wobble(x))).collect();
+        broken[17].1 = f64::NAN;
+        chart
+            .series
+            .push(Series::new("seed 1: sb3", PALETTE[1], broken));
+        chart
+            .series
+            .push(Series::new("", PALETTE[2], vec![(50_000.0, 480.0)]));
+        let got = [
+            fnv1a64(&chart.render().unwrap().take_demultiplied()),
+            fnv1a64(&chart.png_bytes().unwrap()),
+        ];
+        assert_eq!(
+            got,
+            [0x442c_eab4_b772_d8c6, 0x36de_2c31_2c8c_438a],
+            "{got:#x?}"
+        );
+    }
 }

@@ -1066,4 +1066,67 @@ mod tests {
             Err(EnvsError::FrameSize { .. })
         ));
     }
+    /// FNV-1a (64-bit) of `bytes`: a stable fingerprint for pinned pixels.
+    fn fnv1a64(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    /// The pixels of one frame of every renderer (and the PNG and GIF bytes of one), pinned
+    /// before the drawing code moved to `rlforge-draw`: the move must not change a pixel.
+    #[test]
+    fn frame_pixels_are_pinned() {
+        use crate::mountain_car::MountainCarParams;
+        let cartpole = render_cartpole(&[0.3, 0.1, -0.12, 0.0], &CartPoleParams::default());
+        let mc = MountainCarParams::default();
+        let frames = [
+            cartpole.unwrap(),
+            render_mountain_car(-0.5, mc.min_position, mc.max_position, mc.goal_position).unwrap(),
+            render_acrobot(&[0.7, -1.1, 0.0, 0.0], &AcrobotParams::default()).unwrap(),
+            render_pendulum(0.4, Some(-1.3)).unwrap(),
+            render_pendulum(2.0, Some(1.7)).unwrap(),
+            render_grid(
+                &rlforge_mdp::grid::preset("frozenlake-4x4").unwrap(),
+                Some((1, 2)),
+                GridPalette::FrozenLake,
+            )
+            .unwrap(),
+            render_grid(
+                &rlforge_mdp::grid::preset("cliffwalking").unwrap(),
+                Some((3, 0)),
+                GridPalette::CliffWalking,
+            )
+            .unwrap(),
+            render_grid(
+                &rlforge_mdp::grid::preset("lecture-3x4").unwrap(),
+                None,
+                GridPalette::Generic,
+            )
+            .unwrap(),
+            render_taxi_frame(crate::toy_text::taxi_encode(2, 3, 1, 2)).unwrap(),
+        ];
+        let mut got: Vec<u64> = frames.iter().map(|f| fnv1a64(&f.data)).collect();
+        got.push(fnv1a64(&encode_png(&frames[0]).unwrap()));
+        got.push(fnv1a64(&encode_gif(&frames[..2], 20.0).unwrap()));
+        got.push(fnv1a64(&encode_gif(&frames[5..6], 20.0).unwrap()));
+        assert_eq!(
+            got,
+            [
+                0x9170_bd6d_b898_e8ab, // cartpole
+                0x6449_3626_8545_ea73, // mountain car
+                0xb352_ef2e_4b7c_599d, // acrobot
+                0x24cf_f885_7a82_6af5, // pendulum, torque < 0
+                0x61d6_5a95_8902_e99f, // pendulum, torque > 0
+                0x2836_c038_e70a_70b7, // frozenlake
+                0x5143_6fbb_0c86_8dab, // cliffwalking
+                0x1d80_1740_9def_f9b8, // lecture grid
+                0x7e99_d51a_e407_12f7, // taxi
+                0xec71_5fb8_7736_1201, // cartpole PNG
+                0x321f_7000_ad8a_dd64, // 2-frame GIF
+                0x5c9c_5cbf_636e_df9a, // frozenlake GIF
+            ],
+            "{got:#x?}"
+        );
+    }
 }

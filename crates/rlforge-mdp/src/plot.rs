@@ -558,4 +558,48 @@ mod tests {
         assert_eq!(value_label(0.70532, 17, 1).as_deref(), Some("0.7"));
         assert_eq!(value_label(-0.0001, 100, 1).as_deref(), Some("0.000"));
     }
+    /// FNV-1a (64-bit) of `bytes`: a stable fingerprint for pinned pixels.
+    fn fnv1a64(bytes: &[u8]) -> u64 {
+        bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        })
+    }
+
+    /// The pixels (and PNG bytes) of two heatmaps, pinned before the drawing code moved
+    /// to `rlforge-draw`: the move must not change a pixel.
+    #[test]
+    fn heatmap_pixels_are_pinned() {
+        let g = crate::grid::preset("russell-norvig-4x3").unwrap();
+        let v = [
+            0.812, 0.868, 0.918, 0.0, 0.762, -0.660, 0.0, 0.705, 0.655, 0.611, 0.388,
+        ];
+        let (u, r, l) = (Some(0), Some(1), Some(3));
+        let pi = [r, r, r, None, u, u, None, u, l, l, l];
+        let cliff = crate::grid::preset("cliffwalking").unwrap();
+        let cv: Vec<f64> = (0..cliff.n_states())
+            .map(|s| 5.0 - s as f64 / 3.0)
+            .collect();
+        let cp: Vec<Option<usize>> = (0..cliff.n_states())
+            .map(|s| (s % 5 != 4).then_some(s % 4))
+            .collect();
+        let rgba = |g: &GridWorld, v: &[f64], p: &[Option<usize>]| {
+            heatmap_pixmap(g, v, Some(p)).unwrap().take_demultiplied()
+        };
+        let got = [
+            fnv1a64(&rgba(&g, &v, &pi)),
+            fnv1a64(&heatmap_png_bytes(&g, &v, Some(&pi)).unwrap()),
+            fnv1a64(&rgba(&cliff, &cv, &cp)),
+            fnv1a64(&heatmap_png_bytes(&cliff, &cv, None).unwrap()),
+        ];
+        assert_eq!(
+            got,
+            [
+                0x6eb4_a28d_df09_1fa1,
+                0x0754_5677_8c69_22e6,
+                0x47ab_f93f_3869_d3bb,
+                0xb6bc_716b_4e11_1ae7,
+            ],
+            "{got:#x?}"
+        );
+    }
 }
