@@ -1,12 +1,23 @@
-//! PNG line charts drawn with tiny-skia (pure Rust) and labelled with the 5x7 bitmap font
-//! of `rlforge_mdp::plot`: several named series, each with an optional min-max band,
+//! PNG line charts drawn with `rlforge-draw` (its canvas, 5x7 bitmap font and PNG encoder):
+//! several named series, each with an optional min-max band,
 //! x and y axes with "nice" (1-2-5) ticks and labels, a title and a legend. Used for a run's
 //! `curve.png` and for `rlforge plot`, which overlays runs.
+//!
+//! Why not `plotters`: measured with a scratch binary drawing this chart (two series, a
+//! band, mesh, labels, legend) with `plotters` 0.3 (`bitmap_backend`, `line_series`,
+//! `ab_glyph`) against the same chart on `rlforge-draw`. The plotters chart is about 45
+//! lines instead of the ~390 above this file's tests, and draws in 3.7-4.1 ms instead of 10-13 ms (both
+//! dwarfed by the ~48 ms PNG encode, see `rlforge_draw::encode`), but: it needs a TrueType
+//! font (`ab_glyph` with DejaVuSans embedded, 742 kB; or `ttf` with font-kit and the system's
+//! fontconfig/freetype), and its release binary was 1.63 MB against 0.82 MB; heatmaps and
+//! env frames still need `rlforge-draw`'s canvas and bitmap font, so plotters would add a
+//! second text renderer rather than remove one; and every pixel of `curve.png` would change.
 
 use std::path::Path;
 
-use rlforge_mdp::plot::{Rgb, draw_text, text_width};
-use tiny_skia::{FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
+use rlforge_draw::font::text_width;
+use rlforge_draw::tiny_skia::Pixmap;
+use rlforge_draw::{Canvas, Pen, Rgb, WHITE};
 
 use crate::error::{AgentsError, Result};
 
@@ -23,8 +34,8 @@ pub const PALETTE: [Rgb; 10] = [
     [188, 189, 34],
     [23, 190, 207],
 ];
-const BACKGROUND: Rgb = [255, 255, 255];
-const INK: Rgb = [25, 25, 25];
+const BACKGROUND: Rgb = WHITE;
+const INK: Rgb = rlforge_draw::INK;
 const GRID: Rgb = [228, 228, 228];
 /// Magnification of the bitmap font (glyphs `7 * TEXT` pixels high).
 const TEXT: u32 = 2;
@@ -171,42 +182,13 @@ fn trim(x: f64) -> String {
     s.strip_suffix(".0").map_or(s.clone(), str::to_owned)
 }
 
-fn paint(c: Rgb, alpha: u8) -> Paint<'static> {
-    let mut p = Paint::default();
-    p.set_color_rgba8(c[0], c[1], c[2], alpha);
-    p.anti_alias = true;
-    p
-}
-
-fn fill_rect(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, c: Rgb) {
-    if let Some(r) = Rect::from_xywh(x, y, w, h) {
-        let mut p = paint(c, 255);
-        p.anti_alias = false;
-        pm.fill_rect(r, &p, Transform::identity(), None);
-    }
-}
-
-fn stroke_line(pm: &mut Pixmap, pts: &[(f32, f32)], c: Rgb, width: f32) {
-    if pts.len() < 2 {
-        if let Some(&(x, y)) = pts.first() {
-            // A lone point: a small square, so single-point series still show.
-            fill_rect(pm, x - width, y - width, 2.0 * width, 2.0 * width, c);
-        }
-        return;
-    }
-    let mut pb = PathBuilder::new();
-    pb.move_to(pts[0].0, pts[0].1);
-    for &(x, y) in &pts[1..] {
-        pb.line_to(x, y);
-    }
-    let stroke = Stroke {
-        width,
-        line_cap: LineCap::Round,
-        line_join: LineJoin::Round,
-        ..Stroke::default()
-    };
-    if let Some(path) = pb.finish() {
-        pm.stroke_path(&path, &paint(c, 255), &stroke, Transform::identity(), None);
+/// Strokes the polyline `pts` with round joins, or a small square for a lone point (so
+/// single-point series still show).
+fn stroke_line(cv: &mut Canvas, pts: &[(f32, f32)], c: Rgb, width: f32) {
+    match pts {
+        [] => {}
+        [(x, y)] => cv.fill_rect(x - width, y - width, 2.0 * width, 2.0 * width, c),
+        _ => cv.polyline(pts, Pen::new(c, width).round()),
     }
 }
 
@@ -280,75 +262,36 @@ impl LineChart {
 
     /// Draws the chart.
     pub fn render(&self) -> Result<Pixmap> {
-        let mut pm =
-            Pixmap::new(self.width, self.height).ok_or_else(|| AgentsError::InvalidConfig {
-                field: "chart size".into(),
-                value: format!("{}x{}", self.width, self.height),
-                expected: "a width and height >= 1".into(),
-            })?;
-        pm.fill(tiny_skia::Color::from_rgba8(
-            BACKGROUND[0],
-            BACKGROUND[1],
-            BACKGROUND[2],
-            255,
-        ));
+        let size_err = |_| AgentsError::InvalidConfig {
+            field: "chart size".into(),
+            value: format!("{}x{}", self.width, self.height),
+            expected: "a width and height >= 1".into(),
+        };
+        let mut cv = Canvas::new(self.width, self.height, BACKGROUND).map_err(size_err)?;
         let l = self.layout();
         let (pw, ph) = (l.right - l.left, l.bottom - l.top);
 
         // Grid lines and tick labels.
         for v in ticks(l.x_range, l.x_step) {
             let (x, _) = l.to_pixel(v, l.y_range.0);
-            fill_rect(&mut pm, x.round(), l.top, 1.0, ph, GRID);
-            fill_rect(&mut pm, x.round(), l.bottom, 1.0, 5.0, INK);
+            cv.fill_rect(x.round(), l.top, 1.0, ph, GRID);
+            cv.fill_rect(x.round(), l.bottom, 1.0, 5.0, INK);
             let t = tick_label(v, l.x_step);
             let w = text_width(&t, TEXT) as f32;
-            draw_text(
-                &mut pm,
-                &t,
-                (x - w / 2.0).round(),
-                l.bottom + 9.0,
-                TEXT,
-                INK,
-            );
+            cv.text(&t, (x - w / 2.0).round(), l.bottom + 9.0, TEXT, INK);
         }
         for v in ticks(l.y_range, l.y_step) {
             let (_, y) = l.to_pixel(l.x_range.0, v);
-            fill_rect(&mut pm, l.left, y.round(), pw, 1.0, GRID);
-            fill_rect(&mut pm, l.left - 5.0, y.round(), 5.0, 1.0, INK);
+            cv.fill_rect(l.left, y.round(), pw, 1.0, GRID);
+            cv.fill_rect(l.left - 5.0, y.round(), 5.0, 1.0, INK);
             let t = tick_label(v, l.y_step);
             let w = text_width(&t, TEXT) as f32;
-            draw_text(
-                &mut pm,
-                &t,
-                l.left - 9.0 - w,
-                (y - GLYPH_H / 2.0).round(),
-                TEXT,
-                INK,
-            );
+            let y = (y - GLYPH_H / 2.0).round();
+            cv.text(&t, l.left - 9.0 - w, y, TEXT, INK);
         }
 
-        // Bands, then lines, clipped to the plot area.
-        let mut clip = tiny_skia::Mask::new(self.width, self.height).ok_or_else(|| {
-            AgentsError::InvalidConfig {
-                field: "chart size".into(),
-                value: format!("{}x{}", self.width, self.height),
-                expected: "a width and height >= 1".into(),
-            }
-        })?;
-        if let Some(r) = Rect::from_ltrb(l.left, l.top, l.right + 1.0, l.bottom + 1.0) {
-            clip.fill_path(
-                &PathBuilder::from_rect(r),
-                FillRule::Winding,
-                false,
-                Transform::identity(),
-            );
-        }
-        let mut layer =
-            Pixmap::new(self.width, self.height).ok_or_else(|| AgentsError::InvalidConfig {
-                field: "chart size".into(),
-                value: format!("{}x{}", self.width, self.height),
-                expected: "a width and height >= 1".into(),
-            })?;
+        // Bands, then lines, on a layer clipped to the plot area.
+        let mut layer = Canvas::transparent(self.width, self.height).map_err(size_err)?;
         for s in &self.series {
             let Some(band) = &s.band else { continue };
             let band: Vec<_> = band
@@ -358,27 +301,11 @@ impl LineChart {
             if band.len() < 2 {
                 continue;
             }
-            let mut pb = PathBuilder::new();
-            let (x, y) = l.to_pixel(band[0].0, band[0].2);
-            pb.move_to(x, y);
-            for &&(x, _, hi) in &band[1..] {
-                let (px, py) = l.to_pixel(x, hi);
-                pb.line_to(px, py);
-            }
-            for &&(x, lo, _) in band.iter().rev() {
-                let (px, py) = l.to_pixel(x, lo);
-                pb.line_to(px, py);
-            }
-            pb.close();
-            if let Some(path) = pb.finish() {
-                layer.fill_path(
-                    &path,
-                    &paint(s.color, 56),
-                    FillRule::Winding,
-                    Transform::identity(),
-                    None,
-                );
-            }
+            // Along the top edge, then back along the bottom.
+            let outline: Vec<(f32, f32)> = (band.iter().map(|&&(x, _, hi)| l.to_pixel(x, hi)))
+                .chain(band.iter().rev().map(|&&(x, lo, _)| l.to_pixel(x, lo)))
+                .collect();
+            layer.fill_polygon_alpha(&outline, s.color, 56);
         }
         for s in &self.series {
             // Split at non-finite values.
@@ -393,50 +320,24 @@ impl LineChart {
             }
             stroke_line(&mut layer, &run, s.color, s.width);
         }
-        pm.draw_pixmap(
-            0,
-            0,
-            layer.as_ref(),
-            &tiny_skia::PixmapPaint::default(),
-            Transform::identity(),
-            Some(&clip),
-        );
+        cv.composite(&layer, (l.left, l.top, l.right + 1.0, l.bottom + 1.0));
 
         // Axes, labels, title, legend.
-        fill_rect(&mut pm, l.left, l.bottom, pw + 1.0, 1.0, INK);
-        fill_rect(&mut pm, l.left, l.top, 1.0, ph, INK);
+        cv.fill_rect(l.left, l.bottom, pw + 1.0, 1.0, INK);
+        cv.fill_rect(l.left, l.top, 1.0, ph, INK);
         let xw = text_width(&self.x_label, TEXT) as f32;
-        draw_text(
-            &mut pm,
-            &self.x_label,
-            (l.left + pw / 2.0 - xw / 2.0).round(),
-            l.bottom + 9.0 + GLYPH_H + 10.0,
-            TEXT,
-            INK,
-        );
-        draw_text(
-            &mut pm,
-            &self.y_label,
-            8.0,
-            l.top - GLYPH_H - 8.0,
-            TEXT,
-            INK,
-        );
+        let x = (l.left + pw / 2.0 - xw / 2.0).round();
+        cv.text(&self.x_label, x, l.bottom + 9.0 + GLYPH_H + 10.0, TEXT, INK);
+        cv.text(&self.y_label, 8.0, l.top - GLYPH_H - 8.0, TEXT, INK);
         let tw = text_width(&self.title, TEXT) as f32;
-        draw_text(
-            &mut pm,
-            &self.title,
-            ((self.width as f32 - tw) / 2.0).round().max(4.0),
-            10.0,
-            TEXT,
-            INK,
-        );
-        self.draw_legend(&mut pm, &l);
-        Ok(pm)
+        let x = ((self.width as f32 - tw) / 2.0).round().max(4.0);
+        cv.text(&self.title, x, 10.0, TEXT, INK);
+        self.draw_legend(&mut cv, &l);
+        Ok(cv.into_pixmap())
     }
 
     /// A boxed legend in the plot's lower-right corner (swatch + name per series).
-    fn draw_legend(&self, pm: &mut Pixmap, l: &ChartLayout) {
+    fn draw_legend(&self, cv: &mut Canvas, l: &ChartLayout) {
         let named: Vec<&Series> = self.series.iter().filter(|s| !s.name.is_empty()).collect();
         if named.is_empty() {
             return;
@@ -451,12 +352,12 @@ impl LineChart {
         let h = 8.0 + row * named.len() as f32;
         let x = l.right - w - 10.0;
         let y = l.bottom - h - 10.0;
-        fill_rect(pm, x, y, w, h, INK);
-        fill_rect(pm, x + 1.0, y + 1.0, w - 2.0, h - 2.0, BACKGROUND);
+        cv.fill_rect(x, y, w, h, INK);
+        cv.fill_rect(x + 1.0, y + 1.0, w - 2.0, h - 2.0, BACKGROUND);
         for (i, s) in named.iter().enumerate() {
             let ry = y + 8.0 + row * i as f32;
-            fill_rect(pm, x + 8.0, ry + GLYPH_H / 2.0 - 2.0, 24.0, 4.0, s.color);
-            draw_text(pm, &s.name, x + 40.0, ry, TEXT, INK);
+            cv.fill_rect(x + 8.0, ry + GLYPH_H / 2.0 - 2.0, 24.0, 4.0, s.color);
+            cv.text(&s.name, x + 40.0, ry, TEXT, INK);
         }
     }
 
@@ -465,26 +366,23 @@ impl LineChart {
         let pm = self.render()?;
         let (w, h) = (pm.width(), pm.height());
         let rgba = pm.take_demultiplied();
-        let mut out = Vec::new();
-        let encode = |e: png::EncodingError| AgentsError::Io {
-            path: "<png encoder>".into(),
-            source: std::io::Error::other(e.to_string()),
-        };
-        let mut enc = png::Encoder::new(&mut out, w, h);
-        enc.set_color(png::ColorType::Rgba);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(encode)?;
-        writer.write_image_data(&rgba).map_err(encode)?;
-        writer.finish().map_err(encode)?;
-        Ok(out)
+        rlforge_draw::encode_png(w, h, rlforge_draw::Channels::Rgba, &rgba).map_err(|e| {
+            AgentsError::Io {
+                path: "<png encoder>".into(),
+                source: std::io::Error::other(e.to_string()),
+            }
+        })
     }
 
     /// Writes the PNG to `path` atomically.
     pub fn write_png(&self, path: &Path) -> Result<()> {
         let bytes = self.png_bytes()?;
-        rlforge_core::fs::write_atomic(path, &bytes).map_err(|source| AgentsError::Io {
-            path: path.to_path_buf(),
-            source,
+        rlforge_draw::write_atomic(path, &bytes).map_err(|e| match e {
+            rlforge_draw::DrawError::Io { path, source } => AgentsError::Io { path, source },
+            other => AgentsError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::other(other.to_string()),
+            },
         })
     }
 }

@@ -4,16 +4,17 @@
 //! [`render_taxi_frame`]), and writing frames as PNG or episodes as animated GIF
 //! (atomically).
 //!
+//! The canvas, PNG and GIF encoders are `rlforge-draw`'s; this module keeps the pictures.
 //! Gymnasium draws in a y-up "pygame" frame and flips the surface vertically at the end;
-//! the private `Canvas` takes the same y-up coordinates, so the geometry below reads like
-//! the Python.
+//! the private `Pygame` canvas takes the same y-up coordinates, so the geometry below reads
+//! like the Python.
 //! A pygame pixel `(x, y)` has its centre at `(x + 0.5, height - y - 0.5)` in the final image.
 
 use std::f64::consts::PI;
 use std::path::Path;
 
 use rlforge_core::Render;
-use tiny_skia::{Color, FillRule, LineCap, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
+use rlforge_draw::{Canvas, Channels, DrawError, Pen, Rgb, RgbImage, WHITE};
 
 use crate::acrobot::AcrobotParams;
 use crate::cartpole::CartPoleParams;
@@ -82,27 +83,36 @@ impl TryFrom<Render> for RgbFrame {
     }
 }
 
-/// A tiny-skia canvas addressed in Gymnasium's y-up pygame coordinates.
-struct Canvas {
-    pixmap: Pixmap,
+/// The errors of `rlforge-draw` as the ones this module has always returned.
+fn from_draw(e: DrawError) -> EnvsError {
+    match e {
+        DrawError::Canvas { width, height } => EnvsError::Canvas { width, height },
+        DrawError::FrameSize {
+            index,
+            expected,
+            found,
+        } => EnvsError::FrameSize {
+            index,
+            expected,
+            found,
+        },
+        DrawError::NoFrames => EnvsError::NoFrames,
+        DrawError::InvalidFps { fps } => EnvsError::InvalidFps { fps },
+        DrawError::Encode { format, message } => EnvsError::Encode { format, message },
+        DrawError::Io { path, source } => EnvsError::Io { path, source },
+    }
+}
+
+/// A canvas addressed in Gymnasium's y-up pygame coordinates.
+struct Pygame {
+    cv: Canvas,
     height: f32,
 }
 
-type Rgb = (u8, u8, u8);
-
-fn paint(c: Rgb, anti_alias: bool) -> Paint<'static> {
-    let mut p = Paint::default();
-    p.set_color_rgba8(c.0, c.1, c.2, 255);
-    p.anti_alias = anti_alias;
-    p
-}
-
-impl Canvas {
+impl Pygame {
     fn new(width: u32, height: u32) -> Result<Self, EnvsError> {
-        let mut pixmap = Pixmap::new(width, height).ok_or(EnvsError::Canvas { width, height })?;
-        pixmap.fill(Color::WHITE);
         Ok(Self {
-            pixmap,
+            cv: Canvas::new(width, height, WHITE).map_err(from_draw)?,
             height: height as f32,
         })
     }
@@ -112,42 +122,21 @@ impl Canvas {
         (x as f32 + 0.5, self.height - y as f32 - 0.5)
     }
 
+    fn map_all(&self, pts: &[(f64, f64)]) -> Vec<(f32, f32)> {
+        pts.iter().map(|&(x, y)| self.map(x, y)).collect()
+    }
+
     /// `gfxdraw.aapolygon` + `gfxdraw.filled_polygon`: an anti-aliased filled polygon.
     fn polygon(&mut self, pts: &[(f64, f64)], c: Rgb) {
-        let mut pb = PathBuilder::new();
-        for (i, &(x, y)) in pts.iter().enumerate() {
-            let (px, py) = self.map(x, y);
-            if i == 0 {
-                pb.move_to(px, py);
-            } else {
-                pb.line_to(px, py);
-            }
-        }
-        pb.close();
-        if let Some(path) = pb.finish() {
-            self.pixmap.fill_path(
-                &path,
-                &paint(c, true),
-                FillRule::Winding,
-                Transform::identity(),
-                None,
-            );
-        }
+        let pts = self.map_all(pts);
+        self.cv.fill_polygon(&pts, c);
     }
 
     /// `gfxdraw.aacircle` + `gfxdraw.filled_circle` at integer centre and radius.
     fn circle(&mut self, x: i64, y: i64, r: i64, c: Rgb) {
         let (px, py) = self.map(x as f64, y as f64);
         // filled_circle covers the pixels within r of the centre pixel: r + 0.5 outer edge.
-        if let Some(path) = PathBuilder::from_circle(px, py, r as f32 + 0.5) {
-            self.pixmap.fill_path(
-                &path,
-                &paint(c, true),
-                FillRule::Winding,
-                Transform::identity(),
-                None,
-            );
-        }
+        self.cv.fill_circle(px, py, r as f32 + 0.5, c);
     }
 
     /// A 1-pixel axis-aligned run of pixels from `(x1, y1)` to `(x2, y2)` inclusive
@@ -156,52 +145,28 @@ impl Canvas {
         let (lo_x, hi_x) = (x1.min(x2), x1.max(x2));
         let (lo_y, hi_y) = (y1.min(y2), y1.max(y2));
         let top = self.height - (hi_y as f32 + 1.0);
-        if let Some(rect) = Rect::from_xywh(
-            lo_x as f32,
-            top,
-            (hi_x - lo_x + 1) as f32,
-            (hi_y - lo_y + 1) as f32,
-        ) {
-            self.pixmap
-                .fill_rect(rect, &paint(c, false), Transform::identity(), None);
-        }
+        let (w, h) = ((hi_x - lo_x + 1) as f32, (hi_y - lo_y + 1) as f32);
+        self.cv.fill_rect(lo_x as f32, top, w, h, c);
     }
 
     /// `pygame.draw.aalines`: an anti-aliased 1-pixel polyline.
     fn aalines(&mut self, pts: &[(f64, f64)], c: Rgb) {
-        let mut pb = PathBuilder::new();
-        for (i, &(x, y)) in pts.iter().enumerate() {
-            let (px, py) = self.map(x, y);
-            if i == 0 {
-                pb.move_to(px, py);
-            } else {
-                pb.line_to(px, py);
-            }
-        }
-        if let Some(path) = pb.finish() {
-            let stroke = Stroke {
-                width: 1.0,
-                ..Stroke::default()
-            };
-            self.pixmap
-                .stroke_path(&path, &paint(c, true), &stroke, Transform::identity(), None);
-        }
+        let pts = self.map_all(pts);
+        self.cv.polyline(&pts, Pen::new(c, 1.0));
     }
 
     fn into_frame(self) -> RgbFrame {
-        let (width, height) = (self.pixmap.width(), self.pixmap.height());
-        // Every pixel is opaque (white background), so premultiplied RGBA is plain RGBA.
-        let data = self
-            .pixmap
-            .data()
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect();
-        RgbFrame {
-            width,
-            height,
-            data,
-        }
+        canvas_frame(self.cv)
+    }
+}
+
+/// The frame of an opaque canvas.
+fn canvas_frame(cv: Canvas) -> RgbFrame {
+    let (width, height) = (cv.width(), cv.height());
+    RgbFrame {
+        width,
+        height,
+        data: cv.into_rgb(),
     }
 }
 
@@ -214,7 +179,7 @@ fn rotate((x, y): (f64, f64), a: f64) -> (f64, f64) {
 /// CartPole's picture: 600x400, black cart, brown pole, blue axle, track line.
 pub fn render_cartpole(state: &[f64; 4], params: &CartPoleParams) -> Result<RgbFrame, EnvsError> {
     let (screen_width, screen_height) = (600u32, 400u32);
-    let mut cv = Canvas::new(screen_width, screen_height)?;
+    let mut cv = Pygame::new(screen_width, screen_height)?;
     let world_width = params.x_threshold * 2.0;
     let scale = screen_width as f64 / world_width;
     let polewidth = 10.0;
@@ -234,7 +199,7 @@ pub fn render_cartpole(state: &[f64; 4], params: &CartPoleParams) -> Result<RgbF
         .iter()
         .map(|&(x, y)| (x + cartx, y + carty))
         .collect();
-    cv.polygon(&cart, (0, 0, 0));
+    cv.polygon(&cart, [0, 0, 0]);
 
     let (l, r, t, b) = (
         -polewidth / 2.0,
@@ -249,19 +214,19 @@ pub fn render_cartpole(state: &[f64; 4], params: &CartPoleParams) -> Result<RgbF
             (x + cartx, y + carty + axleoffset)
         })
         .collect();
-    cv.polygon(&pole, (202, 152, 101));
+    cv.polygon(&pole, [202, 152, 101]);
     cv.circle(
         cartx as i64,
         (carty + axleoffset) as i64,
         (polewidth / 2.0) as i64,
-        (129, 132, 203),
+        [129, 132, 203],
     );
     cv.pixel_run(
         0,
         carty as i64,
         screen_width as i64,
         carty as i64,
-        (0, 0, 0),
+        [0, 0, 0],
     );
     Ok(cv.into_frame())
 }
@@ -274,7 +239,7 @@ pub fn render_mountain_car(
     goal_position: f64,
 ) -> Result<RgbFrame, EnvsError> {
     let (screen_width, screen_height) = (600u32, 400u32);
-    let mut cv = Canvas::new(screen_width, screen_height)?;
+    let mut cv = Pygame::new(screen_width, screen_height)?;
     let world_width = max_position - min_position;
     let scale = screen_width as f64 / world_width;
     let (carwidth, carheight) = (40.0, 20.0);
@@ -286,7 +251,7 @@ pub fn render_mountain_car(
             ((x - min_position) * scale, track_height(x) * scale)
         })
         .collect();
-    cv.aalines(&track, (0, 0, 0));
+    cv.aalines(&track, [0, 0, 0]);
 
     let clearance = 10.0;
     let (l, r, t, b) = (-carwidth / 2.0, carwidth / 2.0, carheight, 0.0);
@@ -300,34 +265,34 @@ pub fn render_mountain_car(
             (x + base_x, y + base_y)
         })
         .collect();
-    cv.polygon(&car, (0, 0, 0));
+    cv.polygon(&car, [0, 0, 0]);
     for c in [(carwidth / 4.0, 0.0), (-carwidth / 4.0, 0.0)] {
         let (x, y) = rotate(c, angle);
         cv.circle(
             (x + base_x) as i64,
             (y + base_y) as i64,
             (carheight / 2.5) as i64,
-            (128, 128, 128),
+            [128, 128, 128],
         );
     }
 
     let flagx = ((goal_position - min_position) * scale) as i64;
     let flagy1 = (track_height(goal_position) * scale) as i64;
     let flagy2 = flagy1 + 50;
-    cv.pixel_run(flagx, flagy1, flagx, flagy2, (0, 0, 0));
+    cv.pixel_run(flagx, flagy1, flagx, flagy2, [0, 0, 0]);
     let flag = [
         (flagx as f64, flagy2 as f64),
         (flagx as f64, (flagy2 - 10) as f64),
         ((flagx + 25) as f64, (flagy2 - 5) as f64),
     ];
-    cv.polygon(&flag, (204, 204, 0));
+    cv.polygon(&flag, [204, 204, 0]);
     Ok(cv.into_frame())
 }
 
 /// Acrobot's picture: 500x500, two cyan links, yellow joints, black target line.
 pub fn render_acrobot(state: &[f64; 4], params: &AcrobotParams) -> Result<RgbFrame, EnvsError> {
     let dim = 500u32;
-    let mut cv = Canvas::new(dim, dim)?;
+    let mut cv = Pygame::new(dim, dim)?;
     let bound = params.link_length_1 + params.link_length_2 + 0.2;
     let scale = dim as f64 / (bound * 2.0);
     let offset = dim as f64 / 2.0;
@@ -347,7 +312,7 @@ pub fn render_acrobot(state: &[f64; 4], params: &AcrobotParams) -> Result<RgbFra
         line_y,
         (2.2 * scale + offset) as i64,
         line_y,
-        (0, 0, 0),
+        [0, 0, 0],
     );
     for ((&(x, y), &th), &llen) in xys.iter().zip(&thetas).zip(&link_lengths) {
         let (x, y) = (x + offset, y + offset);
@@ -359,8 +324,8 @@ pub fn render_acrobot(state: &[f64; 4], params: &AcrobotParams) -> Result<RgbFra
                 (cx + x, cy + y)
             })
             .collect();
-        cv.polygon(&link, (0, 204, 204));
-        cv.circle(x as i64, y as i64, (0.1 * scale) as i64, (204, 204, 0));
+        cv.polygon(&link, [0, 204, 204]);
+        cv.circle(x as i64, y as i64, (0.1 * scale) as i64, [204, 204, 0]);
     }
     Ok(cv.into_frame())
 }
@@ -368,14 +333,14 @@ pub fn render_acrobot(state: &[f64; 4], params: &AcrobotParams) -> Result<RgbFra
 /// Pendulum's picture: 500x500, red rod, torque arrow scaled by `|u|`, black axle.
 pub fn render_pendulum(theta: f64, last_u: Option<f32>) -> Result<RgbFrame, EnvsError> {
     let dim = 500u32;
-    let mut cv = Canvas::new(dim, dim)?;
+    let mut cv = Pygame::new(dim, dim)?;
     let bound = 2.2;
     let scale = dim as f64 / (bound * 2.0);
     let offset = (dim / 2) as f64;
     let rod_length = scale;
     let rod_width = 0.2 * scale;
     let (l, r, t, b) = (0.0, rod_length, rod_width / 2.0, -rod_width / 2.0);
-    let red = (204, 77, 77);
+    let red = [204, 77, 77];
     let rod: Vec<_> = [(l, b), (l, t), (r, t), (r, b)]
         .iter()
         .map(|&c| {
@@ -396,16 +361,16 @@ pub fn render_pendulum(theta: f64, last_u: Option<f32>) -> Result<RgbFrame, Envs
 
     if let Some(u) = last_u {
         let size = (scale * (u as f64).abs() / 2.0) as f32;
-        draw_torque_arrow(&mut cv.pixmap, offset as f32, offset as f32, size, u > 0.0);
+        draw_torque_arrow(&mut cv.cv, offset as f32, offset as f32, size, u > 0.0);
     }
-    cv.circle(o, o, (0.05 * scale) as i64, (0, 0, 0));
+    cv.circle(o, o, (0.05 * scale) as i64, [0, 0, 0]);
     Ok(cv.into_frame())
 }
 
 /// Gymnasium's `assets/clockwise.png` (a 3/4 circle with an arrow head, 329x312), drawn
 /// as vector paths in final-image coordinates, `size` pixels square, centred at `(cx, cy)`,
 /// mirrored left-right when `mirror` (Gymnasium flips it for positive torque).
-fn draw_torque_arrow(pixmap: &mut Pixmap, cx: f32, cy: f32, size: f32, mirror: bool) {
+fn draw_torque_arrow(cv: &mut Canvas, cx: f32, cy: f32, size: f32, mirror: bool) {
     if size < 1.0 {
         return;
     }
@@ -419,70 +384,25 @@ fn draw_torque_arrow(pixmap: &mut Pixmap, cx: f32, cy: f32, size: f32, mirror: b
         (cx + (x - w / 2.0) * sx, cy + (y - h / 2.0) * sy)
     };
     // The arc runs clockwise on screen from 12 o'clock to about 9 o'clock.
-    let mut pb = PathBuilder::new();
     let steps = 48;
     let (start, end) = (-PI as f32 / 2.0, PI as f32 * 0.98);
-    for i in 0..=steps {
-        let a = start + (end - start) * i as f32 / steps as f32;
-        let (x, y) = map(acx + radius * a.cos(), acy + radius * a.sin());
-        if i == 0 {
-            pb.move_to(x, y);
-        } else {
-            pb.line_to(x, y);
-        }
-    }
-    let black = paint((0, 0, 0), true);
-    if let Some(path) = pb.finish() {
-        let stroke = Stroke {
-            width: 9.0 * sx.max(sy),
-            line_cap: LineCap::Butt,
-            ..Stroke::default()
-        };
-        pixmap.stroke_path(&path, &black, &stroke, Transform::identity(), None);
-    }
+    let arc: Vec<_> = (0..=steps)
+        .map(|i| {
+            let a = start + (end - start) * i as f32 / steps as f32;
+            map(acx + radius * a.cos(), acy + radius * a.sin())
+        })
+        .collect();
+    let black = [0, 0, 0];
+    cv.polyline(&arc, Pen::new(black, 9.0 * sx.max(sy)));
     // Arrow head pointing up at the left end of the arc.
-    let mut pb = PathBuilder::new();
-    let pts = [(22.0, 110.0), (45.0, 170.0), (22.0, 155.0), (0.0, 170.0)];
-    for (i, &(x, y)) in pts.iter().enumerate() {
-        let (x, y) = map(x, y);
-        if i == 0 {
-            pb.move_to(x, y);
-        } else {
-            pb.line_to(x, y);
-        }
-    }
-    pb.close();
-    if let Some(path) = pb.finish() {
-        pixmap.fill_path(
-            &path,
-            &black,
-            FillRule::Winding,
-            Transform::identity(),
-            None,
-        );
-    }
+    let head = [(22.0, 110.0), (45.0, 170.0), (22.0, 155.0), (0.0, 170.0)];
+    cv.fill_polygon(&head.map(|(x, y)| map(x, y)), black);
 }
 
 /// Encodes `frame` as an 8-bit RGB PNG.
 pub fn encode_png(frame: &RgbFrame) -> Result<Vec<u8>, EnvsError> {
-    check_frame(0, frame)?;
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, frame.width, frame.height);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().map_err(|e| EnvsError::Encode {
-            format: "PNG",
-            message: e.to_string(),
-        })?;
-        writer
-            .write_image_data(&frame.data)
-            .map_err(|e| EnvsError::Encode {
-                format: "PNG",
-                message: e.to_string(),
-            })?;
-    }
-    Ok(out)
+    rlforge_draw::encode_png(frame.width, frame.height, Channels::Rgb, &frame.data)
+        .map_err(from_draw)
 }
 
 /// Writes `frame` to `path` as PNG, atomically.
@@ -496,43 +416,15 @@ pub fn write_png(path: &Path, frame: &RgbFrame) -> Result<(), EnvsError> {
 /// Frames with at most 256 colours (most classic-control frames) keep their exact colours;
 /// others are quantised by NeuQuant. Every frame must have the first frame's size.
 pub fn encode_gif(frames: &[RgbFrame], fps: f64) -> Result<Vec<u8>, EnvsError> {
-    let first = frames.first().ok_or(EnvsError::NoFrames)?;
-    if !(fps.is_finite() && fps > 0.0) {
-        return Err(EnvsError::InvalidFps { fps });
-    }
-    let too_big = |d: u32| d == 0 || d > u16::MAX as u32;
-    if too_big(first.width) || too_big(first.height) {
-        return Err(EnvsError::Canvas {
-            width: first.width,
-            height: first.height,
-        });
-    }
-    let (w, h) = (first.width as u16, first.height as u16);
-    // GIF delays are in centiseconds; keep at least 2 (browsers slow down 0 and 1).
-    let delay = ((100.0 / fps).round() as u16).max(2);
-    let mut out = Vec::new();
-    {
-        let enc_err = |e: gif::EncodingError| EnvsError::Encode {
-            format: "GIF",
-            message: e.to_string(),
-        };
-        let mut enc = gif::Encoder::new(&mut out, w, h, &[]).map_err(enc_err)?;
-        enc.set_repeat(gif::Repeat::Infinite).map_err(enc_err)?;
-        for (index, f) in frames.iter().enumerate() {
-            check_frame(index, f)?;
-            if f.width != first.width || f.height != first.height {
-                return Err(EnvsError::FrameSize {
-                    index,
-                    expected: first.data.len(),
-                    found: f.data.len(),
-                });
-            }
-            let mut frame = gif::Frame::from_rgb_speed(w, h, &f.data, 10);
-            frame.delay = delay;
-            enc.write_frame(&frame).map_err(enc_err)?;
-        }
-    }
-    Ok(out)
+    let views: Vec<RgbImage<'_>> = frames
+        .iter()
+        .map(|f| RgbImage {
+            width: f.width,
+            height: f.height,
+            data: &f.data,
+        })
+        .collect();
+    rlforge_draw::encode_gif(&views, fps).map_err(from_draw)
 }
 
 /// Writes an animated GIF of `frames` to `path`, atomically.
@@ -541,25 +433,10 @@ pub fn write_gif(path: &Path, frames: &[RgbFrame], fps: f64) -> Result<(), EnvsE
     write_atomic(path, &bytes)
 }
 
-fn check_frame(index: usize, f: &RgbFrame) -> Result<(), EnvsError> {
-    let expected = f.width as usize * f.height as usize * 3;
-    if f.data.len() != expected || f.width == 0 || f.height == 0 {
-        return Err(EnvsError::FrameSize {
-            index,
-            expected,
-            found: f.data.len(),
-        });
-    }
-    Ok(())
-}
-
 /// Writes `bytes` to `path` through a temporary file in the same directory, fsync and
 /// rename, so readers never see a partial file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), EnvsError> {
-    rlforge_core::fs::write_atomic(path, bytes).map_err(|source| EnvsError::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+    rlforge_draw::write_atomic(path, bytes).map_err(from_draw)
 }
 
 // --- Toy text and grid worlds -----------------------------------------------------------
@@ -574,62 +451,6 @@ pub enum GridPalette {
     FrozenLake,
     /// Gymnasium CliffWalking: 60-pixel grass tiles, brown cliff, a flag at the goal.
     CliffWalking,
-}
-
-/// Fills an image-coordinate rectangle (y down).
-fn fill_rect(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, c: Rgb) {
-    if let Some(r) = Rect::from_xywh(x, y, w, h) {
-        pm.fill_rect(r, &paint(c, false), Transform::identity(), None);
-    }
-}
-
-/// Fills an image-coordinate polygon.
-fn fill_poly(pm: &mut Pixmap, pts: &[(f32, f32)], c: Rgb) {
-    let mut pb = PathBuilder::new();
-    for (i, &(x, y)) in pts.iter().enumerate() {
-        if i == 0 {
-            pb.move_to(x, y);
-        } else {
-            pb.line_to(x, y);
-        }
-    }
-    pb.close();
-    if let Some(path) = pb.finish() {
-        pm.fill_path(
-            &path,
-            &paint(c, true),
-            FillRule::Winding,
-            Transform::identity(),
-            None,
-        );
-    }
-}
-
-/// Fills an image-coordinate circle.
-fn fill_circle(pm: &mut Pixmap, x: f32, y: f32, r: f32, c: Rgb) {
-    if let Some(path) = PathBuilder::from_circle(x, y, r) {
-        pm.fill_path(
-            &path,
-            &paint(c, true),
-            FillRule::Winding,
-            Transform::identity(),
-            None,
-        );
-    }
-}
-
-fn pixmap_frame(pm: Pixmap) -> RgbFrame {
-    let (width, height) = (pm.width(), pm.height());
-    let data = pm
-        .data()
-        .chunks_exact(4)
-        .flat_map(|p| [p[0], p[1], p[2]])
-        .collect();
-    RgbFrame {
-        width,
-        height,
-        data,
-    }
 }
 
 /// What a terminal cell shows.
@@ -667,16 +488,12 @@ pub fn render_grid(
     };
     let (rows, cols) = (grid.n_rows() as u32, grid.n_cols() as u32);
     let (w, h) = (cols.saturating_mul(cs), rows.saturating_mul(cs));
-    let mut pm = Pixmap::new(w, h).ok_or(EnvsError::Canvas {
-        width: w,
-        height: h,
-    })?;
     let (free, line) = match palette {
-        GridPalette::Generic => ((238, 238, 238), (170, 170, 170)),
-        GridPalette::FrozenLake => ((204, 230, 248), (180, 200, 230)),
-        GridPalette::CliffWalking => ((214, 232, 196), (150, 170, 140)),
+        GridPalette::Generic => ([238, 238, 238], [170, 170, 170]),
+        GridPalette::FrozenLake => ([204, 230, 248], [180, 200, 230]),
+        GridPalette::CliffWalking => ([214, 232, 196], [150, 170, 140]),
     };
-    pm.fill(Color::from_rgba8(free.0, free.1, free.2, 255));
+    let mut pm = Canvas::new(w, h, free).map_err(from_draw)?;
     let csf = cs as f32;
     for r in 0..grid.n_rows() {
         for c in 0..grid.n_cols() {
@@ -686,10 +503,10 @@ pub fn render_grid(
                 continue;
             };
             match t.kind {
-                CellKind::Wall => fill_rect(&mut pm, x, y, csf, csf, (70, 70, 70)),
+                CellKind::Wall => pm.fill_rect(x, y, csf, csf, [70, 70, 70]),
                 CellKind::Reset => {
                     // A cliff: brown rock with a dark crack.
-                    fill_rect(&mut pm, x, y, csf, csf, (122, 84, 52));
+                    pm.fill_rect(x, y, csf, csf, [122, 84, 52]);
                     let crack = [
                         (x + 0.2 * csf, y + 0.1 * csf),
                         (x + 0.5 * csf, y + 0.45 * csf),
@@ -698,72 +515,57 @@ pub fn render_grid(
                         (x + 0.45 * csf, y + 0.6 * csf),
                         (x + 0.6 * csf, y + 0.5 * csf),
                     ];
-                    fill_poly(&mut pm, &crack, (70, 45, 25));
+                    pm.fill_polygon(&crack, [70, 45, 25]);
                 }
                 CellKind::Terminal => {
                     match terminal_look(t.symbol, t.reward.value(), palette) {
                         TerminalLook::Hole => {
-                            fill_rect(&mut pm, x, y, csf, csf, (150, 190, 225));
-                            fill_circle(&mut pm, cx, cy, 0.38 * csf, (24, 44, 92));
+                            pm.fill_rect(x, y, csf, csf, [150, 190, 225]);
+                            pm.fill_circle(cx, cy, 0.38 * csf, [24, 44, 92]);
                         }
                         TerminalLook::Fire => {
-                            fill_rect(&mut pm, x, y, csf, csf, (255, 222, 200));
+                            pm.fill_rect(x, y, csf, csf, [255, 222, 200]);
                             let flame = [
                                 (cx, y + 0.1 * csf),
                                 (x + 0.8 * csf, y + 0.75 * csf),
                                 (cx, y + 0.9 * csf),
                                 (x + 0.2 * csf, y + 0.75 * csf),
                             ];
-                            fill_poly(&mut pm, &flame, (230, 70, 20));
-                            fill_circle(&mut pm, cx, y + 0.7 * csf, 0.12 * csf, (255, 200, 40));
+                            pm.fill_polygon(&flame, [230, 70, 20]);
+                            pm.fill_circle(cx, y + 0.7 * csf, 0.12 * csf, [255, 200, 40]);
                         }
                         TerminalLook::Diamond => {
-                            fill_rect(&mut pm, x, y, csf, csf, (220, 240, 255));
+                            pm.fill_rect(x, y, csf, csf, [220, 240, 255]);
                             let gem = [
                                 (cx, y + 0.12 * csf),
                                 (x + 0.85 * csf, cy),
                                 (cx, y + 0.88 * csf),
                                 (x + 0.15 * csf, cy),
                             ];
-                            fill_poly(&mut pm, &gem, (40, 150, 230));
+                            pm.fill_polygon(&gem, [40, 150, 230]);
                         }
                         TerminalLook::Goal => {
                             // A gift box (FrozenLake) or a flag (elsewhere).
                             if palette == GridPalette::FrozenLake {
                                 let (bx, by, bs) = (x + 0.2 * csf, y + 0.3 * csf, 0.6 * csf);
-                                fill_rect(&mut pm, bx, by, bs, bs, (240, 190, 30));
-                                fill_rect(
-                                    &mut pm,
-                                    cx - 0.05 * csf,
-                                    by,
-                                    0.1 * csf,
-                                    bs,
-                                    (200, 30, 30),
-                                );
-                                fill_rect(
-                                    &mut pm,
-                                    bx,
-                                    by + 0.25 * csf,
-                                    bs,
-                                    0.1 * csf,
-                                    (200, 30, 30),
-                                );
+                                pm.fill_rect(bx, by, bs, bs, [240, 190, 30]);
+                                pm.fill_rect(cx - 0.05 * csf, by, 0.1 * csf, bs, [200, 30, 30]);
+                                pm.fill_rect(bx, by + 0.25 * csf, bs, 0.1 * csf, [200, 30, 30]);
                             } else {
-                                fill_rect(&mut pm, x, y, csf, csf, (255, 236, 160));
-                                fill_rect(
-                                    &mut pm,
+                                pm.fill_rect(x, y, csf, csf, [255, 236, 160]);
+                                pm.fill_rect(
                                     x + 0.3 * csf,
                                     y + 0.15 * csf,
                                     0.06 * csf,
                                     0.7 * csf,
-                                    (60, 60, 60),
+                                    [60, 60, 60],
                                 );
                                 let flag = [
                                     (x + 0.36 * csf, y + 0.15 * csf),
                                     (x + 0.8 * csf, y + 0.3 * csf),
                                     (x + 0.36 * csf, y + 0.45 * csf),
                                 ];
-                                fill_poly(&mut pm, &flag, (40, 170, 60));
+                                pm.fill_polygon(&flag, [40, 170, 60]);
                             }
                         }
                     }
@@ -772,32 +574,29 @@ pub fn render_grid(
                     if t.start {
                         // The start: a stool (FrozenLake) or a green tint.
                         if palette == GridPalette::FrozenLake {
-                            fill_rect(
-                                &mut pm,
+                            pm.fill_rect(
                                 x + 0.3 * csf,
                                 y + 0.55 * csf,
                                 0.4 * csf,
                                 0.1 * csf,
-                                (140, 90, 50),
+                                [140, 90, 50],
                             );
-                            fill_rect(
-                                &mut pm,
+                            pm.fill_rect(
                                 x + 0.33 * csf,
                                 y + 0.65 * csf,
                                 0.06 * csf,
                                 0.2 * csf,
-                                (140, 90, 50),
+                                [140, 90, 50],
                             );
-                            fill_rect(
-                                &mut pm,
+                            pm.fill_rect(
                                 x + 0.61 * csf,
                                 y + 0.65 * csf,
                                 0.06 * csf,
                                 0.2 * csf,
-                                (140, 90, 50),
+                                [140, 90, 50],
                             );
                         } else {
-                            fill_rect(&mut pm, x, y, csf, csf, (200, 235, 200));
+                            pm.fill_rect(x, y, csf, csf, [200, 235, 200]);
                         }
                     }
                 }
@@ -807,19 +606,19 @@ pub fn render_grid(
     // Tile borders.
     for c in 0..=cols {
         let x = (c * cs).min(w - 1) as f32;
-        fill_rect(&mut pm, x, 0.0, 1.0, h as f32, line);
+        pm.fill_rect(x, 0.0, 1.0, h as f32, line);
     }
     for r in 0..=rows {
         let y = (r * cs).min(h - 1) as f32;
-        fill_rect(&mut pm, 0.0, y, w as f32, 1.0, line);
+        pm.fill_rect(0.0, y, w as f32, 1.0, line);
     }
     if let Some((r, c)) = agent {
         let (cx, cy) = ((c as f32 + 0.5) * csf, (r as f32 + 0.5) * csf);
         // The agent: a red token with a white face.
-        fill_circle(&mut pm, cx, cy, 0.3 * csf, (200, 40, 40));
-        fill_circle(&mut pm, cx, cy - 0.05 * csf, 0.12 * csf, (255, 235, 220));
+        pm.fill_circle(cx, cy, 0.3 * csf, [200, 40, 40]);
+        pm.fill_circle(cx, cy - 0.05 * csf, 0.12 * csf, [255, 235, 220]);
     }
-    Ok(pixmap_frame(pm))
+    Ok(canvas_frame(pm))
 }
 
 /// Gymnasium Taxi's picture of state `((row * 5 + col) * 5 + passenger) * 4 + destination`:
@@ -838,16 +637,12 @@ pub fn render_taxi_frame(state: usize) -> Result<RgbFrame, EnvsError> {
         "|Y| : |B: |",
         "+---------+",
     ];
-    const COLORS: [Rgb; 4] = [(255, 0, 0), (0, 255, 0), (255, 255, 0), (0, 0, 255)];
+    const COLORS: [Rgb; 4] = [[255, 0, 0], [0, 255, 0], [255, 255, 0], [0, 0, 255]];
     const CS: f32 = 50.0;
     let (row, col, pass, dest) = taxi_decode(state);
-    let mut pm = Pixmap::new(550, 350).ok_or(EnvsError::Canvas {
-        width: 550,
-        height: 350,
-    })?;
-    let road: Rgb = (206, 206, 206);
-    pm.fill(Color::from_rgba8(road.0, road.1, road.2, 255));
-    let wall: Rgb = (80, 80, 90);
+    let road: Rgb = [206, 206, 206];
+    let mut pm = Canvas::new(550, 350, road).map_err(from_draw)?;
+    let wall: Rgb = [80, 80, 90];
     // The tile of taxi cell (r, c) is map character (1 + r, 2 c + 1).
     let tile = |r: usize, c: usize| ((2 * c + 1) as f32 * CS, (1 + r) as f32 * CS);
     for (y, line) in MAP.iter().enumerate() {
@@ -855,9 +650,9 @@ pub fn render_taxi_frame(state: usize) -> Result<RgbFrame, EnvsError> {
             let (px, py) = (x as f32 * CS, y as f32 * CS);
             let border = y == 0 || y == 6 || x == 0 || x == 10;
             if border {
-                fill_rect(&mut pm, px, py, CS, CS, wall);
+                pm.fill_rect(px, py, CS, CS, wall);
             } else if ch == b'|' {
-                fill_rect(&mut pm, px + 0.38 * CS, py, 0.24 * CS, CS, wall);
+                pm.fill_rect(px + 0.38 * CS, py, 0.24 * CS, CS, wall);
             }
         }
     }
@@ -866,77 +661,57 @@ pub fn render_taxi_frame(state: usize) -> Result<RgbFrame, EnvsError> {
         let (x, y) = tile(r, c);
         let k = COLORS[i];
         let blend = |a: u8, b: u8| ((u16::from(a) + u16::from(b)) / 2) as u8;
-        let tint = (blend(k.0, road.0), blend(k.1, road.1), blend(k.2, road.2));
-        fill_rect(&mut pm, x, y, CS, CS, tint);
+        let tint = [
+            blend(k[0], road[0]),
+            blend(k[1], road[1]),
+            blend(k[2], road[2]),
+        ];
+        pm.fill_rect(x, y, CS, CS, tint);
     }
     // Destination: a house in the destination's colour.
     let (dx, dy) = tile(TAXI_LOCS[dest].0, TAXI_LOCS[dest].1);
     let k = COLORS[dest];
-    fill_rect(
-        &mut pm,
+    pm.fill_rect(
         dx + 0.2 * CS,
         dy + 0.45 * CS,
         0.6 * CS,
         0.45 * CS,
-        (60, 40, 30),
+        [60, 40, 30],
     );
-    fill_rect(
-        &mut pm,
-        dx + 0.26 * CS,
-        dy + 0.5 * CS,
-        0.48 * CS,
-        0.35 * CS,
-        k,
-    );
-    fill_poly(
-        &mut pm,
+    pm.fill_rect(dx + 0.26 * CS, dy + 0.5 * CS, 0.48 * CS, 0.35 * CS, k);
+    pm.fill_polygon(
         &[
             (dx + 0.1 * CS, dy + 0.47 * CS),
             (dx + 0.5 * CS, dy + 0.1 * CS),
             (dx + 0.9 * CS, dy + 0.47 * CS),
         ],
-        (60, 40, 30),
+        [60, 40, 30],
     );
     // The taxi.
     let (tx, ty) = tile(row, col);
-    fill_rect(
-        &mut pm,
+    pm.fill_rect(
         tx + 0.08 * CS,
         ty + 0.3 * CS,
         0.84 * CS,
         0.45 * CS,
-        (250, 200, 20),
+        [250, 200, 20],
     );
-    fill_rect(
-        &mut pm,
+    pm.fill_rect(
         tx + 0.25 * CS,
         ty + 0.15 * CS,
         0.5 * CS,
         0.2 * CS,
-        (250, 200, 20),
+        [250, 200, 20],
     );
-    fill_rect(
-        &mut pm,
+    pm.fill_rect(
         tx + 0.3 * CS,
         ty + 0.19 * CS,
         0.4 * CS,
         0.14 * CS,
-        (120, 170, 210),
+        [120, 170, 210],
     );
-    fill_circle(
-        &mut pm,
-        tx + 0.28 * CS,
-        ty + 0.78 * CS,
-        0.1 * CS,
-        (30, 30, 30),
-    );
-    fill_circle(
-        &mut pm,
-        tx + 0.72 * CS,
-        ty + 0.78 * CS,
-        0.1 * CS,
-        (30, 30, 30),
-    );
+    pm.fill_circle(tx + 0.28 * CS, ty + 0.78 * CS, 0.1 * CS, [30, 30, 30]);
+    pm.fill_circle(tx + 0.72 * CS, ty + 0.78 * CS, 0.1 * CS, [30, 30, 30]);
     // The passenger: waiting at a stop, or a head in the taxi's window.
     if pass < 4 {
         let (px, py) = tile(TAXI_LOCS[pass].0, TAXI_LOCS[pass].1);
@@ -946,31 +721,18 @@ pub fn render_taxi_frame(state: usize) -> Result<RgbFrame, EnvsError> {
         } else {
             (px, py)
         };
-        fill_circle(
-            &mut pm,
-            px + 0.5 * CS,
-            py + 0.25 * CS,
-            0.12 * CS,
-            (240, 190, 150),
-        );
-        fill_rect(
-            &mut pm,
+        pm.fill_circle(px + 0.5 * CS, py + 0.25 * CS, 0.12 * CS, [240, 190, 150]);
+        pm.fill_rect(
             px + 0.38 * CS,
             py + 0.38 * CS,
             0.24 * CS,
             0.42 * CS,
-            (40, 60, 160),
+            [40, 60, 160],
         );
     } else {
-        fill_circle(
-            &mut pm,
-            tx + 0.5 * CS,
-            ty + 0.26 * CS,
-            0.08 * CS,
-            (240, 190, 150),
-        );
+        pm.fill_circle(tx + 0.5 * CS, ty + 0.26 * CS, 0.08 * CS, [240, 190, 150]);
     }
-    Ok(pixmap_frame(pm))
+    Ok(canvas_frame(pm))
 }
 
 #[cfg(test)]

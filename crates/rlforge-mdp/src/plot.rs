@@ -1,6 +1,6 @@
-//! PNG heatmaps of a grid world's state values with policy arrows, drawn with tiny-skia
-//! (pure Rust) and labelled with a built-in 5x7 bitmap font, so no font files or system
-//! libraries are needed.
+//! PNG heatmaps of a grid world's state values with policy arrows, drawn and encoded with
+//! `rlforge-draw` (its canvas and 5x7 bitmap font, so no font files or system libraries are
+//! needed).
 //!
 //! Colours follow ColorBrewer's diverging RdBu scale, symmetric about 0: red for negative
 //! values, blue for positive, white for 0, scaled by the largest |V| over the free
@@ -9,11 +9,9 @@
 
 use crate::error::{MdpError, Result};
 use crate::grid::{CellKind, GridWorld};
+use rlforge_draw::font::text_width;
+use rlforge_draw::{Canvas, DrawError, INK, Pen, Rgb, WHITE};
 use std::path::Path;
-use tiny_skia::{FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
-
-/// An RGB colour.
-pub type Rgb = [u8; 3];
 
 /// ColorBrewer RdBu (9 classes), from −1 (red) to +1 (blue).
 const RDBU: [Rgb; 9] = [
@@ -27,10 +25,8 @@ const RDBU: [Rgb; 9] = [
     [67, 147, 195],
     [33, 102, 172],
 ];
-const BACKGROUND: Rgb = [255, 255, 255];
 const GRID_LINE: Rgb = [190, 190, 190];
 const WALL: Rgb = [64, 64, 64];
-const INK: Rgb = [25, 25, 25];
 const INK_LIGHT: Rgb = [250, 250, 250];
 
 /// The colour of `t` in [−1, 1] on the RdBu scale (clamped; NaN is grey).
@@ -55,193 +51,53 @@ fn ink_on(c: Rgb) -> Rgb {
     if luminance(c) > 0.55 { INK } else { INK_LIGHT }
 }
 
-fn paint(c: Rgb) -> Paint<'static> {
-    let mut p = Paint::default();
-    p.set_color_rgba8(c[0], c[1], c[2], 255);
-    p.anti_alias = true;
-    p
-}
-
-fn fill_rect(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, c: Rgb) {
-    if let Some(r) = Rect::from_xywh(x, y, w, h) {
-        let mut p = paint(c);
-        p.anti_alias = false;
-        pm.fill_rect(r, &p, Transform::identity(), None);
-    }
-}
-
-/// 5x7 glyphs, one `u8` per row, bit 4 the leftmost pixel (the font of [`draw_text`]).
-const FONT: [(char, [u8; 7]); 48] = [
-    ('0', [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E]),
-    ('1', [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E]),
-    ('2', [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F]),
-    ('3', [0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E]),
-    ('4', [0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02]),
-    ('5', [0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E]),
-    ('6', [0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E]),
-    ('7', [0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08]),
-    ('8', [0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E]),
-    ('9', [0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C]),
-    ('A', [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11]),
-    ('B', [0x1E, 0x11, 0x11, 0x1E, 0x11, 0x11, 0x1E]),
-    ('C', [0x0E, 0x11, 0x10, 0x10, 0x10, 0x11, 0x0E]),
-    ('D', [0x1C, 0x12, 0x11, 0x11, 0x11, 0x12, 0x1C]),
-    ('E', [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x1F]),
-    ('F', [0x1F, 0x10, 0x10, 0x1E, 0x10, 0x10, 0x10]),
-    ('G', [0x0E, 0x11, 0x10, 0x17, 0x11, 0x11, 0x0F]),
-    ('H', [0x11, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11]),
-    ('I', [0x0E, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E]),
-    ('J', [0x07, 0x02, 0x02, 0x02, 0x02, 0x12, 0x0C]),
-    ('K', [0x11, 0x12, 0x14, 0x18, 0x14, 0x12, 0x11]),
-    ('L', [0x10, 0x10, 0x10, 0x10, 0x10, 0x10, 0x1F]),
-    ('M', [0x11, 0x1B, 0x15, 0x15, 0x11, 0x11, 0x11]),
-    ('N', [0x11, 0x11, 0x19, 0x15, 0x13, 0x11, 0x11]),
-    ('O', [0x0E, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E]),
-    ('P', [0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10, 0x10]),
-    ('Q', [0x0E, 0x11, 0x11, 0x11, 0x15, 0x12, 0x0D]),
-    ('R', [0x1E, 0x11, 0x11, 0x1E, 0x14, 0x12, 0x11]),
-    ('S', [0x0F, 0x10, 0x10, 0x0E, 0x01, 0x01, 0x1E]),
-    ('T', [0x1F, 0x04, 0x04, 0x04, 0x04, 0x04, 0x04]),
-    ('U', [0x11, 0x11, 0x11, 0x11, 0x11, 0x11, 0x0E]),
-    ('V', [0x11, 0x11, 0x11, 0x11, 0x11, 0x0A, 0x04]),
-    ('W', [0x11, 0x11, 0x11, 0x15, 0x15, 0x15, 0x0A]),
-    ('X', [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11]),
-    ('Y', [0x11, 0x11, 0x0A, 0x04, 0x04, 0x04, 0x04]),
-    ('Z', [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F]),
-    ('-', [0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00]),
-    ('+', [0x00, 0x04, 0x04, 0x1F, 0x04, 0x04, 0x00]),
-    ('=', [0x00, 0x00, 0x1F, 0x00, 0x1F, 0x00, 0x00]),
-    ('(', [0x02, 0x04, 0x08, 0x08, 0x08, 0x04, 0x02]),
-    (')', [0x08, 0x04, 0x02, 0x02, 0x02, 0x04, 0x08]),
-    ('/', [0x01, 0x01, 0x02, 0x04, 0x08, 0x10, 0x10]),
-    ('#', [0x0A, 0x0A, 0x1F, 0x0A, 0x1F, 0x0A, 0x0A]),
-    ('?', [0x0E, 0x11, 0x01, 0x02, 0x04, 0x00, 0x04]),
-    ('*', [0x00, 0x04, 0x15, 0x0E, 0x15, 0x04, 0x00]),
-    (' ', [0x00; 7]),
-    // Narrow glyphs: two columns wide (see `glyph`).
-    ('.', [0x00, 0x00, 0x00, 0x00, 0x00, 0x18, 0x18]),
-    (':', [0x00, 0x18, 0x18, 0x00, 0x18, 0x18, 0x00]),
-];
-
-/// The bitmap of `c` (lower case drawn as upper case; unknown characters as `?`) and its
-/// width in font pixels.
-pub fn glyph(c: char) -> ([u8; 7], u32) {
-    let c = c.to_ascii_uppercase();
-    let bits = FONT
-        .iter()
-        .find(|(g, _)| *g == c)
-        .or_else(|| FONT.iter().find(|(g, _)| *g == '?'));
-    let bits = bits.map_or([0; 7], |(_, b)| *b);
-    (bits, if matches!(c, '.' | ':') { 2 } else { 5 })
-}
-
-/// Width in pixels of `text` at `scale` (one font pixel of spacing between glyphs).
-pub fn text_width(text: &str, scale: u32) -> u32 {
-    let w: u32 = text.chars().map(|c| (glyph(c).1 + 1) * scale).sum();
-    w.saturating_sub(scale)
-}
-
-/// Draws `text` with its top-left corner at (x, y), in the built-in 5x7 font magnified
-/// `scale` times (glyphs are 7 `scale` pixels high).
-pub fn draw_text(pm: &mut Pixmap, text: &str, x: f32, y: f32, scale: u32, c: Rgb) {
-    let s = scale as f32;
-    let mut pen = x;
-    for ch in text.chars() {
-        let (bits, w) = glyph(ch);
-        for (row, b) in bits.iter().enumerate() {
-            for col in 0..w {
-                if b & (0x10 >> col) != 0 {
-                    fill_rect(pm, pen + col as f32 * s, y + row as f32 * s, s, s, c);
-                }
-            }
-        }
-        pen += (w + 1) as f32 * s;
-    }
-}
-
-/// Draws `text` centred on (cx, cy).
-pub fn draw_text_centred(pm: &mut Pixmap, text: &str, cx: f32, cy: f32, scale: u32, c: Rgb) {
-    let w = text_width(text, scale) as f32;
-    let h = 7.0 * scale as f32;
-    draw_text(
-        pm,
-        text,
-        (cx - w / 2.0).round(),
-        (cy - h / 2.0).round(),
-        scale,
-        c,
-    );
-}
-
 /// An arrow of length `len` centred on (cx, cy), pointing along (dx, dy) (a unit step).
-fn draw_arrow(pm: &mut Pixmap, cx: f32, cy: f32, (dx, dy): (f32, f32), len: f32, c: Rgb) {
+fn draw_arrow(cv: &mut Canvas, cx: f32, cy: f32, (dx, dy): (f32, f32), len: f32, c: Rgb) {
     let half = len / 2.0;
     let head = len * 0.38;
     let (tx, ty) = (cx + dx * half, cy + dy * half);
     let (bx, by) = (cx - dx * half, cy - dy * half);
     // Perpendicular of the direction, for the head's width.
     let (px, py) = (-dy, dx);
-    let stroke = Stroke {
-        width: (len * 0.11).max(1.5),
-        line_cap: LineCap::Round,
-        line_join: LineJoin::Round,
-        ..Stroke::default()
-    };
-    let mut pb = PathBuilder::new();
-    pb.move_to(bx, by);
-    pb.line_to(tx - dx * head * 0.6, ty - dy * head * 0.6);
-    if let Some(path) = pb.finish() {
-        pm.stroke_path(&path, &paint(c), &stroke, Transform::identity(), None);
-    }
-    let mut pb = PathBuilder::new();
-    pb.move_to(tx, ty);
-    pb.line_to(
-        tx - dx * head + px * head * 0.55,
-        ty - dy * head + py * head * 0.55,
+    let shaft = [(bx, by), (tx - dx * head * 0.6, ty - dy * head * 0.6)];
+    cv.polyline(&shaft, Pen::new(c, (len * 0.11).max(1.5)).round());
+    cv.fill_polygon(
+        &[
+            (tx, ty),
+            (
+                tx - dx * head + px * head * 0.55,
+                ty - dy * head + py * head * 0.55,
+            ),
+            (
+                tx - dx * head - px * head * 0.55,
+                ty - dy * head - py * head * 0.55,
+            ),
+        ],
+        c,
     );
-    pb.line_to(
-        tx - dx * head - px * head * 0.55,
-        ty - dy * head - py * head * 0.55,
-    );
-    pb.close();
-    if let Some(path) = pb.finish() {
-        pm.fill_path(
-            &path,
-            &paint(c),
-            FillRule::Winding,
-            Transform::identity(),
-            None,
-        );
-    }
 }
 
 /// Diagonal hatching (slope −1, lines `gap` apart) over the square (x, y, w, w).
-fn draw_hatch(pm: &mut Pixmap, x: f32, y: f32, w: f32, gap: f32, c: Rgb) {
-    let mut pb = PathBuilder::new();
+fn draw_hatch(cv: &mut Canvas, x: f32, y: f32, w: f32, gap: f32, c: Rgb) {
+    let mut lines = Vec::new();
     let mut o = gap;
     while o < 2.0 * w {
         // The line x' + y' = o inside the square, clipped to its sides.
-        pb.move_to(x + o.min(w), y + (o - w).max(0.0));
-        pb.line_to(x + (o - w).max(0.0), y + o.min(w));
+        lines.push((
+            (x + o.min(w), y + (o - w).max(0.0)),
+            (x + (o - w).max(0.0), y + o.min(w)),
+        ));
         o += gap;
     }
-    let mut p = paint(c);
-    p.set_color_rgba8(c[0], c[1], c[2], 60);
-    let stroke = Stroke {
-        width: (w / 40.0).max(1.0),
-        ..Stroke::default()
-    };
-    if let Some(path) = pb.finish() {
-        pm.stroke_path(&path, &p, &stroke, Transform::identity(), None);
-    }
+    cv.segments(&lines, Pen::new(c, (w / 40.0).max(1.0)).alpha(60));
 }
 
 /// A square frame of thickness `t` inside the rectangle (x, y, w, w).
-fn draw_frame(pm: &mut Pixmap, x: f32, y: f32, w: f32, t: f32, c: Rgb) {
-    fill_rect(pm, x, y, w, t, c);
-    fill_rect(pm, x, y + w - t, w, t, c);
-    fill_rect(pm, x, y, t, w, c);
-    fill_rect(pm, x + w - t, y, t, w, c);
+fn draw_frame(cv: &mut Canvas, x: f32, y: f32, w: f32, t: f32, c: Rgb) {
+    cv.fill_rect(x, y, w, t, c);
+    cv.fill_rect(x, y + w - t, w, t, c);
+    cv.fill_rect(x, y, t, w, c);
+    cv.fill_rect(x + w - t, y, t, w, c);
 }
 
 /// `v` with as many decimals (3 down to 0) as fit in `room` pixels at `scale`.
@@ -334,8 +190,8 @@ pub fn heatmap_layout(grid: &GridWorld) -> HeatmapLayout {
     }
 }
 
-/// Draws the heatmap into a pixmap.
-fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>) -> Result<Pixmap> {
+/// Draws the heatmap.
+fn heatmap_canvas(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>) -> Result<Canvas> {
     if v.len() != grid.n_states() {
         return Err(shape("value table", grid, v.len()));
     }
@@ -363,15 +219,13 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
     let margin = MARGIN;
     let title = title(grid);
     let bar_h = 14u32;
-    let mut pm = Pixmap::new(width, height).ok_or_else(|| MdpError::BadParameter {
+    let mut cv = Canvas::new(width, height, WHITE).map_err(|_| MdpError::BadParameter {
         name: "heatmap size",
         value: format!("{width}x{height}"),
         expected: "a non-empty image that fits in memory".into(),
     })?;
-    let [r, g, b] = BACKGROUND;
-    pm.fill(tiny_skia::Color::from_rgba8(r, g, b, 255));
     if !title.is_empty() {
-        draw_text(&mut pm, &title, margin as f32, margin as f32, 2, INK);
+        cv.text(&title, margin as f32, margin as f32, 2, INK);
     }
 
     // The colour scale: symmetric about 0, set by the largest |V| of the cells an agent can
@@ -385,8 +239,7 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
 
     let (x0, y0) = (grid_x as f32, grid_y as f32);
     let cf = cell as f32;
-    fill_rect(
-        &mut pm,
+    cv.fill_rect(
         x0 - 1.0,
         y0 - 1.0,
         nc as f32 * cf + 2.0,
@@ -399,19 +252,19 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
             // One pixel of grid line on every side.
             let (ix, iy, iw) = (x + 1.0, y + 1.0, cf - 2.0);
             let (Some(s), Some(ty)) = (grid.state_at(row, col), grid.cell_type(row, col)) else {
-                fill_rect(&mut pm, ix, iy, iw, iw, WALL);
+                cv.fill_rect(ix, iy, iw, iw, WALL);
                 continue;
             };
             let (cx, cy) = (x + cf / 2.0, y + cf / 2.0);
             if matches!(ty.kind, CellKind::Terminal | CellKind::Reset) {
                 let reward = ty.reward.value();
                 let c = colormap(reward / vmax);
-                fill_rect(&mut pm, ix, iy, iw, iw, c);
+                cv.fill_rect(ix, iy, iw, iw, c);
                 if ty.kind == CellKind::Reset {
                     // Hatched: a cell that sends the agent back, never one it stays on.
-                    draw_hatch(&mut pm, ix, iy, iw, cf / 4.0, ink_on(c));
+                    draw_hatch(&mut cv, ix, iy, iw, cf / 4.0, ink_on(c));
                 }
-                draw_frame(&mut pm, ix, iy, iw, (cf * 0.06).max(2.0), ink_on(c));
+                draw_frame(&mut cv, ix, iy, iw, (cf * 0.06).max(2.0), ink_on(c));
                 let label = signed(reward);
                 let big = if text_width(&label, scale * 2) + 8 <= cell {
                     scale * 2
@@ -419,23 +272,23 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
                     scale
                 };
                 if text_width(&label, big) + 4 <= cell {
-                    draw_text_centred(&mut pm, &label, cx, cy, big, ink_on(c));
+                    cv.text_centred(&label, cx, cy, big, ink_on(c));
                 }
             } else {
                 let c = colormap(v[s] / vmax);
-                fill_rect(&mut pm, ix, iy, iw, iw, c);
+                cv.fill_rect(ix, iy, iw, iw, c);
                 let ink = ink_on(c);
                 let action = policy
                     .and_then(|p| p[s])
                     .and_then(|a| grid.action_direction(a));
                 let label_y = if action.is_some() { y + cf * 0.78 } else { cy };
                 if let Some(text) = value_label(v[s], cell - 8, scale).filter(|_| cell >= 40) {
-                    draw_text_centred(&mut pm, &text, cx, label_y, scale, ink);
+                    cv.text_centred(&text, cx, label_y, scale, ink);
                 }
                 if let Some(d) = action {
                     let (dr, dc) = d.delta();
                     let ay = if cell >= 40 { y + cf * 0.4 } else { cy };
-                    draw_arrow(&mut pm, cx, ay, (dc as f32, dr as f32), cf * 0.42, ink);
+                    draw_arrow(&mut cv, cx, ay, (dc as f32, dr as f32), cf * 0.42, ink);
                 }
             }
             // The map symbol in the corner, for cells that are more than plain floor.
@@ -447,14 +300,7 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
                     ink_on(colormap(v[s] / vmax))
                 };
                 let inset = (cf * 0.06).max(2.0) + 3.0;
-                draw_text(
-                    &mut pm,
-                    &ty.symbol.to_string(),
-                    ix + inset,
-                    iy + inset,
-                    scale,
-                    ink,
-                );
+                cv.text(&ty.symbol.to_string(), ix + inset, iy + inset, scale, ink);
             }
         }
     }
@@ -463,8 +309,7 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
     let bar_w = (nc * cell).clamp(240, 480);
     let bx = ((width - bar_w) / 2) as f32;
     let by = y0 + nr as f32 * cf + 18.0;
-    fill_rect(
-        &mut pm,
+    cv.fill_rect(
         bx - 1.0,
         by - 1.0,
         bar_w as f32 + 2.0,
@@ -473,22 +318,21 @@ fn heatmap_pixmap(grid: &GridWorld, v: &[f64], policy: Option<&[Option<usize>]>)
     );
     for i in 0..bar_w {
         let t = (i as f64 + 0.5) / bar_w as f64 * 2.0 - 1.0;
-        fill_rect(&mut pm, bx + i as f32, by, 1.0, bar_h as f32, colormap(t));
+        cv.fill_rect(bx + i as f32, by, 1.0, bar_h as f32, colormap(t));
     }
     let ly = by + bar_h as f32 + 10.0;
     let lo = tidy(format!("{:.3}", -vmax));
     let hi = format!("+{}", tidy(format!("{vmax:.3}")));
-    draw_text(&mut pm, &lo, bx, ly, 2, INK);
-    draw_text_centred(&mut pm, "0", bx + bar_w as f32 / 2.0, ly + 7.0, 2, INK);
-    draw_text(
-        &mut pm,
+    cv.text(&lo, bx, ly, 2, INK);
+    cv.text_centred("0", bx + bar_w as f32 / 2.0, ly + 7.0, 2, INK);
+    cv.text(
         &hi,
         bx + bar_w as f32 - text_width(&hi, 2) as f32,
         ly,
         2,
         INK,
     );
-    Ok(pm)
+    Ok(cv)
 }
 
 /// The heatmap as PNG bytes: V per cell on a diverging colour scale, value labels, policy
@@ -499,22 +343,12 @@ pub fn heatmap_png_bytes(
     v: &[f64],
     policy: Option<&[Option<usize>]>,
 ) -> Result<Vec<u8>> {
-    let pm = heatmap_pixmap(grid, v, policy)?;
-    let (w, h) = (pm.width(), pm.height());
-    // Every pixel is opaque, so premultiplied and straight RGBA agree; demultiply anyway.
-    let rgba = pm.take_demultiplied();
-    let mut out = Vec::new();
-    let encode = |e: png::EncodingError| MdpError::Io {
-        path: "<png encoder>".into(),
-        message: e.to_string(),
-    };
-    let mut enc = png::Encoder::new(&mut out, w, h);
-    enc.set_color(png::ColorType::Rgba);
-    enc.set_depth(png::BitDepth::Eight);
-    let mut writer = enc.write_header().map_err(encode)?;
-    writer.write_image_data(&rgba).map_err(encode)?;
-    writer.finish().map_err(encode)?;
-    Ok(out)
+    heatmap_canvas(grid, v, policy)?
+        .into_png()
+        .map_err(|e: DrawError| MdpError::Io {
+            path: "<png encoder>".into(),
+            message: e.to_string(),
+        })
 }
 
 /// Writes the heatmap of [`heatmap_png_bytes`] to `path`, atomically: a temporary file in
@@ -539,16 +373,6 @@ mod tests {
         assert_eq!(colormap(0.0), RDBU[4]);
         assert_eq!(colormap(1.0), RDBU[8]);
         assert_eq!(colormap(7.0), RDBU[8]);
-    }
-
-    #[test]
-    fn every_digit_and_letter_has_a_glyph() {
-        let q = glyph('?').0;
-        for c in "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZ+-.=:()/#".chars() {
-            assert!(c == '?' || glyph(c).0 != q, "{c} falls back to ?");
-        }
-        assert_eq!(glyph('a'), glyph('A'));
-        assert_eq!(text_width("0.5", 1), 5 + 1 + 2 + 1 + 5);
     }
 
     #[test]
@@ -583,7 +407,7 @@ mod tests {
             .map(|s| (s % 5 != 4).then_some(s % 4))
             .collect();
         let rgba = |g: &GridWorld, v: &[f64], p: &[Option<usize>]| {
-            heatmap_pixmap(g, v, Some(p)).unwrap().take_demultiplied()
+            heatmap_canvas(g, v, Some(p)).unwrap().into_rgba()
         };
         let got = [
             fnv1a64(&rgba(&g, &v, &pi)),
