@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Stable-Baselines3 reference learning curves and throughput for PPO and A2C on CartPole-v1.
 
-Writes crates/rlforge-agents/tests/data/sb3/cartpole_curves.json, the peer numbers that
+Writes crates/rlforge-run/tests/data/sb3/cartpole_curves.json, the peer numbers that
 issue 4 compares rlforge against (sample efficiency: median eval curve over 40 seeds, with
 the first 5 and 20 also compared on their own; speed: training env-steps/s
 and time-to-solve, measured on the same machine, for the first 5 seeds).

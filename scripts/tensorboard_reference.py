@@ -2,7 +2,7 @@
 
 Writes the scalars below with TensorBoard's own protobuf classes and RecordWriter
 (`pip install tensorboard`, tested with 2.22.0), at fixed wall times, to
-crates/rlforge-agents/tests/data/tensorboard/reference.tfevents. The Rust test
+crates/rlforge-run/tests/data/tensorboard/reference.tfevents. The Rust test
 `tensorboard_bytes_equal_the_python_reference` writes the same events and asserts byte
 equality. With `--read FILE`, parses FILE back with TensorBoard's reader instead and
 prints every scalar (used once on a file written by rlforge).
@@ -61,6 +61,6 @@ if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--read":
         read(sys.argv[2])
     else:
-        out = Path(__file__).resolve().parent.parent / "crates/rlforge-agents/tests/data/tensorboard/reference.tfevents"
+        out = Path(__file__).resolve().parent.parent / "crates/rlforge-run/tests/data/tensorboard/reference.tfevents"
         out.write_bytes(reference_bytes())
         print(f"wrote {out} ({out.stat().st_size} bytes)")

@@ -14,11 +14,10 @@
 //! | [`train`] | vector-env construction, [`UpdateMetrics`](train::UpdateMetrics), the [`Callback`](train::Callback) hook with early stop, [`TrainResult`](train::TrainResult) |
 //! | [`tabular`] | a trained agent on a tabular MDP against value iteration and exact `V^π` |
 //! | [`algo`] | [`Algo`](algo::Algo) names and [`AlgoConfig`](algo::AlgoConfig): one front over every algorithm's config and `train_with` |
-//! | [`presets`] | embedded `presets/<algo>/<EnvId>.toml` hyperparameters (rl-zoo style), defaults otherwise |
-//! | [`runlog`] | the run folder: `config.toml`, `run.json`, checkpoints, `metrics.csv`, `eval.csv`, TensorBoard events, `curve.png` |
-//! | [`tensorboard`] | a TFRecord / `Event` protobuf writer of scalar summaries |
-//! | [`plot`] | PNG line charts (series, min-max bands, axes, legend) with tiny-skia |
-//! | [`config`] | `--set key=value` overrides (`set_field`) and range checks |
+//! | [`config`] | `--set key=value` overrides (`set_field`), key aliases, range checks, [`RunConfig`](config::RunConfig) |
+//!
+//! Run folders, presets, TensorBoard events and curves live in `rlforge-run`, apart from the
+//! algorithms.
 //!
 //! Every `train(config, seed)` is a pure function of its arguments: bit-identical results
 //! run to run and at any env thread count (A3C: with one worker; with several, the order in
@@ -48,15 +47,11 @@ pub mod config;
 pub mod error;
 pub mod eval;
 pub mod gae;
-pub mod plot;
 pub mod policy;
 pub mod ppo;
-pub mod presets;
 pub mod reinforce;
 pub mod rollout;
-pub mod runlog;
 pub mod tabular;
-pub mod tensorboard;
 pub mod train;
 
 pub use error::{AgentsError, Result};

@@ -24,9 +24,9 @@ use rlforge_agents::eval::evaluate;
 use rlforge_agents::ppo::{self, PpoConfig};
 use rlforge_agents::train::{AgentView, Callback, Control, RunOptions, TrainResult, UpdateMetrics};
 
-const PPO_PENDULUM: &str = include_str!("../presets/ppo/Pendulum-v1.toml");
-const PPO_ACROBOT: &str = include_str!("../presets/ppo/Acrobot-v1.toml");
-const A2C_PENDULUM: &str = include_str!("../presets/a2c/Pendulum-v1.toml");
+const PPO_PENDULUM: &str = include_str!("../../rlforge-run/presets/ppo/Pendulum-v1.toml");
+const PPO_ACROBOT: &str = include_str!("../../rlforge-run/presets/ppo/Acrobot-v1.toml");
+const A2C_PENDULUM: &str = include_str!("../../rlforge-run/presets/a2c/Pendulum-v1.toml");
 
 /// Seeds of the measurements.
 const SEEDS: [u64; 5] = [0, 1, 2, 3, 4];

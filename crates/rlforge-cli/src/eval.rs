@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use rlforge_agents::eval::evaluate;
-use rlforge_agents::runlog::EvalSummary;
 use rlforge_envs::registry;
+use rlforge_run::runlog::EvalSummary;
 use serde_json::json;
 
 use crate::output::{num, print, print_json};

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use rlforge_agents::plot::{LineChart, PALETTE, Series};
-use rlforge_agents::runlog::RunDir;
+use rlforge_run::plot::{LineChart, PALETTE, Series};
+use rlforge_run::runlog::RunDir;
 
 use crate::output::print;
 

@@ -4,8 +4,8 @@
 use std::process::ExitCode;
 
 use rlforge_agents::algo::Algo;
-use rlforge_agents::presets::{self, Source};
 use rlforge_envs::registry;
+use rlforge_run::presets::{self, Source};
 
 use crate::output::print;
 use crate::train::parse_algo;

@@ -5,9 +5,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use rlforge_agents::runlog::{self, RunDir};
 use rlforge_agents::{policy::Policy, rollout::Normalizer};
 use rlforge_core::{Action, Rng};
+use rlforge_run::runlog::{self, RunDir};
 
 /// A policy loaded from a run folder.
 #[derive(Clone, Debug)]
@@ -95,10 +95,10 @@ impl RunPolicy {
 mod tests {
     use super::*;
     use rlforge_agents::algo::Algo;
-    use rlforge_agents::runlog::{EvalSettings, RunInfo, RunLogger};
     use rlforge_agents::train::RunOptions;
     use rlforge_core::Env;
     use rlforge_envs::registry::{MakeOptions, make};
+    use rlforge_run::runlog::{EvalSettings, RunInfo, RunLogger};
 
     /// Trains a tiny PPO run into a folder, then checks that the loaded policy's actions
     /// equal the trained policy's on a rollout, and that its evaluation matches the run's.

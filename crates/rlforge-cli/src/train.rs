@@ -12,12 +12,12 @@ use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rlforge_agents::algo::{Algo, AlgoConfig};
 use rlforge_agents::checkpoint;
-use rlforge_agents::presets::{self, Source};
-use rlforge_agents::runlog::{
-    self, EvalSettings, EvalSummary, Progress, RunDir, RunInfo, RunLogger, RunStatus,
-};
 use rlforge_agents::train::RunOptions;
 use rlforge_envs::registry;
+use rlforge_run::presets::{self, Source};
+use rlforge_run::runlog::{
+    self, EvalSettings, EvalSummary, Progress, RunDir, RunInfo, RunLogger, RunStatus,
+};
 
 use crate::output::print;
 

@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use rlforge_agents::eval::evaluate;
-use rlforge_agents::runlog;
-use rlforge_agents::tensorboard::masked_crc32c;
+use rlforge_run::runlog;
+use rlforge_run::tensorboard::masked_crc32c;
 
 fn rlforge(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rlforge"))

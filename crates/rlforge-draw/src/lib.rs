@@ -2,7 +2,7 @@
 //! heatmaps, env frames and curve charts use), the built-in 5x7 bitmap [`font`], and
 //! [PNG and GIF encoding](encode), to bytes or atomically to a file. It knows nothing of
 //! grids, envs or runs: `rlforge_mdp::plot`, `rlforge_envs::render` and
-//! `rlforge_agents::plot` each keep only what they draw.
+//! `rlforge_run::plot` each keep only what they draw.
 //!
 //! Everything is pure Rust (tiny-skia, png, gif): no font files, system libraries or
 //! unsafe code.

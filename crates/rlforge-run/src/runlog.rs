@@ -38,15 +38,15 @@ use rlforge_core::Rng;
 use rlforge_envs::registry::{MakeOptions, make};
 use rlforge_nn::io::{load_safetensors_bytes, to_safetensors_bytes};
 
-use crate::algo::{Algo, AlgoConfig};
-use crate::checkpoint::{self, FORMAT_VERSION};
-use crate::error::{AgentsError, Result, invalid};
-use crate::eval::{EvalResult, evaluate};
 use crate::plot::{LineChart, PALETTE, Series};
-use crate::policy::{Policy, PolicyConfig};
-use crate::rollout::Normalizer;
 use crate::tensorboard::EventWriter;
-use crate::train::{AgentView, Callback, Control, TrainResult, UpdateMetrics};
+use rlforge_agents::algo::{Algo, AlgoConfig};
+use rlforge_agents::checkpoint::{self, FORMAT_VERSION};
+use rlforge_agents::error::{AgentsError, Result, invalid};
+use rlforge_agents::eval::{EvalResult, evaluate};
+use rlforge_agents::policy::{Policy, PolicyConfig};
+use rlforge_agents::rollout::Normalizer;
+use rlforge_agents::train::{AgentView, Callback, Control, TrainResult, UpdateMetrics};
 
 /// The resolved config.
 pub const CONFIG_FILE: &str = "config.toml";
@@ -972,11 +972,11 @@ impl<'a> RunLogger<'a> {
                 self.recent.pop_front();
             }
         }
-        let ep_mean = crate::train::mean(&m.episode_returns);
+        let ep_mean = rlforge_agents::train::mean(&m.episode_returns);
         if ep_mean.is_finite() {
             self.update_points.push((m.global_step as f64, ep_mean));
         }
-        let recent = crate::train::mean(self.recent.make_contiguous());
+        let recent = rlforge_agents::train::mean(self.recent.make_contiguous());
         let wall = unix_now();
         let mut scalars = vec![
             ("train/policy_loss", m.policy_loss as f32),

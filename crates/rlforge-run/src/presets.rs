@@ -6,8 +6,8 @@
 //! With no preset for a pair, [`resolve`] falls back to the algorithm's defaults with the
 //! env id set.
 
-use crate::algo::{Algo, AlgoConfig};
-use crate::error::{Result, invalid};
+use rlforge_agents::algo::{Algo, AlgoConfig};
+use rlforge_agents::error::{Result, invalid};
 
 include!(concat!(env!("OUT_DIR"), "/presets_table.rs"));
 
@@ -92,7 +92,7 @@ pub fn resolve(algo: Algo, env_id: &str) -> Result<(AlgoConfig, Source)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{a2c, ppo};
+    use rlforge_agents::{a2c, ppo};
 
     #[test]
     fn every_preset_parses_validates_and_names_its_env() {
@@ -128,7 +128,7 @@ mod tests {
     /// merged file gives the online form's settings, not the batch ones stepping online.
     #[test]
     fn actor_critic_preset_is_the_measured_batch_form_and_switches_to_online() {
-        use crate::actor_critic::{ActorCriticConfig, Mode};
+        use rlforge_agents::actor_critic::{ActorCriticConfig, Mode};
         let (c, src) = resolve(Algo::ActorCritic, "CartPole-v1").unwrap();
         assert!(matches!(src, Source::Preset(p) if p.algo == "actor_critic"));
         assert_eq!(c, AlgoConfig::ActorCritic(ActorCriticConfig::default()));

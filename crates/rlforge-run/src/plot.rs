@@ -19,7 +19,7 @@ use rlforge_draw::font::text_width;
 use rlforge_draw::tiny_skia::Pixmap;
 use rlforge_draw::{Canvas, Pen, Rgb, WHITE};
 
-use crate::error::{AgentsError, Result};
+use rlforge_agents::error::{AgentsError, Result};
 
 /// Tableau 10, the default series colours (in order).
 pub const PALETTE: [Rgb; 10] = [

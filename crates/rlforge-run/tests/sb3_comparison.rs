@@ -23,7 +23,7 @@
 //! marks (difference of means and of medians, 90% bootstrap intervals). Writes the
 //! medians over all recorded seeds with interquartile bands to `docs/cartpole-vs-sb3.png`.
 //!
-//! `cargo test --release -p rlforge-agents --test sb3_comparison -- --ignored --nocapture`
+//! `cargo test --release -p rlforge-run --test sb3_comparison -- --ignored --nocapture`
 //!
 //! The one test that is not ignored, `recorded_sb3_curves_are_complete`, only reads the JSON
 //! (milliseconds): every recorded seed of both algorithms has an evaluation at each mark.
@@ -32,10 +32,10 @@ use std::path::Path;
 
 use rlforge_agents::a2c::{self, A2cConfig};
 use rlforge_agents::eval::evaluate;
-use rlforge_agents::plot::{LineChart, PALETTE, Series};
 use rlforge_agents::ppo::{self, PpoConfig};
 use rlforge_agents::train::{AgentView, Callback, Control, RunOptions, UpdateMetrics};
 use rlforge_core::rng::Rng;
+use rlforge_run::plot::{LineChart, PALETTE, Series};
 
 const EVERY: u64 = 10_000;
 const LAST: u64 = 100_000;

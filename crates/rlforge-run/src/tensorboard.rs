@@ -25,7 +25,7 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::error::{AgentsError, Result};
+use rlforge_agents::error::{AgentsError, Result};
 
 /// The `file_version` of the first event (TensorBoard's current format).
 pub const FILE_VERSION: &str = "brain.Event:2";
