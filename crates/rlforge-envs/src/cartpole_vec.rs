@@ -31,10 +31,9 @@
 //! `t`) is fixed when the env is built, so that a step costs each worker one cache line
 //! written by the caller (the epoch) and one written back (its task's stamp): each thread
 //! claims its own task first and then takes any task nobody has claimed yet, idle workers
-//! spin 50 µs and then park. Against the per-step closure of core's `Pool` (which a
-//! worker reaches through a chain of lines on the caller's stack), this measured a
-//! geometric mean of 1.047× over 24 alternating pairs of `rlforge bench-env CartPole-v1
-//! --num-envs 1024 --threads 2 --steps 10000`. Actions
+//! spin 50 µs and then park (faster than core's per-step-closure `Pool`, whose job a
+//! worker reaches through a chain of lines on the caller's stack; the A/B figures are in
+//! `docs/measurements.md`). Actions
 //! are checked and packed into bytes by the calling thread first, so the pool threads read
 //! 1 byte per env that crossed cores, not 8. Envs are
 //! independent and each has its own generator, so results do not depend on the thread
@@ -69,8 +68,8 @@ const SPIN: Duration = Duration::from_micros(50);
 
 /// Envs the caller's share moves by, at most once per [`BALANCE_WINDOW`] steps. With the
 /// lanes on cache-line boundaries, a split at a multiple of 8 shares no line of the 4- and
-/// 8-byte lanes between threads; a step of 64 (sharing none of the byte lanes either) ran
-/// at 0.965x of this one (geometric mean of 24 alternating `rlforge bench-env` pairs).
+/// 8-byte lanes between threads; a step of 64 (sharing none of the byte lanes either)
+/// measured slower (`docs/measurements.md`).
 const SPLIT_STEP: usize = 8;
 
 /// Steps over which [`Balance`] counts how often the caller waited.
@@ -83,9 +82,9 @@ const BALANCE_WINDOW: u32 = 64;
 /// how the two compare depends on the machine. So the caller's share adapts: over each
 /// window of [`BALANCE_WINDOW`] steps, if the caller found a worker's task still running
 /// in more than 5/8 of them it takes [`SPLIT_STEP`] more envs, in fewer than 3/8 it gives
-/// that many away (each move shifts a few cache lines of state to the other core). On this
-/// 2-core VM, fixed shares of 512 + 32 and 512 + 64 caller envs ran at a geometric mean of
-/// 82.6 and 83.6 M steps/s against 75.9 M for 512 (six rounds each, 1,024 envs).
+/// that many away (each move shifts a few cache lines of state to the other core). On the
+/// project's 2-core VM an even split was slower than giving the caller a few more envs
+/// (`docs/measurements.md`).
 #[derive(Clone, Copy, Debug)]
 struct Balance {
     steps: u32,
@@ -321,9 +320,8 @@ impl Lanes {
 
     /// Pointers to the lanes, each buffer's first on a 64-byte boundary, so that threads
     /// stepping neighbouring ranges split at a multiple of [`SPLIT_STEP`] envs share no
-    /// cache line of any buffer wider than a byte per env. Against the allocator's 16-byte
-    /// alignment: 1.077x at 2 threads and 1.032x at 1 (geometric means of 24 and 12
-    /// alternating `rlforge bench-env CartPole-v1 --num-envs 1024` pairs).
+    /// cache line of any buffer wider than a byte per env (faster than the allocator's
+    /// 16-byte alignment at 1 and 2 threads, `docs/measurements.md`).
     fn raw(&mut self) -> RawLanes {
         // `Vec::as_mut_ptr`, not the slice's: it materialises no `&mut [T]`, so the
         // pointers carry the `Vec`'s own permission and a later read through the `Vec`
@@ -647,10 +645,8 @@ impl CartPoleVec {
         };
         // One contiguous task per thread (at least MIN_TASK envs each): each thread
         // keeps its envs in its own cache, and a thread that is late has its task taken
-        // whole by one that is done. With 2 threads and 1,024 envs this ran 67.7 M steps/s
-        // against 64.7 M with 2 tasks per thread and 55.8 M with 4 (`rlforge bench-env
-        // CartPole-v1 --num-envs 1024 --threads 2 --steps 10000 --repeat 3`, same minute):
-        // finer tasks get stolen, and each stolen task moves its envs to the other core.
+        // whole by one that is done. Finer tasks measured slower (`docs/measurements.md`):
+        // they get stolen, and each stolen task moves its envs to the other core.
         let threads = opts.threads.min(num_envs.div_ceil(MIN_TASK)).max(1);
         let mut lanes = Lanes::new(num_envs);
         let raw = lanes.raw();
@@ -1004,10 +1000,8 @@ fn step_block<const FAST: bool, const FMA: bool>(
 /// The indices `j` with `flags[j]` set (at most [`BLOCK`] flags), in increasing order.
 /// A few lanes per block are set, at random, so a branch per lane would be mispredicted
 /// for each of them: the flags are packed into a bit mask first (eight per multiply, see
-/// [`mask_of`]) and the set bits are visited with `trailing_zeros`. Against the previous
-/// branch-free gather of indices into a byte buffer (64 stores per block and flag kind),
-/// this raised single-thread 1,024-env throughput from a median of 41.9 to 45.5 M steps/s
-/// (`cargo bench -p rlforge-envs --bench cartpole_vec_peak`, three alternating runs each).
+/// [`mask_of`]) and the set bits are visited with `trailing_zeros`, which measured faster
+/// than a branch-free gather of indices into a byte buffer (`docs/measurements.md`).
 #[inline(always)]
 fn flagged(flags: &[bool]) -> Bits {
     Bits(mask_of(flags))
