@@ -594,4 +594,49 @@ mod tests {
         c.set("rms_prop_style", "tf_like").unwrap();
         assert_eq!(c.rms_prop_style, RmsPropStyle::TfLike);
     }
+
+    /// A callback's error ends the run with that error, after the update that raised it
+    /// and before any later one (A2C and A3C, whose coordinator relays it).
+    #[test]
+    fn a_callback_error_ends_the_run_with_that_error() {
+        use crate::train::{AgentView, Callback, Control, UpdateMetrics};
+        struct FailAt(u64, u64);
+        impl Callback for FailAt {
+            fn on_update(&mut self, m: &UpdateMetrics, _: AgentView<'_>) -> Result<Control> {
+                self.1 = m.update;
+                if m.update == self.0 {
+                    return Err(invalid(
+                        "callback",
+                        m.update,
+                        "a callback that does not fail",
+                    ));
+                }
+                Ok(Control::Continue)
+            }
+        }
+        let c = A2cConfig {
+            total_timesteps: 4_000,
+            ..A2cConfig::default()
+        };
+        let mut cb = FailAt(3, 0);
+        let opts = RunOptions {
+            callback: Some(&mut cb),
+            ..RunOptions::default()
+        };
+        let e = train_with(&c, 0, opts).unwrap_err().to_string();
+        assert!(e.contains("callback = 3"), "{e}");
+        assert_eq!(cb.1, 3, "no update after the failing one");
+        let a = crate::a3c::A3cConfig {
+            total_timesteps: 4_000,
+            workers: 2,
+            ..crate::a3c::A3cConfig::default()
+        };
+        let mut cb = FailAt(2, 0);
+        let opts = RunOptions {
+            callback: Some(&mut cb),
+            ..RunOptions::default()
+        };
+        let e = crate::a3c::train_with(&a, 0, opts).unwrap_err().to_string();
+        assert!(e.contains("callback = 2"), "{e}");
+    }
 }
