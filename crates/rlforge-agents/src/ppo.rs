@@ -5,17 +5,20 @@
 //! observation / reward normalisation for continuous control. Truncations bootstrap from
 //! `V(final obs)` (SB3 issue #633), which CleanRL's script does not do.
 //!
-//! Reads top to bottom: config, presets, `train()` with its signposted phases, the loss
-//! helper, tests. `train` is a pure function of `(config, seed)`: every draw comes from
-//! `Rng` streams derived from the seed, and the vector env is bit-identical at any thread
-//! count, so results are bit-identical run to run.
+//! Reads top to bottom: config, presets, `train_with` with its signposted phases (anneal,
+//! rollout, advantages, epochs × minibatches of one clipped gradient step each, logging),
+//! then the loss as small pure helpers ([`clipped_surrogate`], [`clipped_value_loss`],
+//! advantage normalisation from [`crate::gae`]) and the [`Loss`] the gradient engine
+//! differentiates, then tests. `train` is a pure function of `(config, seed)`: every draw
+//! comes from `Rng` streams derived from the seed, and the vector env is bit-identical at
+//! any thread count, so results are bit-identical run to run.
 //!
-//! With separate actor and critic networks the update runs as two jobs, one per network
-//! ([`PpoConfig::update_threads`]: in turn on the calling thread, or at the same time on
-//! two): the PPO loss splits into the actor's terms (surrogate, entropy) and the critic's
-//! (value loss), so each network's forward, backward and Adam step need only its own
-//! minibatch columns; only the global gradient norm joins them, as the two networks' sums
-//! of squares added in a fixed order.
+//! How each minibatch gradient is computed is the engine's business
+//! ([`rlforge_nn::engine`], chosen by [`PpoConfig::update_shards`] and
+//! [`PpoConfig::update_threads`]): with separate actor and critic networks the loss splits
+//! into the actor's terms (surrogate, entropy) and the critic's (value loss), run as two
+//! jobs in turn or on two threads with the same bits; only the global gradient norm joins
+//! them, as the two networks' sums of squares added in a fixed order.
 
 use std::path::PathBuf;
 
@@ -95,16 +98,14 @@ pub struct PpoConfig {
     pub env_threads: usize,
     /// Row shards of each minibatch gradient: the gradient is the sum, in shard order, of
     /// the gradients of this many contiguous row ranges, each computed on its own thread
-    /// (the first on the training thread, which also takes over any shard whose helper has
-    /// not started). 1 (the default) computes the minibatch in one pass on one thread. The
+    /// (whichever thread of the engine's pool claims it first). 1 (the default) computes the minibatch in one pass on one thread. The
     /// results depend on this number (the summation order does) but not on how the
     /// threads are scheduled; 2 uses the second core of a 2-core machine for the update.
     pub update_shards: usize,
     /// Threads computing the update with separate actor and critic networks (1 or 2; with
     /// `update_shards = 1`): with 2 the actor's and the critic's forward, loss terms,
-    /// backward and Adam step of every minibatch run at the same time on two threads (the
-    /// calling thread runs the actor and takes over the critic if the helper has not
-    /// started it). Each network's computation is the same whichever thread runs it and
+    /// backward and Adam step of every minibatch run at the same time on two threads (a
+    /// thread that finds the other's job unstarted runs it too). Each network's computation is the same whichever thread runs it and
     /// the global gradient norm adds the two networks' sums in a fixed order, so results
     /// do not depend on this number or on the threads' scheduling.
     pub update_threads: usize,
