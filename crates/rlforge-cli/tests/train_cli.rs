@@ -444,8 +444,44 @@ fn presets_are_listed_and_show_the_zoo_settings() {
     );
     let o = rlforge(&["presets", "--show", "ppo", "CartPole-v1"]);
     assert_ok(&o);
-    let shown: rlforge_agents::ppo::PpoConfig = toml::from_str(&stdout(&o)).unwrap();
+    let text = stdout(&o);
+    let shown: rlforge_agents::ppo::PpoConfig = toml::from_str(&text).unwrap();
     assert_eq!(shown, rlforge_agents::ppo::PpoConfig::zoo_cartpole());
+    // One vocabulary: the new key names, none of the old ones.
+    let keys: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.split_once(" = ").map(|(k, _)| k.trim()))
+        .collect();
+    for new in ["n_steps", "n_epochs", "normalize_advantage", "clip_range"] {
+        assert!(keys.contains(&new), "{new} missing: {text}");
+    }
+    for old in ["num_steps", "update_epochs", "norm_adv", "clip_coef"] {
+        assert!(!keys.contains(&old), "{old} shown: {text}");
+    }
+    // The old names still work on the command line.
+    let run = scratch("old-names");
+    let o = rlforge(&[
+        "train",
+        "ppo",
+        "CartPole-v1",
+        "--steps",
+        "512",
+        "--eval-every",
+        "0",
+        "--eval-episodes",
+        "1",
+        "-q",
+        "--set",
+        "num_steps=16",
+        "--set",
+        "norm_adv=false",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert_ok(&o);
+    let saved: rlforge_agents::ppo::PpoConfig =
+        toml::from_str(&std::fs::read_to_string(run.join("config.toml")).unwrap()).unwrap();
+    assert_eq!((saved.n_steps, saved.normalize_advantage), (16, false));
     let o = rlforge(&["presets", "--show", "a2c", "Acrobot-v1"]);
     assert_ok(&o);
     let shown: rlforge_agents::a2c::A2cConfig = toml::from_str(&stdout(&o)).unwrap();
