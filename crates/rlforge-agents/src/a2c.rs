@@ -76,6 +76,10 @@ pub struct A2cConfig {
     /// [`PpoConfig::update_shards`](crate::ppo::PpoConfig::update_shards)); 1 computes it in
     /// one pass. The results depend on this number, not on the threads.
     pub update_shards: usize,
+    /// Threads of the update with separate actor and critic networks (1 or 2, with
+    /// `update_shards = 1`): with 2 the actor's and the critic's gradient and RMSprop step
+    /// run at the same time on two threads, each network's computation unchanged.
+    pub update_threads: usize,
     /// Checkpoint boundary every this many updates (0: never); envs are reset there.
     pub checkpoint_every: u64,
     /// Where checkpoints are written at each boundary, if anywhere.
@@ -108,6 +112,7 @@ impl Default for A2cConfig {
             handle_timeout_termination: true,
             env_threads: 1,
             update_shards: 1,
+            update_threads: 1,
             checkpoint_every: 0,
             checkpoint_path: None,
             policy: PolicyConfig::default(),
@@ -135,6 +140,7 @@ impl A2cConfig {
                 ("num_envs", self.num_envs as u64),
                 ("n_steps", self.n_steps as u64),
                 ("update_shards", self.update_shards as u64),
+                ("update_threads", self.update_threads as u64),
             ],
             learning_rate: self.learning_rate,
             gamma: self.gamma,
@@ -153,6 +159,13 @@ impl A2cConfig {
                 "n_steps",
                 self.n_steps,
                 "a rollout of at least 2 rows when normalize_advantage = true",
+            ));
+        }
+        if self.update_threads > 2 {
+            return Err(invalid(
+                "update_threads",
+                self.update_threads,
+                "1 or 2 (one thread per network: the actor and the critic)",
             ));
         }
         if self.update_shards > batch {
@@ -242,7 +255,8 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
     let coefs = LossCoefs::of(config.ent_coef, config.vf_coef, config.normalize_advantage);
     let engine_config = EngineConfig {
         shards: config.update_shards,
-        threads: 1,
+        threads: config.update_threads,
+        split: config.update_threads == 2,
     };
     let mut engine = Engine::new(engine_config, &policy, &optimizer)?;
     let rows: Vec<usize> = (0..batch).collect();

@@ -437,6 +437,8 @@ impl PpoConfig {
         EngineConfig {
             shards: self.update_shards,
             threads: self.update_threads,
+            // Separate networks always update as the actor's and the critic's jobs.
+            split: true,
         }
     }
 }
@@ -856,6 +858,7 @@ mod tests {
             let cfg = EngineConfig {
                 shards: n,
                 threads: 1,
+                split: false,
             };
             let mut engine: Engine<Policy, PpoScratch> = Engine::new(cfg, &q, &opt).unwrap();
             let mut session = engine.session(&mut q, &mut opt, None).unwrap();
@@ -990,7 +993,11 @@ mod tests {
                 let mut opt = AnyOptimizer::Adam(
                     Adam::new(AdamConfig::cleanrl(1e-3), pq.net().num_params()).unwrap(),
                 );
-                let cfg = EngineConfig { shards: 1, threads };
+                let cfg = EngineConfig {
+                    shards: 1,
+                    threads,
+                    split: true,
+                };
                 let mut engine: Engine<Policy, PpoScratch> = Engine::new(cfg, &pq, &opt).unwrap();
                 assert!(format!("{engine:?}").contains("split"), "{engine:?}");
                 let max_norm = Some(config.max_grad_norm as f32);

@@ -7,7 +7,7 @@
 //!   differentiated on its own copy of the model on its own thread with the constants of
 //!   the whole minibatch, the gradients then summed in shard order (the results depend on
 //!   the number of shards, through the summation order, but not on the threads);
-//! - **actor/critic split** (separate networks and Adam): the actor's terms and the
+//! - **actor/critic split** (separate networks, Adam or RMSprop): the actor's terms and the
 //!   critic's terms of the loss as two jobs, run in turn on this thread (`threads = 1`) or at
 //!   the same time on two (`threads = 2`), each with its own slices of Adam's moments; the
 //!   global norm joins the two networks' sums of squares in a fixed order, so the results
@@ -31,8 +31,8 @@ use crate::actor_critic::{ActorCritic, Architecture, NetPart};
 use crate::error::NnError;
 use crate::module::Parameters;
 use crate::optim::{
-    AdamStep, AdamSteps, AnyOptimizer, Optimizer, clip_coefficient, clip_grad_norm, global_norm,
-    scale_grads, sum_of_squares,
+    AdamStep, AdamSteps, AnyOptimizer, Optimizer, RmsPropStep, RmsPropSteps, clip_coefficient,
+    clip_grad_norm, global_norm, scale_grads, sum_of_squares,
 };
 
 /// A model the engine differentiates: an [`ActorCritic`] network plus whatever the loss
@@ -135,9 +135,11 @@ pub trait Loss<M: Model>: Sync {
 pub struct EngineConfig {
     /// Row shards of each minibatch gradient (1: no sharding).
     pub shards: usize,
-    /// Threads of the actor/critic split (1 or 2), used when `shards == 1`, the model has
-    /// separate networks and the optimizer is Adam.
+    /// Threads of the actor/critic split (1 or 2).
     pub threads: usize,
+    /// Use the actor/critic split when `shards == 1`, the model has separate networks and
+    /// the optimizer is elementwise (Adam or RMSprop); else one pass.
+    pub split: bool,
 }
 
 impl Default for EngineConfig {
@@ -145,6 +147,7 @@ impl Default for EngineConfig {
         Self {
             shards: 1,
             threads: 1,
+            split: false,
         }
     }
 }
@@ -249,8 +252,9 @@ impl<M: Model, S: Default + Send> Engine<M, S> {
                 pool: pool(config.shards - 1, config.shards)?,
                 shards,
             }
-        } else if model.network().spec().architecture == Architecture::Separate
-            && matches!(optimizer, AnyOptimizer::Adam(_))
+        } else if config.split
+            && model.network().spec().architecture == Architecture::Separate
+            && matches!(optimizer, AnyOptimizer::Adam(_) | AnyOptimizer::RmsProp(_))
         {
             Inner::Split {
                 pool: pool(config.threads - 1, 2)?,
@@ -296,31 +300,49 @@ impl<M: Model, S: Default + Send> Engine<M, S> {
                 let not_split = || NnError::InvalidConfig {
                     field: "engine",
                     value: "actor/critic split".into(),
-                    expected: "separate networks and Adam",
-                };
-                let AnyOptimizer::Adam(adam) = optimizer else {
-                    return Err(not_split().into());
+                    expected: "separate networks and Adam or RMSprop",
                 };
                 let (mut a, c) = model.split().ok_or_else(not_split)?;
-                let (steps, m, v) = adam.split_mut();
                 let (ra, rl) = (a.net_part().range(), a.net_part().log_std_range());
-                // Flat layout: [actor | critic | log_std].
-                let (m_a, rest) = m.split_at_mut(ra.end);
-                let (m_c, m_ls) = rest.split_at_mut(rl.start - ra.end);
-                let (v_a, rest) = v.split_at_mut(ra.end);
-                let (v_c, v_ls) = rest.split_at_mut(rl.start - ra.end);
+                // Flat layout: [actor | critic | log_std]; each state buffer splits the same
+                // way (an empty one, e.g. RMSprop's momentum when off, into three empties).
+                let split3 = |buf: &'s mut [f32]| -> [&'s mut [f32]; 3] {
+                    if buf.is_empty() {
+                        return [&mut [], &mut [], &mut []];
+                    }
+                    let (a, rest) = buf.split_at_mut(ra.end);
+                    let (c, ls) = rest.split_at_mut(rl.start - ra.end);
+                    [a, c, ls]
+                };
+                let (steps, bufs): (Steps<'s>, [&'s mut [f32]; 3]) = match optimizer {
+                    AnyOptimizer::Adam(adam) => {
+                        let (steps, m, v) = adam.split_mut();
+                        (Steps::Adam(steps), [m, v, &mut []])
+                    }
+                    AnyOptimizer::RmsProp(rms) => {
+                        let (steps, sq, mom, ga) = rms.split_mut();
+                        (Steps::RmsProp(steps), [sq, mom, ga])
+                    }
+                    _ => return Err(not_split().into()),
+                };
+                let [b0, b1, b2] = bufs;
+                let [a0, c0, l0] = split3(b0);
+                let [a1, c1, l1] = split3(b1);
+                let [a2, c2, l2] = split3(b2);
                 SessionInner::Split(SplitSession {
                     pool,
                     steps,
                     actor: Mutex::new(Job {
                         part: a,
-                        moments: [m_a, v_a, m_ls, v_ls],
+                        state: [a0, a1, a2],
+                        state_log_std: [l0, l1, l2],
                         scratch: actor,
                         out: None,
                     }),
                     critic: Mutex::new(Job {
                         part: c,
-                        moments: [m_c, v_c, &mut [], &mut []],
+                        state: [c0, c1, c2],
+                        state_log_std: [&mut [], &mut [], &mut []],
                         scratch: critic,
                         out: None,
                     }),
@@ -363,23 +385,57 @@ impl<M: Model, L: Loss<M>> std::fmt::Debug for Session<'_, M, L> {
     }
 }
 
-/// The job of one network of a split session: its part, its slices of the Adam moments
-/// (`[m, v, m_log_std, v_log_std]`), its scratch and its latest result.
+/// The job of one network of a split session: its part, its slices of the optimizer's
+/// state buffers for its network and its log-std (Adam: `m, v`; RMSprop: square average,
+/// momentum, gradient average), its scratch and its latest result.
 struct Job<'s, P, L: Loss<M>, M: Model> {
     part: P,
-    moments: [&'s mut [f32]; 4],
+    state: [&'s mut [f32]; 3],
+    state_log_std: [&'s mut [f32]; 3],
     scratch: &'s mut L::Scratch,
     out: Outcome<(L::Sums, f64, f64), L::Error>,
+}
+
+/// The step counter of the split session's optimizer.
+enum Steps<'s> {
+    Adam(AdamSteps<'s>),
+    RmsProp(RmsPropSteps<'s>),
+}
+
+/// The scalars of one optimizer step, applied by each job to its own slices.
+#[derive(Clone, Debug)]
+enum StepScalars {
+    Adam(AdamStep),
+    RmsProp(RmsPropStep),
+}
+
+impl Steps<'_> {
+    fn begin_step(&mut self) -> StepScalars {
+        match self {
+            Steps::Adam(s) => StepScalars::Adam(s.begin_step()),
+            Steps::RmsProp(s) => StepScalars::RmsProp(s.begin_step()),
+        }
+    }
+}
+
+impl StepScalars {
+    fn apply(&self, p: &mut [f32], g: &[f32], state: &mut [&mut [f32]; 3]) -> Result<(), NnError> {
+        let [s0, s1, s2] = state;
+        match self {
+            StepScalars::Adam(step) => step.apply(p, g, s0, s1),
+            StepScalars::RmsProp(step) => step.apply(p, g, s0, s1, s2),
+        }
+    }
 }
 
 /// A split session's state.
 struct SplitSession<'s, M: Model + 's, L: Loss<M>> {
     pool: &'s mut Pool,
-    steps: AdamSteps<'s>,
+    steps: Steps<'s>,
     actor: Mutex<Job<'s, M::Actor<'s>, L, M>>,
     critic: Mutex<Job<'s, M::Critic<'s>, L, M>>,
-    /// The clip factor and Adam scalars of the minibatch whose step is still to apply.
-    pending: Option<(Option<f32>, AdamStep)>,
+    /// The clip factor and step scalars of the minibatch whose step is still to apply.
+    pending: Option<(Option<f32>, StepScalars)>,
     max_norm: Option<f32>,
 }
 
@@ -497,6 +553,7 @@ impl<'s, M: Model + 's, L: Loss<M>> SplitSession<'s, M, L> {
         input: Option<(&[usize], &L::Consts)>,
     ) -> Result<Stepped<L::Sums>, L::Error> {
         let pending = self.pending.take();
+        let pending = pending.as_ref();
         let (actor, critic) = (&self.actor, &self.critic);
         self.pool
             .run(&|t| {
@@ -550,24 +607,25 @@ impl<'s, M: Model + 's, L: Loss<M>> SplitSession<'s, M, L> {
 /// log-std, then the gradient of its terms and its sums of squares `(network, log-std)`.
 fn run_job<'s, 'p, P: Part<'p>, L: Loss<M>, M: Model>(
     job: &mut Job<'s, P, L, M>,
-    pending: Option<(Option<f32>, AdamStep)>,
+    pending: Option<&(Option<f32>, StepScalars)>,
     input: Option<(&[usize], &L::Consts)>,
     gradient: impl FnOnce(&mut P, &[usize], &L::Consts, &mut L::Scratch) -> Result<L::Sums, L::Error>,
 ) -> Result<(L::Sums, f64, f64), L::Error> {
     let Job {
         part,
-        moments: [m, v, m_ls, v_ls],
+        state,
+        state_log_std,
         scratch,
         ..
     } = job;
     if let Some((coef, step)) = pending {
         let (p, g, lp, lg) = part.net_part().params_and_grads_mut();
         if let Some(c) = coef {
-            scale_grads(g, c);
-            scale_grads(lg, c);
+            scale_grads(g, *c);
+            scale_grads(lg, *c);
         }
-        step.apply(p, g, m, v)?;
-        step.apply(lp, lg, m_ls, v_ls)?;
+        step.apply(p, g, state)?;
+        step.apply(lp, lg, state_log_std)?;
     }
     let Some((rows, k)) = input else {
         return Ok((L::Sums::default(), 0.0, 0.0));
@@ -730,9 +788,30 @@ mod tests {
         batches: &[Vec<usize>],
         max_norm: Option<f32>,
     ) -> (Vec<f32>, Vec<Stepped<Sums>>) {
+        run_with(config, batches, max_norm, adam)
+    }
+
+    fn adam(n: usize) -> AnyOptimizer {
+        AnyOptimizer::Adam(Adam::new(AdamConfig::cleanrl(1e-2), n).unwrap())
+    }
+
+    fn rmsprop(n: usize) -> AnyOptimizer {
+        let c = crate::optim::RmsPropConfig {
+            momentum: 0.5,
+            centered: true,
+            ..crate::optim::RmsPropConfig::sb3_a2c(1e-2)
+        };
+        AnyOptimizer::RmsProp(crate::optim::RmsProp::new(c, n).unwrap())
+    }
+
+    fn run_with(
+        config: EngineConfig,
+        batches: &[Vec<usize>],
+        max_norm: Option<f32>,
+        make: fn(usize) -> AnyOptimizer,
+    ) -> (Vec<f32>, Vec<Stepped<Sums>>) {
         let (mut net, loss) = setup(32);
-        let mut opt =
-            AnyOptimizer::Adam(Adam::new(AdamConfig::cleanrl(1e-2), net.num_params()).unwrap());
+        let mut opt = make(net.num_params());
         let mut engine: Engine<ActorCritic, Scratch> = Engine::new(config, &net, &opt).unwrap();
         let mut session = engine.session(&mut net, &mut opt, max_norm).unwrap();
         let steps = batches
@@ -776,7 +855,15 @@ mod tests {
             want.push((sums, norm));
         }
         for threads in [1, 2] {
-            let (params, steps) = run(EngineConfig { shards: 1, threads }, &b, Some(0.5));
+            let (params, steps) = run(
+                EngineConfig {
+                    shards: 1,
+                    threads,
+                    split: true,
+                },
+                &b,
+                Some(0.5),
+            );
             assert_eq!(params, net.params(), "split, {threads} threads");
             for (s, (w, wn)) in steps.iter().zip(&want) {
                 assert_eq!(s.sums, *w);
@@ -785,6 +872,7 @@ mod tests {
         }
         let (params, _) = run(
             EngineConfig {
+                split: true,
                 shards: 3,
                 threads: 1,
             },
@@ -798,6 +886,7 @@ mod tests {
         assert_eq!(
             run(
                 EngineConfig {
+                    split: true,
                     shards: 3,
                     threads: 1
                 },
@@ -807,6 +896,31 @@ mod tests {
             .0,
             params
         );
+    }
+
+    /// RMSprop (with momentum and centering, so every state buffer splits) in the split
+    /// engine leaves the parameters of the one pass, at 1 and 2 threads.
+    #[test]
+    fn the_split_steps_rmsprop_like_the_one_pass() {
+        let b = batches();
+        let one = EngineConfig {
+            split: false,
+            shards: 1,
+            threads: 1,
+        };
+        let (want, _) = run_with(one, &b, Some(0.5), rmsprop);
+        for threads in [1, 2] {
+            let cfg = EngineConfig {
+                split: true,
+                shards: 1,
+                threads,
+            };
+            assert_eq!(
+                run_with(cfg, &b, Some(0.5), rmsprop).0,
+                want,
+                "{threads} threads"
+            );
+        }
     }
 
     #[test]
@@ -840,10 +954,12 @@ mod tests {
         for config in [
             EngineConfig::default(),
             EngineConfig {
+                split: true,
                 shards: 2,
                 threads: 1,
             },
             EngineConfig {
+                split: true,
                 shards: 1,
                 threads: 2,
             },
@@ -875,10 +991,12 @@ mod tests {
         let opt = AnyOptimizer::Adam(Adam::new(AdamConfig::default(), net.num_params()).unwrap());
         for bad in [
             EngineConfig {
+                split: true,
                 shards: 0,
                 threads: 1,
             },
             EngineConfig {
+                split: true,
                 shards: 1,
                 threads: 3,
             },

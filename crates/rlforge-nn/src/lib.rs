@@ -79,6 +79,6 @@ pub use mlp::{LayerLayout, Mlp, MlpSpec};
 pub use module::{Module, Parameters, TensorSpec};
 pub use optim::{
     Adam, AdamConfig, AdamStep, AdamSteps, AnyOptimizer, LrSchedule, Optimizer, RmsProp,
-    RmsPropConfig, RmsPropStyle, Sgd, SgdConfig, clip_coefficient, clip_grad_norm, linear_anneal,
-    scale_grads, sum_of_squares,
+    RmsPropConfig, RmsPropStep, RmsPropSteps, RmsPropStyle, Sgd, SgdConfig, clip_coefficient,
+    clip_grad_norm, linear_anneal, scale_grads, sum_of_squares,
 };

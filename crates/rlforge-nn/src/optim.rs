@@ -420,33 +420,98 @@ impl RmsProp {
     }
 }
 
-impl Optimizer for RmsProp {
-    fn step(&mut self, params: &mut [f32], grads: &[f32]) -> Result<()> {
-        check_step_lengths(self.square_avg.len(), params, grads)?;
+impl RmsProp {
+    /// The step counter and hyperparameters (see [`RmsPropSteps::begin_step`]) and the
+    /// state buffers `(square_avg, momentum_buffer, grad_avg)`, mutable, to split alongside
+    /// the parameters for [`RmsPropStep::apply`] (the last two are empty when momentum or
+    /// centering is off).
+    pub fn split_mut(&mut self) -> (RmsPropSteps<'_>, &mut [f32], &mut [f32], &mut [f32]) {
+        (
+            RmsPropSteps {
+                config: &self.config,
+                step: &mut self.step,
+            },
+            &mut self.square_avg,
+            &mut self.momentum_buffer,
+            &mut self.grad_avg,
+        )
+    }
+}
+
+/// The step counter and hyperparameters of an [`RmsProp`], borrowed apart from its state
+/// by [`RmsProp::split_mut`].
+#[derive(Debug)]
+pub struct RmsPropSteps<'a> {
+    config: &'a RmsPropConfig,
+    step: &'a mut u64,
+}
+
+impl RmsPropSteps<'_> {
+    /// Starts the next step (increments the step count) and returns its scalars, to be
+    /// applied to the whole buffer or to disjoint parts of it: the update is elementwise,
+    /// so any split gives the same bits as [`Optimizer::step`].
+    pub fn begin_step(&mut self) -> RmsPropStep {
+        *self.step += 1;
+        RmsPropStep {
+            config: self.config.clone(),
+        }
+    }
+}
+
+/// The scalars of one RMSprop step ([`RmsPropSteps::begin_step`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RmsPropStep {
+    config: RmsPropConfig,
+}
+
+impl RmsPropStep {
+    /// Applies the step to `params` with `grads` and the matching slices of the state
+    /// (`momentum_buffer` and `grad_avg` empty when momentum or centering is off, else the
+    /// length of `params`, as is `square_avg`; else [`NnError::Length`] and nothing changes).
+    pub fn apply(
+        &self,
+        params: &mut [f32],
+        grads: &[f32],
+        square_avg: &mut [f32],
+        momentum_buffer: &mut [f32],
+        grad_avg: &mut [f32],
+    ) -> Result<()> {
         let c = &self.config;
-        self.step += 1;
+        let n = params.len();
+        check_len("RMSprop step grads", n, grads.len())?;
+        check_len("RMSprop step square_avg", n, square_avg.len())?;
+        let use_momentum = c.momentum > 0.0;
+        check_len(
+            "RMSprop step momentum_buffer",
+            if use_momentum { n } else { 0 },
+            momentum_buffer.len(),
+        )?;
+        check_len(
+            "RMSprop step grad_avg",
+            if c.centered { n } else { 0 },
+            grad_avg.len(),
+        )?;
         let alpha = c.alpha as f32;
         let w = (1.0 - c.alpha) as f32;
         let eps = c.eps as f32;
         let neg_lr = (-c.lr) as f32;
         let momentum = c.momentum as f32;
         let wd = c.weight_decay as f32;
-        let use_momentum = c.momentum > 0.0;
-        for i in 0..params.len() {
+        for i in 0..n {
             let g = if wd != 0.0 {
                 grads[i] + wd * params[i]
             } else {
                 grads[i]
             };
-            let sq = self.square_avg[i] * alpha + w * g * g;
-            self.square_avg[i] = sq;
+            let sq = square_avg[i] * alpha + w * g * g;
+            square_avg[i] = sq;
             let var = if c.centered {
                 // torch: grad_avg.lerp_(g, 1-alpha); SB3: mul_(alpha).add_(g, alpha=1-alpha).
                 let ga = match c.style {
-                    RmsPropStyle::Torch => lerp(self.grad_avg[i], g, w),
-                    RmsPropStyle::TfLike => self.grad_avg[i] * alpha + w * g,
+                    RmsPropStyle::Torch => lerp(grad_avg[i], g, w),
+                    RmsPropStyle::TfLike => grad_avg[i] * alpha + w * g,
                 };
-                self.grad_avg[i] = ga;
+                grad_avg[i] = ga;
                 sq - ga * ga // torch: square_avg.addcmul(grad_avg, grad_avg, value=-1)
             } else {
                 sq
@@ -456,14 +521,22 @@ impl Optimizer for RmsProp {
                 RmsPropStyle::TfLike => (var + eps).sqrt(),
             };
             if use_momentum {
-                let buf = self.momentum_buffer[i] * momentum + 1.0 * g / avg;
-                self.momentum_buffer[i] = buf;
+                let buf = momentum_buffer[i] * momentum + 1.0 * g / avg;
+                momentum_buffer[i] = buf;
                 params[i] += neg_lr * buf;
             } else {
                 params[i] += neg_lr * g / avg;
             }
         }
         Ok(())
+    }
+}
+
+impl Optimizer for RmsProp {
+    fn step(&mut self, params: &mut [f32], grads: &[f32]) -> Result<()> {
+        check_step_lengths(self.square_avg.len(), params, grads)?;
+        let (mut steps, sq, mom, ga) = self.split_mut();
+        steps.begin_step().apply(params, grads, sq, mom, ga)
     }
 
     fn lr(&self) -> f64 {
