@@ -360,6 +360,9 @@ type Outcome<T, E> = Option<Result<T, E>>;
 /// One update in progress (see [`Engine::session`]).
 pub struct Session<'s, M: Model + 's, L: Loss<M>>(SessionInner<'s, M, L>);
 
+// One per update, never moved in a hot path: boxing the split state would only add a
+// pointer chase per minibatch.
+#[allow(clippy::large_enum_variant)]
 enum SessionInner<'s, M: Model + 's, L: Loss<M>> {
     OnePass {
         model: &'s mut M,
