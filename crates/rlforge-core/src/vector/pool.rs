@@ -262,10 +262,14 @@ fn worker_loop(s: &Shared, p: usize) {
         wait_until(s.spin, || {
             s.epoch.load(Ordering::Acquire) != seen || s.shutdown.load(Ordering::Acquire)
         });
+        // The epoch first, then `shutdown`: the drop publishes `shutdown` before its
+        // batch-less epoch, so a worker that read that epoch sees `shutdown` and never
+        // claims in it (checking `shutdown` first let a worker descheduled in between read
+        // the drop's epoch and dereference the null batch pointer).
+        seen = s.epoch.load(Ordering::Acquire);
         if s.shutdown.load(Ordering::Acquire) {
             return;
         }
-        seen = s.epoch.load(Ordering::Acquire);
         s.work(p, seen, None);
     }
 }
@@ -518,6 +522,26 @@ impl Drop for Gang {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Regression: a worker woken by the last batch's epoch that read the drop's
+    /// (batch-less) epoch after checking `shutdown` claimed a task of it and dereferenced
+    /// the null batch pointer. Many short-lived pools, with the drop right after a batch
+    /// the caller may have finished alone, exercise that window.
+    #[test]
+    fn dropping_right_after_a_batch_never_runs_a_batchless_epoch() {
+        for i in 0..5_000 {
+            let mut pool = Pool::new(1 + i % 2, 3, Duration::ZERO).unwrap();
+            let n = AtomicU64::new(0);
+            for _ in 0..(i % 3) + 1 {
+                pool.run(&|_| {
+                    n.fetch_add(1, Ordering::Relaxed);
+                })
+                .unwrap();
+            }
+            drop(pool);
+            assert_eq!(n.load(Ordering::Relaxed), 3 * ((i % 3) + 1) as u64);
+        }
+    }
 
     #[test]
     fn every_task_runs_once_per_batch() {
