@@ -19,7 +19,7 @@ use rlforge_nn::optim::{AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsProp
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_unit, set_field};
 use crate::error::{AgentsError, Result, invalid};
-use crate::gae::{advantage_stats, explained_variance, normalize, normalize_advantages};
+use crate::gae::{MinibatchConsts, explained_variance, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
@@ -431,50 +431,21 @@ fn value_terms(coefs: &LossCoefs, inv: f32, returns: &[f32], s: &mut LossScratch
     out
 }
 
-/// Zeroes the policy's gradients and accumulates the gradient of A2C's loss on the rollout
-/// `b` (advantages and returns already computed):
+/// A2C's loss on rows of one rollout `buf` (advantages and returns already computed):
 /// `L = −mean(A log π) − c_e mean(H) + c_v mean((V − R)²)` (SB3's `F.mse_loss`, no ½), the
-/// advantages optionally normalised over the rollout (sample std, `+ 1e-8`). A3C's
-/// per-worker gradient; A2C runs the same terms through the network engine ([`A2cLoss`]).
-pub(crate) fn a2c_gradient(
-    policy: &mut Policy,
-    b: &RolloutBuffer,
-    coefs: &LossCoefs,
-    s: &mut LossScratch,
-) -> Result<Losses> {
-    let batch = b.len();
-    s.resize(batch);
-    policy.net_mut().zero_grad();
-    policy.evaluate_actions(&b.obs, &b.actions, batch, &mut s.logp, &mut s.ent, &mut s.v)?;
-    s.adv.clear();
-    s.adv.extend_from_slice(&b.advantages);
-    if coefs.normalize_advantage {
-        normalize(&mut s.adv);
-    }
-    let inv = 1.0 / batch as f32;
-    let mut out = policy_terms(coefs, inv, s);
-    out += value_terms(coefs, inv, &b.returns, s);
-    policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
-    Ok(out.mean(batch))
-}
-
-/// A2C's loss on rows of one rollout, for the network engine.
+/// advantages optionally normalised over the rows (sample std, `+ 1e-8`). A2C runs it
+/// through the network engine; A3C's workers call [`Loss::gradient`] on their rollouts.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct A2cLoss<'b> {
-    buf: &'b RolloutBuffer,
-    coefs: LossCoefs,
-}
-
-/// The constants of a minibatch: advantage statistics and `1/m`.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct A2cConsts {
-    adv: Option<(f32, f32)>,
-    inv: f32,
+    /// The rollout.
+    pub(crate) buf: &'b RolloutBuffer,
+    /// The loss's coefficients.
+    pub(crate) coefs: LossCoefs,
 }
 
 impl A2cLoss<'_> {
     /// Gathers the actor's columns of `rows` into `s` (advantages normalised).
-    fn gather_actor(&self, rows: &[usize], k: &A2cConsts, s: &mut LossScratch) {
+    fn gather_actor(&self, rows: &[usize], k: &MinibatchConsts, s: &mut LossScratch) {
         let (b, od, ad) = (self.buf, self.buf.obs_dim, self.buf.action_dim);
         s.obs.clear();
         s.actions.clear();
@@ -507,24 +478,20 @@ impl A2cLoss<'_> {
 }
 
 impl Loss<Policy> for A2cLoss<'_> {
-    type Consts = A2cConsts;
+    type Consts = MinibatchConsts;
     type Sums = Losses;
     type Scratch = LossScratch;
     type Error = AgentsError;
 
-    fn consts(&self, rows: &[usize]) -> A2cConsts {
-        let adv = rows.iter().map(|&i| self.buf.advantages[i]);
-        A2cConsts {
-            adv: self.coefs.normalize_advantage.then(|| advantage_stats(adv)),
-            inv: 1.0 / rows.len() as f32,
-        }
+    fn consts(&self, rows: &[usize]) -> MinibatchConsts {
+        MinibatchConsts::of(&self.buf.advantages, rows, self.coefs.normalize_advantage)
     }
 
     fn gradient(
         &self,
         policy: &mut Policy,
         rows: &[usize],
-        k: &A2cConsts,
+        k: &MinibatchConsts,
         s: &mut LossScratch,
     ) -> Result<Losses> {
         self.gather_actor(rows, k, s);
@@ -532,8 +499,8 @@ impl Loss<Policy> for A2cLoss<'_> {
         let m = rows.len();
         policy.evaluate_actions(&s.obs, &s.actions, m, &mut s.logp, &mut s.ent, &mut s.v)?;
         let ret = std::mem::take(&mut s.ret);
-        let mut out = policy_terms(&self.coefs, k.inv, s);
-        out += value_terms(&self.coefs, k.inv, &ret, s);
+        let mut out = policy_terms(&self.coefs, k.inv_m, s);
+        out += value_terms(&self.coefs, k.inv_m, &ret, s);
         s.ret = ret;
         policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
         Ok(out)
@@ -543,12 +510,12 @@ impl Loss<Policy> for A2cLoss<'_> {
         &self,
         actor: &mut ActorPart<'_>,
         rows: &[usize],
-        k: &A2cConsts,
+        k: &MinibatchConsts,
         s: &mut LossScratch,
     ) -> Result<Losses> {
         self.gather_actor(rows, k, s);
         actor.evaluate_actions(&s.obs, &s.actions, rows.len(), &mut s.logp, &mut s.ent)?;
-        let out = policy_terms(&self.coefs, k.inv, s);
+        let out = policy_terms(&self.coefs, k.inv_m, s);
         actor.backward(&s.d_logp, &s.d_ent)?;
         Ok(out)
     }
@@ -557,13 +524,13 @@ impl Loss<Policy> for A2cLoss<'_> {
         &self,
         critic: &mut CriticPart<'_>,
         rows: &[usize],
-        k: &A2cConsts,
+        k: &MinibatchConsts,
         s: &mut LossScratch,
     ) -> Result<Losses> {
         self.gather_critic(rows, s, true);
         critic.values(&s.obs, rows.len(), &mut s.v)?;
         let ret = std::mem::take(&mut s.ret);
-        let out = value_terms(&self.coefs, k.inv, &ret, s);
+        let out = value_terms(&self.coefs, k.inv_m, &ret, s);
         s.ret = ret;
         critic.backward(&s.d_v)?;
         Ok(out)

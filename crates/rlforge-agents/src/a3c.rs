@@ -108,10 +108,10 @@ use serde::{Deserialize, Serialize};
 use rlforge_core::{Rng, RunningMeanStd};
 use rlforge_nn::Parameters;
 use rlforge_nn::optim::{
-    Adam, AdamConfig, AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_grad_norm,
+    Adam, AdamConfig, AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle, clip_checked,
 };
 
-use crate::a2c::{LossCoefs, LossScratch, a2c_gradient};
+use crate::a2c::{A2cLoss, LossCoefs, LossScratch};
 use crate::algo::Algorithm;
 use crate::checkpoint;
 use crate::config::{
@@ -125,6 +125,7 @@ use crate::train::{
     Boundary, Control, EnvFactory, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
     make_vector_env, notify,
 };
+use rlforge_nn::engine::Loss;
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -857,6 +858,7 @@ fn worker_loop(
 
     let coefs = LossCoefs::of(c.ent_coef, c.vf_coef, c.normalize_advantage);
     let mut scratch = LossScratch::new(batch);
+    let rows: Vec<usize> = (0..batch).collect();
     while has_slot {
         // Rollout with the local parameters.
         collector.collect(venv.as_mut(), policy, &mut rng)?;
@@ -867,15 +869,16 @@ fn worker_loop(
             .compute_gae(c.gamma as f32, c.gae_lambda as f32)?;
 
         // Local gradient of A2C's loss on the rollout.
-        let loss = a2c_gradient(policy, &collector.buffer, &coefs, &mut scratch)?;
-        let norm = clip_grad_norm(policy.net_mut().grads_mut(), c.max_grad_norm as f32);
-        if !norm.is_finite() {
-            return Err(AgentsError::Diverged {
-                update: synced_at + 1,
-                what: "gradient norm",
-                value: norm as f64,
-            });
-        }
+        let a2c = A2cLoss {
+            buf: &collector.buffer,
+            coefs,
+        };
+        policy.net_mut().zero_grad();
+        let loss = a2c
+            .gradient(policy, &rows, &a2c.consts(&rows), &mut scratch)?
+            .mean(batch);
+        let norm = clip_checked(policy.net_mut().grads_mut(), Some(c.max_grad_norm as f32))
+            .map_err(|e| AgentsError::from(e).at_update(synced_at + 1))?;
 
         // Apply to the shared parameters, sync back, claim the next slot (one lock hold).
         let asked = Instant::now();

@@ -190,6 +190,18 @@ impl Algo {
     /// the algorithm's defaults; old key names are accepted, see
     /// [`KEY_ALIASES`](crate::config::KEY_ALIASES)).
     pub fn config_from_toml(self, text: &str) -> Result<AlgoConfig> {
+        let mut table: toml::Table = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
+        // With old names renamed, parse the renamed table (its errors then point into it);
+        // else the text itself, so errors carry its line numbers.
+        let renamed = crate::config::canonicalize_keys(&mut table)?
+            .then(|| toml::to_string(&table))
+            .transpose()
+            .map_err(|e| AgentsError::Override {
+                key: "config".into(),
+                value: String::new(),
+                message: e.to_string(),
+            })?;
+        let text = renamed.as_deref().unwrap_or(text);
         let mut c = self.default_config();
         dispatch!(&mut c, c => {
             *c = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
@@ -352,7 +364,7 @@ impl AlgoConfig {
         // Parse `text` alone first, so that errors point into it (not into the merge).
         let alone = self.algo().config_from_toml(text)?;
         let mut over: toml::Table = toml::from_str(text).map_err(|e| toml_error(text, &e))?;
-        crate::config::canonicalize_keys(&mut over);
+        crate::config::canonicalize_keys(&mut over)?;
         let mut start = self.clone();
         if let (AlgoConfig::ActorCritic(c), AlgoConfig::ActorCritic(a)) = (&mut start, &alone)
             && over.contains_key("mode")
@@ -374,7 +386,11 @@ impl AlgoConfig {
     /// config has it.
     pub fn get(&self, key: &str) -> Option<toml::Value> {
         let mut cur = toml::Value::Table(self.to_table().ok()?);
-        for part in key.split('.') {
+        let (first, rest) = key
+            .split_once('.')
+            .map_or((key, None), |(a, b)| (a, Some(b)));
+        let first = crate::config::canonical_key(first);
+        for part in std::iter::once(first).chain(rest.into_iter().flat_map(|r| r.split('.'))) {
             cur = cur.as_table()?.get(part)?.clone();
         }
         Some(cur)
@@ -503,10 +519,37 @@ mod tests {
             .unwrap();
         assert_eq!(old.get("n_steps"), Some(toml::Value::from(9)));
         assert_eq!(old.get("n_epochs"), Some(toml::Value::from(2)));
-        // A2C always had `n_steps`; the CleanRL spelling reaches it too.
-        let mut a = Algo::A2c.default_config();
-        a.set("num_steps", "11").unwrap();
-        assert_eq!(a.get("n_steps"), Some(toml::Value::from(11)));
+        // Every algorithm, every path: `--set`, merged TOML and whole-config TOML.
+        for &algo in Algo::ALL {
+            let have = algo.default_config().to_toml().unwrap();
+            for (old, new) in crate::config::KEY_ALIASES {
+                let Some(v) = algo.default_config().get(new) else {
+                    continue;
+                };
+                let line = format!("{old} = {v}\n");
+                let mut s = algo.default_config();
+                s.set(old, &v.to_string()).unwrap();
+                let mut m = algo.default_config();
+                m.merge_toml(&line).unwrap();
+                let whole = algo.config_from_toml(&line).unwrap();
+                for c in [&s, &m, &whole] {
+                    assert_eq!(c.get(new), Some(v.clone()), "{algo} {old}");
+                    assert_eq!(c.get(old), Some(v.clone()), "get through the old name");
+                }
+                // Both names at once are refused, naming both.
+                let both = format!("{line}{new} = {v}\n");
+                let e = algo.config_from_toml(&both).unwrap_err().to_string();
+                assert!(e.contains(old) && e.contains(new), "{e}");
+                assert!(have.contains(new) && !have.contains(&format!("\n{old} =")));
+            }
+        }
+        // Errors name the key as typed.
+        let e = Algo::Reinforce
+            .default_config()
+            .set("num_steps", "3")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("num_steps (n_steps)"), "{e}");
     }
 
     #[test]

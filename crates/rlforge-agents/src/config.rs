@@ -19,9 +19,16 @@ pub fn set_field<T: Serialize + DeserializeOwned>(
     key: &str,
     value: &str,
 ) -> Result<()> {
+    let typed = key;
     let key = canonical_key(key);
+    // Errors name the key as typed (and the new name it stands for).
+    let shown = if typed == key {
+        key.to_owned()
+    } else {
+        format!("{typed} ({key})")
+    };
     let err = |message: String| AgentsError::Override {
-        key: key.to_owned(),
+        key: shown.clone(),
         value: value.to_owned(),
         message,
     };
@@ -55,9 +62,9 @@ pub fn set_field<T: Serialize + DeserializeOwned>(
 }
 
 /// Old or peer names of config keys and the one name rlforge uses for each concept (SB3's
-/// where SB3 and CleanRL differ). Every config accepts the old name as a serde alias; this
-/// table maps `--set` keys and the top-level keys of merged TOML onto the new names, so an
-/// old name and a new one never both reach a config.
+/// where SB3 and CleanRL differ). This table maps `--set` keys and the top-level keys of
+/// TOML configs (whole or merged) onto the new names; PPO's and actor-critic's fields also
+/// carry the old names as serde aliases, for checkpoints written before the rename.
 pub const KEY_ALIASES: &[(&str, &str)] = &[
     ("norm_adv", "normalize_advantage"),
     ("num_steps", "n_steps"),
@@ -75,13 +82,25 @@ pub fn canonical_key(key: &str) -> &str {
         .map_or(key, |(_, new)| new)
 }
 
-/// Renames the old top-level keys of `table` to their new names (see [`KEY_ALIASES`]).
-pub fn canonicalize_keys(table: &mut toml::Table) {
+/// Renames the old top-level keys of `table` to their new names (see [`KEY_ALIASES`]);
+/// returns whether any was renamed. An old name given together with its new name is an
+/// error naming both.
+pub fn canonicalize_keys(table: &mut toml::Table) -> Result<bool> {
+    let mut renamed = false;
     for (old, new) in KEY_ALIASES {
         if let Some(v) = table.remove(*old) {
+            if table.contains_key(*new) {
+                return Err(invalid(
+                    old,
+                    "given together with its new name",
+                    &format!("one of {old} (old name) or {new}"),
+                ));
+            }
             table.insert((*new).to_owned(), v);
+            renamed = true;
         }
     }
+    Ok(renamed)
 }
 
 /// The fields every algorithm's config has, under the same names (the run harness, the CLI

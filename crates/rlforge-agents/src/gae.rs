@@ -175,6 +175,28 @@ pub fn normalize_advantages(adv: &mut [f32], (mean, denom): (f32, f32)) {
     }
 }
 
+/// The constants of one minibatch of an advantage-weighted loss, computed over all its
+/// rows and shared by its row shards: the advantage statistics (when normalised) and the
+/// `1/m` of the minibatch mean.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MinibatchConsts {
+    /// `(mean, std + 1e-8)` of the rows' advantages, if they are normalised.
+    pub adv: Option<(f32, f32)>,
+    /// `1 / rows`.
+    pub inv_m: f32,
+}
+
+impl MinibatchConsts {
+    /// The constants of the minibatch `rows` of `advantages`.
+    pub fn of(advantages: &[f32], rows: &[usize], normalize: bool) -> Self {
+        let adv = rows.iter().map(|&i| advantages[i]);
+        Self {
+            adv: normalize.then(|| advantage_stats(adv)),
+            inv_m: 1.0 / rows.len() as f32,
+        }
+    }
+}
+
 /// Normalises `adv` in place by its own statistics ([`advantage_stats`]).
 pub fn normalize(adv: &mut [f32]) {
     let stats = advantage_stats(adv.iter().copied());
@@ -183,6 +205,29 @@ pub fn normalize(adv: &mut [f32]) {
 
 #[cfg(test)]
 mod tests {
+    /// Torch's `(A - A.mean()) / (A.std() + 1e-8)` with the unbiased std, by hand; a single
+    /// value has std 0.
+    #[test]
+    fn advantage_normalisation_is_torchs() {
+        let a = [1.0f32, 2.0, 4.0, 7.0];
+        let mean = 3.5f64;
+        let std =
+            ((2.5f64.powi(2) + 1.5f64.powi(2) + 0.5f64.powi(2) + 3.5f64.powi(2)) / 3.0).sqrt();
+        let (m, d) = advantage_stats(a.iter().copied());
+        assert_eq!((m, d), (mean as f32, (std + 1e-8) as f32));
+        let mut b = a;
+        normalize(&mut b);
+        for (x, y) in b.iter().zip(&a) {
+            assert!((*x as f64 - (*y as f64 - mean) / (std + 1e-8)).abs() < 1e-6);
+        }
+        let rows = [3usize, 0];
+        let k = MinibatchConsts::of(&a, &rows, true);
+        assert_eq!(k.adv, Some(advantage_stats([7.0f32, 1.0].into_iter())));
+        assert_eq!(k.inv_m, 0.5);
+        assert_eq!(MinibatchConsts::of(&a, &rows, false).adv, None);
+        assert_eq!(advantage_stats([5.0f32].into_iter()), (5.0, 1e-8));
+    }
+
     use super::*;
     use proptest::prelude::*;
 

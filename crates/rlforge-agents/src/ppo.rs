@@ -31,7 +31,7 @@ use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer};
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_unit, set_field};
 use crate::error::{AgentsError, Result, invalid};
-use crate::gae::{advantage_stats, explained_variance, normalize_advantages};
+use crate::gae::{MinibatchConsts, explained_variance, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer, RolloutBuffer};
 use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
@@ -579,13 +579,6 @@ struct PpoLoss<'b> {
     normalize_advantage: bool,
 }
 
-/// The constants of one minibatch: advantage statistics and `1/m`.
-#[derive(Clone, Copy, Debug)]
-struct MinibatchConsts {
-    adv: Option<(f32, f32)>,
-    inv_m: f32,
-}
-
 /// The rows of one minibatch gathered from the rollout, and the loss terms.
 #[derive(Debug, Default)]
 struct PpoScratch {
@@ -695,11 +688,7 @@ impl Loss<Policy> for PpoLoss<'_> {
     type Error = AgentsError;
 
     fn consts(&self, rows: &[usize]) -> MinibatchConsts {
-        let adv = rows.iter().map(|&i| self.buf.advantages[i]);
-        MinibatchConsts {
-            adv: self.normalize_advantage.then(|| advantage_stats(adv)),
-            inv_m: 1.0 / rows.len() as f32,
-        }
+        MinibatchConsts::of(&self.buf.advantages, rows, self.normalize_advantage)
     }
 
     fn gradient(
@@ -1055,5 +1044,45 @@ mod tests {
                 .to_string()
                 .contains("update_threads")
         );
+    }
+
+    /// `target_kl` stops an update's epochs once the last minibatch's approximate KL exceeds
+    /// it: fewer minibatches than `n_epochs * num_minibatches`, and the same bits at 1 and 2
+    /// update threads.
+    #[test]
+    fn target_kl_stops_the_epochs_early_at_any_thread_count() {
+        let c = PpoConfig {
+            total_timesteps: 1024,
+            target_kl: Some(1e-6),
+            ..PpoConfig::default()
+        };
+        let mut hashes = Vec::new();
+        for threads in [1, 2] {
+            let r = train(
+                &PpoConfig {
+                    update_threads: threads,
+                    ..c.clone()
+                },
+                0,
+            )
+            .unwrap();
+            hashes.push(r.params_hash());
+            assert!(
+                r.history.iter().all(|m| m.approx_kl > 1e-6),
+                "{:?}",
+                r.history
+            );
+        }
+        assert_eq!(hashes[0], hashes[1]);
+        // Without the target the same run ends elsewhere (more minibatches ran).
+        let full = train(
+            &PpoConfig {
+                target_kl: None,
+                ..c.clone()
+            },
+            0,
+        )
+        .unwrap();
+        assert_ne!(full.params_hash(), hashes[0]);
     }
 }

@@ -80,17 +80,15 @@ use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
 use rlforge_nn::Parameters;
-use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_grad_norm};
+use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_checked};
 
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, set_field};
-use crate::error::{Result, invalid};
+use crate::error::{AgentsError, Result, invalid};
 use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::Normalizer;
-use crate::train::{
-    Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, check_finite, setup,
-};
+use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -566,11 +564,9 @@ pub fn train_with(
 
         // Update.
         let (params, grads) = policy.net_mut().params_and_grads_mut();
-        let norm = match config.max_grad_norm {
-            Some(max) => clip_grad_norm(grads, max as f32),
-            None => rlforge_nn::optim::global_norm(grads),
-        };
-        check_finite(run.update, "gradient norm", norm as f64)?;
+        let max_norm = config.max_grad_norm.map(|m| m as f32);
+        let norm = clip_checked(grads, max_norm)
+            .map_err(|e| AgentsError::from(e).at_update(run.update))?;
         optimizer.step(params, grads)?;
 
         // Logging.

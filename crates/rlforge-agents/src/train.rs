@@ -1,5 +1,7 @@
-//! Plumbing shared by the training loops: building the vector env, the per-update metrics
-//! and the logging hook ([`Callback`]) with early stop, run options and the result.
+//! What every training loop shares: the run harness (`Run`: setup, start or resume,
+//! update counter and annealing, checkpoint boundary, callback, history), the vector env,
+//! the per-update metrics, the logging hook ([`Callback`]) with early stop, run options
+//! and the result.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -15,7 +17,7 @@ use rlforge_nn::optim::AnyOptimizer;
 use crate::algo::Algorithm;
 use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
 pub use crate::config::{EnvConfig, RunConfig};
-use crate::error::{AgentsError, Result};
+use crate::error::Result;
 use crate::policy::Policy;
 use crate::rollout::Normalizer;
 
@@ -63,7 +65,8 @@ where
         update: 0,
         global_step: 0,
         first_step: 0,
-        started: Instant::now(),
+        started: None,
+        resumed: false,
         callback,
         resume_from,
         history: Vec::new(),
@@ -108,7 +111,10 @@ pub(crate) struct Run<'a> {
     /// Env steps so far (all envs).
     pub global_step: u64,
     first_step: u64,
-    started: Instant,
+    /// When the first update started (the fps clock).
+    started: Option<Instant>,
+    /// Whether [`Run::resume`] loaded a checkpoint.
+    resumed: bool,
     callback: Option<&'a mut dyn Callback>,
     resume_from: Option<PathBuf>,
     history: Vec<UpdateMetrics>,
@@ -138,6 +144,7 @@ impl Run<'_> {
         ck.load_weights(policy)?;
         (self.update, self.global_step) = (ck.state.update, ck.state.global_step);
         self.first_step = self.global_step;
+        self.resumed = true;
         Ok(Some(ck.state))
     }
 
@@ -147,9 +154,9 @@ impl Run<'_> {
     }
 
     /// The seed of the first env reset: the run's seed, or the boundary seed of the update
-    /// a resumed run starts after.
+    /// a resumed run starts after (call after [`Run::resume`]).
     pub fn reset_seed(&self) -> u64 {
-        if self.resume_from.is_some() {
+        if self.resumed {
             boundary_seed(self.seed, self.update)
         } else {
             self.seed
@@ -164,6 +171,7 @@ impl Run<'_> {
         };
         if more {
             self.update += 1;
+            self.started.get_or_insert_with(Instant::now);
         }
         more
     }
@@ -173,7 +181,7 @@ impl Run<'_> {
     /// `1 - global_step / total` for a step limit.
     pub fn progress_remaining(&self) -> f64 {
         match self.limit {
-            Limit::Updates(n) => 1.0 - (self.update - 1) as f64 / n as f64,
+            Limit::Updates(n) => 1.0 - self.update.saturating_sub(1) as f64 / n as f64,
             Limit::Steps(n) => 1.0 - self.global_step as f64 / n as f64,
         }
     }
@@ -194,7 +202,10 @@ impl Run<'_> {
             update: self.update,
             global_step: self.global_step,
             fps: (self.global_step - self.first_step) as f64
-                / self.started.elapsed().as_secs_f64().max(1e-9),
+                / self
+                    .started
+                    .map_or(0.0, |t| t.elapsed().as_secs_f64())
+                    .max(1e-9),
             ..UpdateMetrics::default()
         }
     }
@@ -254,20 +265,6 @@ impl Run<'_> {
             updates: self.update,
             stopped_early: self.stopped_early,
         }
-    }
-}
-
-/// Fails with [`AgentsError::Diverged`] naming `what` and the update if `value` is not
-/// finite (a NaN or infinite loss, gradient norm, ...).
-pub fn check_finite(update: u64, what: &'static str, value: f64) -> Result<()> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(AgentsError::Diverged {
-            update,
-            what,
-            value,
-        })
     }
 }
 

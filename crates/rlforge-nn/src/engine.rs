@@ -31,8 +31,8 @@ use crate::actor_critic::{ActorCritic, Architecture, NetPart};
 use crate::error::NnError;
 use crate::module::Parameters;
 use crate::optim::{
-    AdamStep, AdamSteps, AnyOptimizer, Optimizer, RmsPropStep, RmsPropSteps, clip_coefficient,
-    clip_grad_norm, global_norm, scale_grads, sum_of_squares,
+    AdamStep, AdamSteps, AnyOptimizer, Optimizer, RmsPropStep, RmsPropSteps, clip_checked,
+    clip_coefficient, scale_grads, sum_of_squares,
 };
 
 /// A model the engine differentiates: an [`ActorCritic`] network plus whatever the loss
@@ -302,6 +302,20 @@ impl<M: Model, S: Default + Send> Engine<M, S> {
                     value: "actor/critic split".into(),
                     expected: "separate networks and Adam or RMSprop",
                 };
+                let n = model.network().num_params();
+                let state_len = match &*optimizer {
+                    AnyOptimizer::Adam(a) => a.exp_avg().len(),
+                    AnyOptimizer::RmsProp(r) => r.square_avg().len(),
+                    _ => n,
+                };
+                if state_len != n {
+                    return Err(NnError::Length {
+                        what: "engine session optimizer state",
+                        expected: n,
+                        found: state_len,
+                    }
+                    .into());
+                }
                 let (mut a, c) = model.split().ok_or_else(not_split)?;
                 let (ra, rl) = (a.net_part().range(), a.net_part().log_std_range());
                 // Flat layout: [actor | critic | log_std]; each state buffer splits the same
@@ -357,7 +371,10 @@ impl<M: Model, S: Default + Send> Engine<M, S> {
 /// The latest result of a job: `None` until it ran.
 type Outcome<T, E> = Option<Result<T, E>>;
 
-/// One update in progress (see [`Engine::session`]).
+/// One update in progress (see [`Engine::session`]); end it with [`Session::finish`],
+/// which applies a split session's last step (dropping it unfinished loses that step, and
+/// debug builds fail loudly).
+#[must_use = "an update session must end with Session::finish"]
 pub struct Session<'s, M: Model + 's, L: Loss<M>>(SessionInner<'s, M, L>);
 
 // One per update, never moved in a hot path: boxing the split state would only add a
@@ -442,22 +459,6 @@ struct SplitSession<'s, M: Model + 's, L: Loss<M>> {
     max_norm: Option<f32>,
 }
 
-/// Clips `grads` to `max_norm` (or only measures them) and fails on a non-finite norm.
-fn clip(grads: &mut [f32], max_norm: Option<f32>) -> Result<f32, NnError> {
-    let norm = match max_norm {
-        Some(m) => clip_grad_norm(grads, m),
-        None => global_norm(grads),
-    };
-    if norm.is_finite() {
-        Ok(norm)
-    } else {
-        Err(NnError::NonFinite {
-            what: "gradient norm",
-            value: norm as f64,
-        })
-    }
-}
-
 impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
     /// The gradient of `loss` on the minibatch `rows`, clipped, and the optimizer step (in
     /// a split session the step is applied by the next `step` or by [`Session::finish`]).
@@ -474,7 +475,7 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
                 model.network_mut().zero_grad();
                 let sums = loss.gradient(model, rows, &k, scratch)?;
                 let (params, grads) = model.network_mut().params_and_grads_mut();
-                let grad_norm = clip(grads, *max_norm)?;
+                let grad_norm = clip_checked(grads, *max_norm)?;
                 optimizer.step(params, grads)?;
                 Ok(Stepped { sums, grad_norm })
             }
@@ -529,7 +530,7 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
                     }
                 }
                 let (params, grads) = model.network_mut().params_and_grads_mut();
-                let grad_norm = clip(grads, *max_norm)?;
+                let grad_norm = clip_checked(grads, *max_norm)?;
                 optimizer.step(params, grads)?;
                 Ok(Stepped { sums, grad_norm })
             }
@@ -540,9 +541,22 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
     /// Ends the update: applies a split session's pending step.
     pub fn finish(self, loss: &L) -> Result<(), L::Error> {
         match self.0 {
-            SessionInner::Split(mut s) => s.step(loss, None).map(|_| ()),
+            SessionInner::Split(mut s) => {
+                let out = s.step(loss, None).map(|_| ());
+                s.pending = None;
+                out
+            }
             _ => Ok(()),
         }
+    }
+}
+
+impl<M: Model, L: Loss<M>> Drop for SplitSession<'_, M, L> {
+    fn drop(&mut self) {
+        debug_assert!(
+            self.pending.is_none() || std::thread::panicking(),
+            "a split engine session was dropped with a step pending: call Session::finish"
+        );
     }
 }
 
@@ -647,7 +661,7 @@ fn run_job<'s, 'p, P: Part<'p>, L: Loss<M>, M: Model>(
 mod tests {
     use super::*;
     use crate::ActorCriticSpec;
-    use crate::optim::{Adam, AdamConfig, Sgd, SgdConfig};
+    use crate::optim::{Adam, AdamConfig, Sgd, SgdConfig, clip_grad_norm, global_norm};
     use rlforge_core::Rng;
 
     /// `L = ½ mean(|π(x)|²) + ½ mean((V(x) − y)²)` over rows of fixed inputs `x`, targets `y`.

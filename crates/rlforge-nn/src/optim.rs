@@ -714,6 +714,24 @@ impl Optimizer for AnyOptimizer {
     }
 }
 
+/// Clips `grads` to the global norm `max_norm` (only measures them for `None`) and returns
+/// the norm before clipping; a non-finite norm is [`NnError::NonFinite`] (the caller then
+/// takes no step).
+pub fn clip_checked(grads: &mut [f32], max_norm: Option<f32>) -> Result<f32> {
+    let norm = match max_norm {
+        Some(m) => clip_grad_norm(grads, m),
+        None => global_norm(grads),
+    };
+    if norm.is_finite() {
+        Ok(norm)
+    } else {
+        Err(NnError::NonFinite {
+            what: "gradient norm",
+            value: norm as f64,
+        })
+    }
+}
+
 /// Some parameters of a flat buffer (possibly several ranges) with an optimizer of their
 /// own: gathered, clipped by their own norm, stepped and scattered back (e.g. an actor's
 /// and a critic's parameters with two learning rates, as
@@ -765,16 +783,7 @@ impl GroupOptimizer {
             self.grads[k..k + m].copy_from_slice(&grads[r.clone()]);
             k += m;
         }
-        let norm = match max_norm {
-            Some(m) => clip_grad_norm(&mut self.grads, m),
-            None => global_norm(&self.grads),
-        };
-        if !norm.is_finite() {
-            return Err(NnError::NonFinite {
-                what: "gradient norm",
-                value: norm as f64,
-            });
-        }
+        let norm = clip_checked(&mut self.grads, max_norm)?;
         self.optimizer.step(&mut self.params, &self.grads)?;
         let mut k = 0;
         for r in &self.ranges {
