@@ -4,9 +4,10 @@
 //! knowing which algorithm it is.
 //!
 //! The contract is the [`Algorithm`] trait: each algorithm module implements it on a unit
-//! type (its config type implements [`RunConfig`]). Adding an algorithm is that impl, a
-//! variant of [`Algo`] and [`AlgoConfig`] with its arm in `dispatch!`, and its presets in
-//! `presets/<name>/`.
+//! type (its config type implements [`RunConfig`], usually through `run_config!`). Adding
+//! an algorithm is that impl, a variant of [`Algo`] (in `ALL` and in the `name`,
+//! `description` and `default_config` matches) and of [`AlgoConfig`] (in `algo` and the two
+//! arms of `dispatch!`), and its presets in `rlforge-run`'s `presets/<name>/`.
 
 use std::fmt;
 use std::path::{Path, PathBuf};

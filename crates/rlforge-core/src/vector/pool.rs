@@ -1,6 +1,6 @@
 //! Tiny persistent fork-join pools for microsecond-scale batches of a fixed number of
 //! tasks, with owner-first claiming and stealing: [`Pool`] runs a closure given per batch
-//! (`ThreadedVectorEnv`, PPO's two-thread update); [`Gang`] runs a job fixed at
+//! (`ThreadedVectorEnv`, the network gradient engine of `rlforge-nn`); [`Gang`] runs a job fixed at
 //! construction, for lock-step batches where every cache line crossing cores counts
 //! (`rlforge_envs`' `CartPoleVec`). The rest of this text describes [`Pool`]; [`Gang`]'s
 //! protocol is in its own docs.
@@ -174,8 +174,8 @@ impl Workers {
 }
 
 /// A persistent fork-join pool of `workers` threads for batches of a fixed number of
-/// tasks (see the [module docs](self)); used by `ThreadedVectorEnv` and PPO's two-thread
-/// update.
+/// tasks (see the [module docs](self)); used by `ThreadedVectorEnv` and `rlforge-nn`'s
+/// gradient engine.
 pub struct Pool {
     shared: Arc<Shared>,
     workers: Workers,
