@@ -22,9 +22,7 @@
 //! GIF: `gif` 0.14, exact colours for frames of at most 256 colours, NeuQuant at speed 10
 //! otherwise (`Frame::from_rgb_speed`), as before.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::path::Path;
 
 use crate::error::DrawError;
 
@@ -166,49 +164,14 @@ pub fn write_gif(path: &Path, frames: &[RgbImage<'_>], fps: f64) -> Result<(), D
     write_atomic(path, &encode_gif(frames, fps)?)
 }
 
-/// Writes `bytes` to `path`: a temporary file in the same directory (unique per process and
-/// call), `fsync`, rename over `path`, then `fsync` of the directory (best effort where a
-/// directory cannot be opened). On failure the temporary file is removed.
-///
-/// The same steps as `rlforge_core::fs::write_atomic`, repeated here because this crate
-/// depends on no other rlforge crate.
+/// Writes `bytes` to `path` atomically (`rlforge_core::fs::write_atomic`: a temporary file
+/// in the same directory, `fsync`, rename over `path`, `fsync` of the directory), an I/O
+/// error naming the path.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DrawError> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let io = |source| DrawError::Io {
+    rlforge_core::fs::write_atomic(path, bytes).map_err(|source| DrawError::Io {
         path: path.to_path_buf(),
         source,
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| io(std::io::Error::other("not a file path (no file name)")))?;
-    let dir: PathBuf = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let tmp = dir.join(format!(
-        ".{}.{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)?;
-        if let Ok(d) = std::fs::File::open(&dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io)
+    })
 }
 
 #[cfg(test)]

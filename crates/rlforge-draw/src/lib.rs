@@ -1,8 +1,9 @@
 //! rlforge's one drawing module: the [`Canvas`] (a tiny-skia pixmap with the few shapes the
 //! heatmaps, env frames and curve charts use), the built-in 5x7 bitmap [`font`], and
-//! [PNG and GIF encoding](encode), to bytes or atomically to a file. It knows nothing of
-//! grids, envs or runs: `rlforge_mdp::plot`, `rlforge_envs::render` and
-//! `rlforge_run::plot` each keep only what they draw.
+//! [PNG and GIF encoding](encode), to bytes or atomically to a file (`rlforge-core`'s
+//! write, the only thing it uses of another rlforge crate). It knows nothing of grids, envs
+//! or runs: `rlforge_mdp::plot`, `rlforge_envs::render` and `rlforge_run::plot` each keep
+//! only what they draw.
 //!
 //! Everything is pure Rust (tiny-skia, png, gif): no font files, system libraries or
 //! unsafe code.
