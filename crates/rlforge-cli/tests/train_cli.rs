@@ -590,3 +590,37 @@ fn actor_critic_preset_is_batch_and_mode_online_switches_to_the_online_settings(
     assert!(fa == fb, "final.safetensors differ after resume");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// A run folder written before the config vocabulary changed (by the binary of commit
+/// 3103060: `num_steps`, `update_epochs`, `norm_adv`, `clip_coef` in `config.toml` and in the
+/// checkpoint) resumes in today's binary to the same final weights the old binary reached
+/// (`tests/data/old-run-ppo-resumed-final.safetensors`, written by `rlforge resume
+/// <run> --steps 4096` of that binary).
+#[test]
+fn an_old_run_folder_resumes_to_the_old_binarys_weights() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let run = scratch("old-run");
+    std::fs::create_dir_all(run.join("checkpoints")).unwrap();
+    for f in [
+        "config.toml",
+        "run.json",
+        "metrics.csv",
+        "eval.csv",
+        "final.safetensors",
+        "checkpoints/latest.safetensors",
+    ] {
+        std::fs::copy(data.join("old-run-ppo").join(f), run.join(f)).unwrap();
+    }
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(
+        config.contains("norm_adv") && config.contains("num_steps"),
+        "{config}"
+    );
+    let o = rlforge(&["resume", &s(&run), "--steps", "4096", "-q"]);
+    assert_ok(&o);
+    let got = runlog::load_policy(&run.join("final.safetensors")).unwrap();
+    let want = runlog::load_policy(&data.join("old-run-ppo-resumed-final.safetensors")).unwrap();
+    use rlforge_nn::Parameters;
+    assert_eq!(got.policy.net().params(), want.policy.net().params());
+    assert_eq!(got.global_step, 4096);
+}
