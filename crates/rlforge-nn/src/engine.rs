@@ -670,6 +670,8 @@ mod tests {
         y: Vec<f32>,
         /// Make every gradient NaN (to test the non-finite check).
         poison: bool,
+        /// Panic in the critic's gradient (to test a job that panics on a worker).
+        panic: bool,
     }
 
     #[derive(Default)]
@@ -707,6 +709,7 @@ mod tests {
         }
 
         fn value_terms(&self, rows: &[usize], v: &[f32], inv: f32, s: &mut Scratch) -> Sums {
+            assert!(!self.panic, "a loss that panics");
             s.d_v = rows
                 .iter()
                 .zip(v)
@@ -794,6 +797,7 @@ mod tests {
                 obs,
                 y,
                 poison: false,
+                panic: false,
             },
         )
     }
@@ -964,6 +968,39 @@ mod tests {
         let norm = global_norm(net.grads());
         assert_eq!(norm, step.grad_norm);
         assert!(norm > 0.5, "{norm}");
+    }
+
+    /// A loss that panics on a worker (or on the caller) is an error, not a hang or an
+    /// abort, in every mode.
+    #[test]
+    fn a_panicking_loss_is_an_error() {
+        for (split, shards, threads) in [(false, 1, 1), (false, 2, 1), (true, 1, 2), (true, 1, 1)] {
+            let config = EngineConfig {
+                split,
+                shards,
+                threads,
+            };
+            let (mut net, mut loss) = setup(8);
+            loss.panic = true;
+            let mut opt = adam(net.num_params());
+            let mut engine: Engine<ActorCritic, Scratch> = Engine::new(config, &net, &opt).unwrap();
+            let mut session = engine.session(&mut net, &mut opt, Some(0.5)).unwrap();
+            let rows: Vec<usize> = (0..8).collect();
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                session.step(&loss, &rows)
+            }));
+            match r {
+                // One pass runs on the caller: the panic is the caller's own.
+                Err(_) => assert!(!split && shards == 1, "{config:?}"),
+                Ok(e) => {
+                    let e = e.unwrap_err();
+                    assert!(
+                        matches!(e, NnError::WorkerPanicked { .. }),
+                        "{config:?}: {e}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
