@@ -98,6 +98,20 @@ impl fmt::Display for EnvSpec {
     }
 }
 
+impl EnvSpec {
+    /// Frames per second at which a viewer should show this env's renders (Gymnasium's
+    /// `metadata["render_fps"]` of the same env: 50 for CartPole, 30 for MountainCar,
+    /// MountainCarContinuous and Pendulum, 15 for Acrobot, 4 for the toy-text suite).
+    pub fn render_fps(&self) -> u32 {
+        match self.kind {
+            EnvKind::CartPole | EnvKind::CartPoleNoVel => 50,
+            EnvKind::MountainCar | EnvKind::MountainCarContinuous | EnvKind::Pendulum => 30,
+            EnvKind::Acrobot => 15,
+            EnvKind::FrozenLake | EnvKind::CliffWalking | EnvKind::Taxi | EnvKind::GridPreset => 4,
+        }
+    }
+}
+
 const REGISTRY: &[EnvSpec] = &[
     EnvSpec {
         id: "CartPole-v0",
@@ -844,6 +858,22 @@ mod tests {
             let s = spec(id).unwrap();
             assert_eq!(s.max_episode_steps, steps, "{id}");
             assert_eq!(s.reward_threshold, thr, "{id}");
+        }
+    }
+
+    #[test]
+    fn render_fps_match_gymnasium_metadata() {
+        for (id, fps) in [
+            ("CartPole-v1", 50),
+            ("MountainCar-v0", 30),
+            ("MountainCarContinuous-v0", 30),
+            ("Acrobot-v1", 15),
+            ("Pendulum-v1", 30),
+            ("FrozenLake-v1", 4),
+            ("CliffWalking-v1", 4),
+            ("Taxi-v3", 4),
+        ] {
+            assert_eq!(spec(id).unwrap().render_fps(), fps, "{id}");
         }
     }
 
