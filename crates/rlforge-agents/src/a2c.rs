@@ -312,7 +312,7 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
             break;
         }
     }
-    Ok(run.finish(policy, collector.normalizer))
+    run.finish(policy, collector.normalizer)
 }
 
 // ---------------------------------------------------------------------------------------

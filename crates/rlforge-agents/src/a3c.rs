@@ -606,6 +606,9 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         mut callback,
         env_factory,
         resume_from,
+        // A3C returns no final state (its learner state lives in the workers' shared
+        // section; `final_checkpoint` stays `None`).
+        keep_final_state: _,
     } = opts;
     let (batch, num_updates) = config.validate()?;
     let started = Instant::now();
@@ -775,6 +778,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
             global_step: sh.global_step,
             updates: sh.applied,
             stopped_early: stopped && sh.applied < num_updates,
+            final_checkpoint: None,
         },
         workers: stats,
         wall,

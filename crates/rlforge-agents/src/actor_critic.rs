@@ -916,7 +916,7 @@ pub fn train_with(
             break;
         }
     }
-    Ok(run.finish(policy, sampler.normalizer))
+    run.finish(policy, sampler.normalizer)
 }
 
 // ---------------------------------------------------------------------------------------

@@ -75,14 +75,23 @@ fn format_err(path: &Path, message: impl ToString) -> AgentsError {
 
 /// Writes `policy`'s weights and `state` to `path` atomically.
 pub fn save<C: Serialize>(path: &Path, policy: &Policy, state: &TrainState<C>) -> Result<()> {
-    let json = serde_json::to_string(state).map_err(|e| format_err(path, e))?;
+    let bytes = to_bytes(policy, state).map_err(|e| match e {
+        AgentsError::CheckpointFormat { message, .. } => format_err(path, message),
+        e => e,
+    })?;
+    write_atomic(path, &bytes)?;
+    Ok(())
+}
+
+/// The bytes [`save`] writes: `policy`'s weights as safetensors with `state` as its one
+/// metadata entry (a pure function of both: equal inputs give equal bytes).
+pub fn to_bytes<C: Serialize>(policy: &Policy, state: &TrainState<C>) -> Result<Vec<u8>> {
+    let json = serde_json::to_string(state).map_err(|e| format_err(Path::new(""), e))?;
     // One metadata key only: safetensors serialises the map in its iteration order, and a
     // HashMap's order varies between processes, so two keys would make the bytes differ.
     let mut meta = HashMap::new();
     meta.insert(STATE_KEY.to_owned(), json);
-    let bytes = to_safetensors_bytes(policy.net(), Some(meta))?;
-    write_atomic(path, &bytes)?;
-    Ok(())
+    Ok(to_safetensors_bytes(policy.net(), Some(meta))?)
 }
 
 /// A loaded checkpoint: the state and the file's bytes (for [`Checkpoint::load_weights`]).

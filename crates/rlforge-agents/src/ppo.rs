@@ -427,7 +427,7 @@ pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result
             break;
         }
     }
-    Ok(run.finish(policy, collector.normalizer))
+    run.finish(policy, collector.normalizer)
 }
 
 impl PpoConfig {

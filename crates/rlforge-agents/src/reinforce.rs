@@ -596,7 +596,7 @@ pub fn train_with(
             break;
         }
     }
-    Ok(run.finish(policy, collector.normalizer))
+    run.finish(policy, collector.normalizer)
 }
 
 // ---------------------------------------------------------------------------------------

@@ -41,6 +41,7 @@ where
         callback,
         env_factory,
         resume_from,
+        keep_final_state,
     } = opts;
     let venv = make_vector_env(
         config.env_id(),
@@ -71,6 +72,7 @@ where
         resume_from,
         history: Vec::new(),
         stopped_early: false,
+        kept: keep_final_state.then(KeptState::default),
     };
     Ok((venv, policy, Rng::child(seed, 1), run))
 }
@@ -96,7 +98,7 @@ pub(crate) enum Limit {
 ///     if let Some(seed) = run.checkpoint(&m, config, learner)? { reset envs with seed }
 ///     if run.notify(m, &policy, &normalizer)? == Control::Stop { break; }
 /// }
-/// Ok(run.finish(policy, normalizer))
+/// run.finish(policy, normalizer)
 /// ```
 pub(crate) struct Run<'a> {
     algorithm: &'static str,
@@ -119,6 +121,17 @@ pub(crate) struct Run<'a> {
     resume_from: Option<PathBuf>,
     history: Vec<UpdateMetrics>,
     stopped_early: bool,
+    /// With [`RunOptions::keep_final_state`]: the learner state of the latest update.
+    kept: Option<KeptState>,
+}
+
+/// What [`Run::checkpoint`] keeps of each update when the run returns its final state
+/// (the policy itself is the one `finish` receives): a copy of the optimizer, generator
+/// and normaliser, reusing the previous copy's memory, and the config as JSON.
+#[derive(Default)]
+struct KeptState {
+    // Raw JSON: the config's fields in the order its type writes them, as `save` does.
+    state: Option<TrainState<Box<serde_json::value::RawValue>>>,
 }
 
 impl Run<'_> {
@@ -214,11 +227,40 @@ impl Run<'_> {
     /// path is set) with `config` recorded, and returns the seed the loop resets its envs
     /// with (see [`Boundary`]); `None` between boundaries.
     pub fn checkpoint<C: Serialize + Clone>(
-        &self,
+        &mut self,
         metrics: &UpdateMetrics,
         config: &C,
         learner: Learner<'_>,
     ) -> Result<Option<u64>> {
+        if let Some(kept) = &mut self.kept {
+            let config = serde_json::value::to_raw_value(config).map_err(|e| {
+                crate::error::AgentsError::CheckpointFormat {
+                    path: PathBuf::new(),
+                    message: e.to_string(),
+                }
+            })?;
+            match &mut kept.state {
+                Some(s) => {
+                    s.config = config;
+                    s.update = metrics.update;
+                    s.global_step = metrics.global_step;
+                    s.rng.clone_from(learner.rng);
+                    s.optimizer.clone_from(learner.optimizer);
+                    s.normalizer.clone_from(learner.normalizer);
+                }
+                None => {
+                    kept.state = Some(train_state(
+                        self.algorithm,
+                        &self.env_id,
+                        self.num_envs,
+                        self.seed,
+                        config,
+                        metrics,
+                        learner,
+                    ))
+                }
+            }
+        }
         Boundary {
             algorithm: self.algorithm,
             config,
@@ -255,16 +297,22 @@ impl Run<'_> {
         Ok(control)
     }
 
-    /// The result of the run.
-    pub fn finish(self, policy: Policy, normalizer: Normalizer) -> TrainResult {
-        TrainResult {
+    /// The result of the run (with [`RunOptions::keep_final_state`], its final state as
+    /// checkpoint bytes).
+    pub fn finish(self, policy: Policy, normalizer: Normalizer) -> Result<TrainResult> {
+        let final_checkpoint = match self.kept.and_then(|k| k.state) {
+            Some(state) => Some(checkpoint::to_bytes(&policy, &state)?),
+            None => None,
+        };
+        Ok(TrainResult {
             policy,
             normalizer,
             history: self.history,
             global_step: self.global_step,
             updates: self.update,
             stopped_early: self.stopped_early,
-        }
+            final_checkpoint,
+        })
     }
 }
 
@@ -417,27 +465,48 @@ impl<C: Serialize + Clone> Boundary<'_, C> {
             return Ok(None);
         }
         if let Some(path) = self.checkpoint_path {
-            let policy = learner.policy;
-            let state = TrainState {
-                format_version: FORMAT_VERSION,
-                library_version: env!("CARGO_PKG_VERSION").to_owned(),
-                algorithm: self.algorithm.to_owned(),
-                env_id: self.env_id.to_owned(),
-                observation_space: policy.observation_space().to_string(),
-                action_space: policy.action_space().to_string(),
-                network: policy.describe(),
-                num_envs: self.num_envs,
-                config: self.config.clone(),
-                seed: self.seed,
-                update,
-                global_step: metrics.global_step,
-                rng: learner.rng.clone(),
-                optimizer: learner.optimizer.clone(),
-                normalizer: learner.normalizer.clone(),
-            };
-            checkpoint::save(path, policy, &state)?;
+            let state = train_state(
+                self.algorithm,
+                self.env_id,
+                self.num_envs,
+                self.seed,
+                self.config.clone(),
+                metrics,
+                learner,
+            );
+            checkpoint::save(path, learner.policy, &state)?;
         }
         Ok(Some(boundary_seed(self.seed, update)))
+    }
+}
+
+/// The checkpoint state of a run after the update of `metrics`.
+fn train_state<C>(
+    algorithm: &str,
+    env_id: &str,
+    num_envs: usize,
+    seed: u64,
+    config: C,
+    metrics: &UpdateMetrics,
+    learner: Learner<'_>,
+) -> TrainState<C> {
+    let policy = learner.policy;
+    TrainState {
+        format_version: FORMAT_VERSION,
+        library_version: env!("CARGO_PKG_VERSION").to_owned(),
+        algorithm: algorithm.to_owned(),
+        env_id: env_id.to_owned(),
+        observation_space: policy.observation_space().to_string(),
+        action_space: policy.action_space().to_string(),
+        network: policy.describe(),
+        num_envs,
+        config,
+        seed,
+        update: metrics.update,
+        global_step: metrics.global_step,
+        rng: learner.rng.clone(),
+        optimizer: learner.optimizer.clone(),
+        normalizer: learner.normalizer.clone(),
     }
 }
 
@@ -463,6 +532,11 @@ pub struct RunOptions<'a> {
     pub env_factory: Option<EnvFactory<'a>>,
     /// Resume from this checkpoint instead of starting fresh.
     pub resume_from: Option<PathBuf>,
+    /// Return the final state as checkpoint bytes ([`TrainResult::final_checkpoint`]), so
+    /// that the run can be saved or continued whether or not it ended on a checkpoint
+    /// boundary (the Python package's `learn`, `save`). Costs a copy of the optimizer
+    /// state per update; changes nothing in the run itself.
+    pub keep_final_state: bool,
 }
 
 impl std::fmt::Debug for RunOptions<'_> {
@@ -471,6 +545,7 @@ impl std::fmt::Debug for RunOptions<'_> {
             .field("callback", &self.callback.is_some())
             .field("env_factory", &self.env_factory.is_some())
             .field("resume_from", &self.resume_from)
+            .field("keep_final_state", &self.keep_final_state)
             .finish()
     }
 }
@@ -490,6 +565,10 @@ pub struct TrainResult {
     pub updates: u64,
     /// Whether the callback stopped the run early.
     pub stopped_early: bool,
+    /// With [`RunOptions::keep_final_state`]: the bytes of a checkpoint of the run's last
+    /// update (what `checkpoint::save` would write then), `None` otherwise or before any
+    /// update.
+    pub final_checkpoint: Option<Vec<u8>>,
 }
 
 impl TrainResult {
