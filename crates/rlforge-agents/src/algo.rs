@@ -211,6 +211,26 @@ impl Algo {
     }
 }
 
+impl Algo {
+    /// The config a training checkpoint records (its state's `config`, as JSON): the typed
+    /// config, unwrapped from actor-critic's [`actor_critic::CheckpointConfig`].
+    pub fn config_from_checkpoint(self, value: &serde_json::Value) -> Result<AlgoConfig> {
+        let value = match (self, value.get("config")) {
+            (Algo::ActorCritic, Some(inner)) => inner,
+            _ => value,
+        };
+        let mut c = self.default_config();
+        dispatch!(&mut c, c => {
+            *c = serde_json::from_value(value.clone()).map_err(|e| AgentsError::Override {
+                key: "config".into(),
+                value: String::new(),
+                message: format!("the checkpoint's {self} config: {e}"),
+            })?;
+        });
+        Ok(c)
+    }
+}
+
 impl AlgoConfig {
     /// Which algorithm this config is for.
     pub fn algo(&self) -> Algo {
@@ -247,6 +267,13 @@ impl AlgoConfig {
     pub fn set_env_id(&mut self, env_id: &str) {
         dispatch!(self, c => {
             c.set_env_id(env_id)
+        })
+    }
+
+    /// The network's shape.
+    pub fn policy(&self) -> &crate::policy::PolicyConfig {
+        dispatch!(self, c => {
+            RunConfig::policy(c)
         })
     }
 

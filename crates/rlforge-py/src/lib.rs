@@ -6,6 +6,8 @@
 //! in `python/rlforge/`.
 //!
 //! * [`env::NativeEnv`]: one registered env, `reset`/`step`/`render` with numpy observations.
+//! * [`agent::NativeAgent`]: an agent (`rlforge_run::agent::Agent`): `learn` with the GIL
+//!   released, `predict`, `save`, `load`; [`agent::PyEnv`] steps Python envs from Rust.
 //! * [`errors`]: every Rust error becomes a `ValueError`, a `TypeError` or `ResetNeeded`
 //!   carrying the Rust message; nothing reachable from Python panics.
 //! * [`registry`]: the registered specs as Python dicts.
@@ -13,6 +15,7 @@
 
 use pyo3::prelude::*;
 
+pub mod agent;
 pub mod convert;
 pub mod env;
 pub mod errors;
@@ -45,6 +48,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("ResetNeeded", m.py().get_type::<errors::ResetNeeded>())?;
     m.add_class::<env::NativeEnv>()?;
+    m.add_class::<agent::NativeAgent>()?;
     m.add_function(wrap_pyfunction!(registry, m)?)?;
     Ok(())
 }

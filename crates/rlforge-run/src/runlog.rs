@@ -34,7 +34,7 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use serde::{Deserialize, Serialize};
 
-use rlforge_core::Rng;
+use rlforge_core::{Rng, Space};
 use rlforge_envs::registry::{MakeOptions, make};
 use rlforge_nn::io::{load_safetensors_bytes, to_safetensors_bytes};
 
@@ -463,6 +463,13 @@ pub struct LoadedPolicy {
 /// the network is rebuilt from the recorded shape and the env's spaces, checked against the
 /// recorded description, then filled with the weights.
 pub fn load_policy(path: &Path) -> Result<LoadedPolicy> {
+    load_policy_with(path, None)
+}
+
+/// [`load_policy`] for a policy trained on an env outside the registry (a Python env):
+/// `spaces` (observation, action) replace the registry env's, and must equal the spaces
+/// the file records.
+pub fn load_policy_with(path: &Path, spaces: Option<(&Space, &Space)>) -> Result<LoadedPolicy> {
     let bytes = std::fs::read(path).map_err(io_err(path))?;
     let fmt = |message: String| AgentsError::CheckpointFormat {
         path: path.to_path_buf(),
@@ -471,7 +478,7 @@ pub fn load_policy(path: &Path) -> Result<LoadedPolicy> {
     let (_, meta) =
         safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| fmt(e.to_string()))?;
     let map = meta.metadata().clone().unwrap_or_default();
-    let (env_id, algorithm, network, policy_cfg, normalizer, global_step) =
+    let (env_id, algorithm, network, policy_cfg, normalizer, global_step, recorded) =
         if let Some(json) = map.get(POLICY_KEY) {
             let m: PolicyMeta = serde_json::from_str(json).map_err(|e| fmt(e.to_string()))?;
             (
@@ -481,6 +488,7 @@ pub fn load_policy(path: &Path) -> Result<LoadedPolicy> {
                 m.policy,
                 m.normalizer,
                 m.global_step,
+                (m.observation_space, m.action_space),
             )
         } else if map.contains_key(checkpoint::STATE_KEY) {
             let ck = checkpoint::load::<serde_json::Value>(path)?;
@@ -496,6 +504,7 @@ pub fn load_policy(path: &Path) -> Result<LoadedPolicy> {
                 policy_cfg,
                 s.normalizer,
                 s.global_step,
+                (s.observation_space, s.action_space),
             )
         } else {
             return Err(fmt(format!(
@@ -503,11 +512,36 @@ pub fn load_policy(path: &Path) -> Result<LoadedPolicy> {
                 checkpoint::STATE_KEY
             )));
         };
-    let env = make(&env_id, &MakeOptions::default())?;
+    let registry_env;
+    let (obs_space, act_space) = match spaces {
+        Some((o, a)) => {
+            for (field, given, found) in [
+                ("observation_space", o.to_string(), &recorded.0),
+                ("action_space", a.to_string(), &recorded.1),
+            ] {
+                if &given != found {
+                    return Err(AgentsError::CheckpointMismatch {
+                        path: path.to_path_buf(),
+                        field,
+                        expected: given,
+                        found: found.clone(),
+                    });
+                }
+            }
+            (o, a)
+        }
+        None => {
+            registry_env = make(&env_id, &MakeOptions::default())?;
+            (
+                registry_env.observation_space(),
+                registry_env.action_space(),
+            )
+        }
+    };
     // The initial weights are overwritten; any seed will do.
     let mut policy = Policy::new(
-        env.observation_space(),
-        env.action_space(),
+        obs_space,
+        act_space,
         &policy_cfg,
         &mut Rng::seed_from_u64(0),
     )?;
