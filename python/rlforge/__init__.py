@@ -1,4 +1,6 @@
-"""rlforge from Python: rlforge's Rust environments as Gymnasium environments.
+"""rlforge from Python: rlforge's Rust environments as Gymnasium environments, and its
+agents shaped like Stable-Baselines3's (``rlforge.PPO``, ``A2C``, ``A3C``, ``REINFORCE``,
+``ActorCritic``, ``evaluate_policy``).
 
 ``rlforge.make(id)`` returns a :class:`gymnasium.Env` for every registered id, and
 ``import rlforge`` registers them with Gymnasium as ``rlforge/<id>``.
@@ -17,15 +19,23 @@ Example:
 """
 
 from rlforge._native import ResetNeeded, __version__
+from rlforge.agents import A2C, A3C, PPO, REINFORCE, ActorCritic, BaseAlgorithm, evaluate_policy
 from rlforge.envs import NAMESPACE, RlforgeEnv, list_envs, make, register_envs
 
 register_envs()
 
 __all__ = [
+    "A2C",
+    "A3C",
+    "ActorCritic",
+    "BaseAlgorithm",
     "NAMESPACE",
+    "PPO",
+    "REINFORCE",
     "ResetNeeded",
     "RlforgeEnv",
     "__version__",
+    "evaluate_policy",
     "list_envs",
     "make",
     "register_envs",

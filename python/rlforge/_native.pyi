@@ -1,6 +1,6 @@
 """Type stubs of the extension module ``rlforge._native`` (crates/rlforge-py)."""
 
-from typing import Any, Dict, List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -60,3 +60,63 @@ class NativeEnv:
         """Applies an action: ``(obs, reward, terminated, truncated, info)``."""
     def render(self, mode: str) -> Union[np.ndarray, str]:
         """Renders in ``mode`` (``"rgb_array"`` or ``"ansi"``)."""
+
+# --- agents (rlforge.agents wraps NativeAgent) -------------------------------------------
+
+class NativeAgent:
+    """An rlforge agent; use ``rlforge.PPO``, ``rlforge.A2C``, ... which wrap it."""
+
+    def __init__(
+        self,
+        algo: str,
+        env_id: str,
+        *,
+        hyperparameters: Optional[Dict[str, Any]] = None,
+        preset: bool = True,
+        seed: int = 0,
+        spaces: Optional[Tuple[SpaceTuple, SpaceTuple]] = None,
+    ) -> None: ...
+    def learn(
+        self,
+        total_timesteps: int,
+        *,
+        callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
+        env_factory: Optional[Callable[[int], Any]] = None,
+        progress_bar: bool = False,
+        env_name: Optional[str] = None,
+    ) -> int:
+        """Trains ``total_timesteps`` more env steps; returns the number of updates run."""
+    def predict(self, obs: np.ndarray, deterministic: bool = False) -> np.ndarray:
+        """Actions for a float32 batch of raw observations (n × obs_dim)."""
+    def save(self, path: str) -> None:
+        """Writes the agent atomically (a checkpoint, or a policy file)."""
+    @staticmethod
+    def load(
+        path: str,
+        *,
+        spaces: Optional[Tuple[SpaceTuple, SpaceTuple]] = None,
+        algo: Optional[str] = None,
+    ) -> "NativeAgent":
+        """Loads a checkpoint, a policy file or a run folder."""
+    @property
+    def algorithm(self) -> str: ...
+    @property
+    def env_id(self) -> str: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def num_timesteps(self) -> int: ...
+    @property
+    def updates(self) -> int: ...
+    @property
+    def num_envs(self) -> int: ...
+    @property
+    def has_training_state(self) -> bool: ...
+    @property
+    def spaces(self) -> Tuple[SpaceTuple, SpaceTuple]: ...
+    def config_toml(self) -> str:
+        """The config as TOML."""
+    def history(self) -> List[Dict[str, Any]]:
+        """The last ``learn`` call's update metrics."""
+    def parameters(self) -> np.ndarray:
+        """The policy's flat float32 parameters."""

@@ -45,3 +45,40 @@ def space_from_native(desc: Tuple[Any, ...]) -> spaces.Space[Any]:
         _, n = desc
         return spaces.MultiBinary(int(n))
     raise TypeError(f"unknown space kind {kind!r} from rlforge._native")
+
+
+def space_to_native(space: spaces.Space[Any], field: str = "space") -> Tuple[Any, ...]:
+    """The tuple the native module reads for ``space`` (the inverse of
+    :func:`space_from_native`): ``Discrete``, ``Box`` (float32/float64; integer boxes are
+    read as float32), ``MultiDiscrete`` (1-D) and ``MultiBinary`` (1-D).
+
+    Raises:
+        TypeError: a space rlforge's agents do not take (``Dict``, ``Tuple``, ...).
+
+    Example:
+        >>> space_to_native(spaces.Discrete(3, start=1))
+        ('Discrete', 3, 1)
+    """
+    if isinstance(space, spaces.Discrete):
+        return ("Discrete", int(space.n), int(space.start))
+    if isinstance(space, spaces.Box):
+        dtype = "float64" if space.dtype == np.float64 else "float32"
+        return (
+            "Box",
+            [float(x) for x in np.asarray(space.low, dtype=np.float64).ravel()],
+            [float(x) for x in np.asarray(space.high, dtype=np.float64).ravel()],
+            tuple(int(s) for s in space.shape),
+            dtype,
+        )
+    if isinstance(space, spaces.MultiDiscrete) and len(space.nvec.shape) == 1:
+        return (
+            "MultiDiscrete",
+            [int(n) for n in space.nvec],
+            [int(s) for s in space.start],
+        )
+    if isinstance(space, spaces.MultiBinary) and np.ndim(space.n) == 0:
+        return ("MultiBinary", int(space.n))
+    raise TypeError(
+        f"{field} {space}: expected a Discrete, Box, 1-D MultiDiscrete or 1-D MultiBinary "
+        "space (rlforge's agents take flat observations and actions)"
+    )

@@ -18,3 +18,23 @@ ENV_IDS = [s["id"] for s in rlforge.list_envs()]
 def env_id(request: pytest.FixtureRequest) -> str:
     """Every registered id."""
     return request.param
+
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+@pytest.fixture(scope="session")
+def rlforge_bin() -> str:
+    """The CLI binary: $RLFORGE_BIN (scripts/check passes the one `cargo test` built), else
+    `cargo build --release -p rlforge-cli`'s."""
+    import subprocess
+
+    path = os.environ.get("RLFORGE_BIN")
+    if path:
+        return path
+    subprocess.run(
+        ["cargo", "build", "--release", "--locked", "-q", "-p", "rlforge-cli"],
+        cwd=REPO,
+        check=True,
+    )
+    return os.path.join(REPO, "target", "release", "rlforge")

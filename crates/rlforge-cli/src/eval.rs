@@ -15,7 +15,8 @@ use crate::run_policy::load_run_policy_seeded;
 /// Arguments of `rlforge eval`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The run folder.
+    /// The run folder, or a policy or checkpoint file (`.safetensors`, e.g. from the Python
+    /// package's `model.save`).
     run: PathBuf,
     /// Episodes (the registry's thresholds are means over 100).
     #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..))]

@@ -28,11 +28,17 @@ pub fn load_run_policy(run_dir: &Path) -> anyhow::Result<RunPolicy> {
     load_run_policy_seeded(run_dir, 0)
 }
 
-/// Loads the policy of the run folder `run_dir`, with the seed of its stochastic actions.
+/// Loads the policy of the run folder `run_dir` (or of a policy or checkpoint file), with
+/// the seed of its stochastic actions.
 pub fn load_run_policy_seeded(run_dir: &Path, seed: u64) -> anyhow::Result<RunPolicy> {
-    let dir = RunDir::open(run_dir)
-        .with_context(|| format!("opening run folder {}", run_dir.display()))?;
-    let file = dir.policy_file()?;
+    // A file is a policy file or a checkpoint (what the Python package's `save` writes).
+    let file = if run_dir.is_file() {
+        run_dir.to_path_buf()
+    } else {
+        RunDir::open(run_dir)
+            .with_context(|| format!("opening run folder {}", run_dir.display()))?
+            .policy_file()?
+    };
     let loaded = runlog::load_policy(&file)
         .with_context(|| format!("loading the policy {}", file.display()))?;
     let normed = vec![0.0; loaded.policy.obs_dim()];

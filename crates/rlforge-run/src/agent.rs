@@ -104,7 +104,16 @@ impl Agent {
                 &format!("the agent's env {env_id:?} (leave env_id out of the hyperparameters)"),
             ));
         }
-        let every = config.updates_per(CHECKPOINT_STEPS);
+        // The CLI's boundary spacing, unless the caller chose one (boundaries reset the
+        // envs, so they are part of what makes two runs equal).
+        let chosen = toml::from_str::<toml::Table>(overrides)
+            .map(|t| t.contains_key("checkpoint_every"))
+            .unwrap_or(false);
+        let every = if chosen {
+            config.checkpoint_every()
+        } else {
+            config.updates_per(CHECKPOINT_STEPS)
+        };
         config.set_checkpoint(every, None);
         config.validate()?;
         let (obs, act) = env_spaces(env_id, spaces)?;
