@@ -372,3 +372,88 @@ def test_evaluate_policy_matches_a_hand_loop() -> None:
         obs, r, term, trunc, _ = env.step(a)
         total, n, done = total + r, n + 1, term or trunc
     assert rets[0] == total and lens[0] == n and len(rets) == 4
+
+
+# -- bad input ------------------------------------------------------------------------------
+
+
+class DictObs(Corridor):
+    def __init__(self) -> None:
+        super().__init__()
+        self.observation_space = spaces.Dict({"x": spaces.Discrete(2)})
+
+
+class BadStep(Corridor):
+    def step(self, action: Any) -> Any:
+        raise RuntimeError("the env broke")
+
+
+class WrongShape(Corridor):
+    def step(self, action: Any) -> Any:
+        obs, r, term, trunc, info = super().step(action)
+        return np.zeros(3, dtype=np.float32), r, term, trunc, info
+
+
+BAD_CALLS = [
+    (lambda: rlforge.PPO("CnnPolicy", "CartPole-v1"), ValueError, "policy"),
+    (lambda: rlforge.PPO("MlpPolicy", "NoSuchEnv-v0"), ValueError, "NoSuchEnv-v0"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", batch_size=64), TypeError, "batch_size"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", learning_rate=-1.0), ValueError,
+     "learning_rate"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", gamma=1.5), ValueError, "gamma"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", n_steps="many"), ValueError, "n_steps"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", num_envs=0), ValueError, "num_envs"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", policy_kwargs=dict(hidden=[0])),
+     ValueError, "hidden"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", policy_kwargs=dict(layers=[8])),
+     TypeError, "layers"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", env_id="Pendulum-v1"), ValueError,
+     "env_id"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", seed=-1), TypeError, "seed"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1", seed=1.5), TypeError, "seed"),
+    (lambda: rlforge.PPO("MlpPolicy", 42), TypeError, "env must be"),
+    (lambda: rlforge.PPO("MlpPolicy", DictObs()), TypeError, "observation_space"),
+    (lambda: rlforge.PPO("MlpPolicy", Corridor(), num_envs=4), ValueError, "num_envs"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn(0), ValueError, "total_timesteps"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn(10), ValueError, "total_timesteps"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn("100"), TypeError,
+     "total_timesteps"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn(1000, callback=3), TypeError,
+     "callback"),
+    (lambda: rlforge.PPO("MlpPolicy", BadStep(), n_steps=64).learn(256), RuntimeError,
+     "the env broke"),
+    (lambda: rlforge.PPO("MlpPolicy", WrongShape(), n_steps=64).learn(256), ValueError,
+     "observation has 3 values"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").predict(np.zeros(5)), ValueError,
+     "shape"),
+    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").predict(np.array(["a"] * 4)), TypeError,
+     "dtype"),
+    (lambda: rlforge.PPO.load("/nonexistent/model.safetensors"), FileNotFoundError,
+     "nonexistent"),
+    (lambda: rlforge.evaluate_policy(rlforge.PPO("MlpPolicy", "CartPole-v1"), "CartPole-v1",
+                                     0), ValueError, "n_eval_episodes"),
+    (lambda: rlforge.evaluate_policy(rlforge.PPO("MlpPolicy", "CartPole-v1"), 5), TypeError,
+     "env"),
+]
+
+
+@pytest.mark.parametrize("call,exc,fragment", BAD_CALLS, ids=[str(i) for i in range(len(BAD_CALLS))])
+def test_bad_agent_calls_raise_clear_errors(call: Any, exc: Any, fragment: str) -> None:
+    with pytest.raises(exc, match=fragment):
+        call()
+
+
+def test_unreadable_and_mismatched_files_raise_value_errors(tmp_path: Any) -> None:
+    garbage = tmp_path / "garbage.safetensors"
+    garbage.write_bytes(b"not a safetensors file")
+    with pytest.raises(ValueError, match="garbage"):
+        rlforge.PPO.load(garbage)
+    rlforge.PPO("MlpPolicy", "CartPole-v1").learn(256 * 4).save(tmp_path / "ppo")
+    with pytest.raises(ValueError, match="algorithm"):
+        rlforge.A2C.load(tmp_path / "ppo")
+    with pytest.raises(ValueError, match="observation_space"):
+        rlforge.PPO.load(tmp_path / "ppo", env=Corridor())
+    # The error names the field and value, the way the CLI says it.
+    with pytest.raises(ValueError) as e:
+        rlforge.PPO("MlpPolicy", "CartPole-v1", clip_range=0.0)
+    assert "clip_range = 0" in str(e.value)
