@@ -1,11 +1,17 @@
-"""README's Python snippet runs as written."""
+"""README's Python snippets run as written (in a scratch folder: the first one saves a model)."""
 
 import pathlib
 import re
+from typing import Any
+
+import pytest
 
 
-def test_readme_snippet_runs() -> None:
+def test_readme_snippets_run(tmp_path: Any, monkeypatch: pytest.MonkeyPatch) -> None:
     readme = pathlib.Path(__file__).resolve().parents[2] / "README.md"
     blocks = re.findall(r"```python\n(.*?)```", readme.read_text(), flags=re.S)
-    assert blocks, "README has a ```python block"
-    exec(compile(blocks[0], "README.md", "exec"), {})
+    assert len(blocks) >= 2, "README has its ```python blocks"
+    monkeypatch.chdir(tmp_path)
+    for i, block in enumerate(blocks):
+        exec(compile(block, f"README.md python block {i}", "exec"), {})
+    assert (tmp_path / "ppo_cartpole.safetensors").is_file()
