@@ -82,6 +82,7 @@ class NativeAgent:
         *,
         callback: Optional[Callable[[Dict[str, Any]], Optional[bool]]] = None,
         env_factory: Optional[Callable[[int], Any]] = None,
+        vector_env: Optional[Any] = None,
         progress_bar: bool = False,
         env_name: Optional[str] = None,
     ) -> int:

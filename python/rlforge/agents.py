@@ -15,8 +15,9 @@ weights of ``rlforge train ppo CartPole-v1 --seed 3 --steps 100000``.
 
 ``env`` is a registry id, an env of :func:`rlforge.make` (or ``gymnasium.make("rlforge/...")``),
 any :class:`gymnasium.Env` you wrote (trained as one env, stepped from Rust through Python),
-a callable returning such an env (one per ``num_envs``), or a
-:class:`gymnasium.vector.SyncVectorEnv` of such envs.
+a callable returning such an env (one per ``num_envs``), a
+:class:`gymnasium.vector.SyncVectorEnv` of such envs, or any
+:class:`gymnasium.vector.VectorEnv` in ``SAME_STEP`` autoreset mode (stepped as a batch).
 
 Example:
     >>> import rlforge
@@ -81,6 +82,50 @@ class _EnvAdapter:
         return self._obs(obs), float(reward), bool(terminated), bool(truncated)
 
 
+class _VectorAdapter:
+    """A Python vector env in ``SAME_STEP`` autoreset mode as the Rust loop steps it: flat
+    float32 observations, actions shaped for the env, and the final observations of the
+    envs whose episodes ended (``infos["final_obs"]``, where ``infos["_final_obs"]``)."""
+
+    def __init__(self, venv: gymnasium.vector.VectorEnv) -> None:  # type: ignore[type-arg]
+        self.venv = venv
+        self.num_envs = int(venv.num_envs)
+        act = venv.single_action_space
+        n = self.num_envs
+        if isinstance(act, spaces.Discrete):
+            self._actions: Callable[[np.ndarray], Any] = lambda a: a.astype(np.int64)
+        elif isinstance(act, spaces.Box):
+            self._actions = lambda a: a.reshape((n,) + act.shape).astype(act.dtype)
+        elif isinstance(act, spaces.MultiBinary):
+            self._actions = lambda a: a.reshape(n, -1).astype(np.int8)
+        else:
+            self._actions = lambda a: a.reshape(n, -1).astype(np.int64)
+
+    def _flat(self, obs: Any) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(obs, dtype=np.float32).reshape(-1))
+
+    def reset(self, seed: Optional[int]) -> np.ndarray:
+        obs, _info = self.venv.reset(seed=seed)
+        return self._flat(obs)
+
+    def step(self, actions: np.ndarray) -> Tuple[Any, ...]:
+        obs, rewards, terminated, truncated, info = self.venv.step(self._actions(actions))
+        n = self.num_envs
+        flat = np.asarray(obs, dtype=np.float32).reshape(n, -1)
+        final = np.zeros_like(flat)
+        mask = np.asarray(info.get("_final_obs", np.zeros(n, dtype=bool)), dtype=bool)
+        for i in np.flatnonzero(mask):
+            final[i] = np.asarray(info["final_obs"][i], dtype=np.float32).reshape(-1)
+        return (
+            np.ascontiguousarray(flat.reshape(-1)),
+            np.asarray(rewards, dtype=np.float64).tolist(),
+            np.asarray(terminated, dtype=bool).tolist(),
+            np.asarray(truncated, dtype=bool).tolist(),
+            np.ascontiguousarray(final.reshape(-1)),
+            mask.tolist(),
+        )
+
+
 def _native_id(env: Any) -> Optional[str]:
     """The registry id of an rlforge env built with its registered settings, else None."""
     inner = getattr(env, "unwrapped", None)
@@ -107,12 +152,14 @@ class _EnvPlan:
         factory: Optional[Callable[[int], _EnvAdapter]] = None,
         num_envs: Optional[int] = None,
         env: Any = None,
+        vector: Optional[_VectorAdapter] = None,
     ) -> None:
         self.env_id = env_id
         self.spaces = spaces
         self.factory = factory
         self.num_envs = num_envs
         self.env = env
+        self.vector = vector
 
 
 def _python_name(env: Any) -> str:
@@ -142,12 +189,29 @@ def _plan(env: Any) -> _EnvPlan:
         native_id = getattr(env, "rlforge_id", None)
         if isinstance(native_id, str):
             return _EnvPlan(native_id, num_envs=int(env.num_envs), env=env)
+        mode = env.metadata.get("autoreset_mode")
+        if mode == gymnasium.vector.AutoresetMode.SAME_STEP:
+            for field in ("single_observation_space", "single_action_space"):
+                if not isinstance(getattr(env, field, None), spaces.Space):
+                    raise TypeError(f"vector env {env!r}: {field} must be a gymnasium space")
+            spaces_ = (
+                space_to_native(env.single_observation_space, "single_observation_space"),
+                space_to_native(env.single_action_space, "single_action_space"),
+            )
+            return _EnvPlan(
+                "python:" + type(env).__name__,
+                spaces_,
+                num_envs=int(env.num_envs),
+                env=env,
+                vector=_VectorAdapter(env),
+            )
         subs = getattr(env, "envs", None)
         if not isinstance(subs, (list, tuple)) or not subs:
             raise TypeError(
-                f"env {type(env).__name__}: a vector env rlforge can train on is "
-                "rlforge.make_vec's or a gymnasium.vector.SyncVectorEnv (its .envs are "
-                "stepped from Rust); pass a callable making one env instead"
+                f"env {type(env).__name__}: rlforge trains on a vector env in SAME_STEP "
+                "autoreset mode (metadata['autoreset_mode']), rlforge.make_vec's, or a "
+                "gymnasium.vector.SyncVectorEnv (its .envs are stepped from Rust); found "
+                f"autoreset_mode {mode}"
             )
         spaces_ = _check_spaces(subs[0])
         adapters = [_EnvAdapter(e) for e in subs]
@@ -339,6 +403,7 @@ class BaseAlgorithm:
             int(total_timesteps),
             callback=cb,
             env_factory=self._plan.factory,
+            vector_env=self._plan.vector,
             progress_bar=bool(progress_bar),
             env_name=self._plan.env_id,
         )

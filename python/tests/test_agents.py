@@ -331,6 +331,63 @@ def test_a_callable_env_trains_on_several_envs_and_a_sync_vector_env_on_its_envs
     assert m.n_envs == 3
 
 
+class CorridorVec(gymnasium.vector.VectorEnv):  # type: ignore[type-arg]
+    """Corridor written as a numpy vector env, SAME_STEP autoreset (Gymnasium 1.x style)."""
+
+    metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int) -> None:
+        self.num_envs = num_envs
+        self.single_observation_space = spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.single_action_space = spaces.Discrete(2)
+        self.observation_space = gymnasium.vector.utils.batch_space(
+            self.single_observation_space, num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, num_envs)
+        self.pos = np.zeros(num_envs, dtype=np.int64)
+        self.t = np.zeros(num_envs, dtype=np.int64)
+        self.resets = 0
+
+    def reset(self, *, seed: Any = None, options: Any = None) -> Any:
+        super().reset(seed=seed)
+        self.resets += 1
+        self.pos = self.np_random.integers(0, 3, self.num_envs)
+        self.t[:] = 0
+        return (self.pos / 7).astype(np.float32)[:, None], {}
+
+    def step(self, actions: Any) -> Any:
+        self.pos = np.clip(self.pos + np.where(np.asarray(actions) == 1, 1, -1), 0, 7)
+        self.t += 1
+        term = self.pos == 7
+        trunc = (self.t >= 30) & ~term
+        reward = np.where(term, 1.0, -0.01)
+        obs = (self.pos / 7).astype(np.float32)[:, None]
+        info: Dict[str, Any] = {}
+        done = term | trunc
+        if done.any():
+            info["final_obs"] = np.array([o if d else None for o, d in zip(obs, done)],
+                                         dtype=object)
+            info["_final_obs"] = done
+            self.pos[done] = self.np_random.integers(0, 3, int(done.sum()))
+            self.t[done] = 0
+            obs = (self.pos / 7).astype(np.float32)[:, None]
+        return obs, reward, term, trunc, info
+
+
+def test_ppo_learns_a_python_vector_env_stepped_as_a_batch() -> None:
+    venv = CorridorVec(4)
+    model = rlforge.PPO("MlpPolicy", venv, seed=0, n_steps=64, num_minibatches=4)
+    assert model.n_envs == 4 and model.env_id == "python:CorridorVec"
+    model.learn(8_000)
+    assert venv.resets >= 1
+    actions, _ = model.predict(np.arange(7, dtype=np.float32)[:, None] / 7, deterministic=True)
+    assert actions.tolist() == [1] * 7
+    # NEXT_STEP vector envs other than SyncVectorEnv are refused up front, with the reason.
+    other = CorridorVec(2)
+    other.metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP}
+    with pytest.raises(TypeError, match="SAME_STEP"):
+        rlforge.PPO("MlpPolicy", other)
+
+
 def test_gymnasiums_cartpole_trains_through_python() -> None:
     """Gymnasium's own CartPole, stepped from Rust through Python, learns as rlforge's does."""
     model = rlforge.PPO("MlpPolicy", gymnasium.make("CartPole-v1"), seed=0, num_envs=1,

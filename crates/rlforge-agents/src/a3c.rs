@@ -609,7 +609,15 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         // A3C returns no final state (its learner state lives in the workers' shared
         // section; `final_checkpoint` stays `None`).
         keep_final_state: _,
+        vector_env,
     } = opts;
+    if vector_env.is_some() {
+        return Err(crate::error::invalid(
+            "vector_env",
+            "a vector env",
+            "an env factory or a registry id (A3C's workers build their own envs)",
+        ));
+    }
     let (batch, num_updates) = config.validate()?;
     let started = Instant::now();
 

@@ -33,7 +33,7 @@ pub(crate) fn setup<'a, A: Algorithm>(
     limit: Limit,
     seed: u64,
     opts: RunOptions<'a>,
-) -> Result<(Box<dyn VectorEnv>, Policy, Rng, Run<'a>)>
+) -> Result<(Box<dyn VectorEnv + 'a>, Policy, Rng, Run<'a>)>
 where
     A::Config: EnvConfig,
 {
@@ -42,13 +42,24 @@ where
         env_factory,
         resume_from,
         keep_final_state,
+        vector_env,
     } = opts;
-    let venv = make_vector_env(
-        config.env_id(),
-        env_factory,
-        config.num_envs(),
-        config.env_threads(),
-    )?;
+    let venv = match vector_env {
+        Some(v) if v.num_envs() != config.num_envs() => {
+            return Err(crate::error::invalid(
+                "num_envs",
+                config.num_envs(),
+                &format!("the {} envs of the vector env given", v.num_envs()),
+            ));
+        }
+        Some(v) => v,
+        None => make_vector_env(
+            config.env_id(),
+            env_factory,
+            config.num_envs(),
+            config.env_threads(),
+        )?,
+    };
     let policy = Policy::new(
         venv.single_observation_space(),
         venv.single_action_space(),
@@ -537,6 +548,10 @@ pub struct RunOptions<'a> {
     /// boundary (the Python package's `learn`, `save`). Costs a copy of the optimizer
     /// state per update; changes nothing in the run itself.
     pub keep_final_state: bool,
+    /// Steps this vector env (a `SameStep` one, of `num_envs` envs) instead of building
+    /// one from `env_factory` or the registry (a Python package's vector env). A3C, whose
+    /// workers build their own envs, rejects it.
+    pub vector_env: Option<Box<dyn VectorEnv + 'a>>,
 }
 
 impl std::fmt::Debug for RunOptions<'_> {
@@ -546,6 +561,7 @@ impl std::fmt::Debug for RunOptions<'_> {
             .field("env_factory", &self.env_factory.is_some())
             .field("resume_from", &self.resume_from)
             .field("keep_final_state", &self.keep_final_state)
+            .field("vector_env", &self.vector_env.is_some())
             .finish()
     }
 }

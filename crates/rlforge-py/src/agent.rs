@@ -247,6 +247,219 @@ impl Env for PyEnv {
     }
 }
 
+/// A Python `gymnasium.vector.VectorEnv` in `SAME_STEP` autoreset mode, seen through
+/// `rlforge.agents._VectorAdapter` (flat float32 observations, the final observations of
+/// the envs that ended), stepped by the Rust loops with the GIL taken for each call.
+pub struct PyVectorEnv {
+    adapter: Py<PyAny>,
+    name: String,
+    observation_space: Space,
+    action_space: Space,
+    n: usize,
+    obs_dim: usize,
+    action_dim: usize,
+    obs: Vec<f32>,
+    rewards: Vec<f64>,
+    statuses: Vec<Status>,
+    final_obs: Vec<f32>,
+    final_mask: Vec<bool>,
+    infos: Vec<Info>,
+    returns: Vec<f64>,
+    lengths: Vec<u64>,
+    running_return: Vec<f64>,
+    running_length: Vec<u64>,
+    raised: Raised,
+}
+
+impl std::fmt::Debug for PyVectorEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PyVectorEnv")
+            .field("name", &self.name)
+            .field("num_envs", &self.n)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PyVectorEnv {
+    fn new(
+        adapter: Py<PyAny>,
+        name: String,
+        observation_space: Space,
+        action_space: Space,
+        n: usize,
+        raised: Raised,
+    ) -> Self {
+        let obs_dim = observation_space.buffer_len();
+        let action_dim = match &action_space {
+            Space::Discrete(_) => 1,
+            other => other.buffer_len(),
+        };
+        PyVectorEnv {
+            adapter,
+            name,
+            observation_space,
+            action_space,
+            n,
+            obs_dim,
+            action_dim,
+            obs: vec![0.0; n * obs_dim],
+            rewards: vec![0.0; n],
+            statuses: vec![Status::Running; n],
+            final_obs: vec![0.0; n * obs_dim],
+            final_mask: vec![false; n],
+            infos: vec![Info::new(); n],
+            returns: vec![0.0; n],
+            lengths: vec![0; n],
+            running_return: vec![0.0; n],
+            running_length: vec![0; n],
+            raised,
+        }
+    }
+
+    fn fail(&self, e: PyErr) -> CoreError {
+        let reason = Python::attach(|py| e.value(py).to_string());
+        self.raised.set(e);
+        CoreError::Env {
+            env: self.name.clone(),
+            reason,
+        }
+    }
+}
+
+/// Copies the float32 array `src` (flat length `dst.len()`) into `dst`.
+fn copy_f32(name: &str, what: &str, src: &Bound<'_, PyAny>, dst: &mut [f32]) -> PyResult<()> {
+    let arr = src.cast::<PyArray1<f32>>()?.readonly();
+    let s = arr.as_slice()?;
+    if s.len() != dst.len() {
+        return Err(PyValueError::new_err(format!(
+            "{name}: {what} has {} values, expected {}",
+            s.len(),
+            dst.len()
+        )));
+    }
+    dst.copy_from_slice(s);
+    Ok(())
+}
+
+impl rlforge_core::VectorEnv for PyVectorEnv {
+    fn num_envs(&self) -> usize {
+        self.n
+    }
+    fn single_observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    fn single_action_space(&self) -> &Space {
+        &self.action_space
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    fn autoreset_mode(&self) -> rlforge_core::AutoresetMode {
+        rlforge_core::AutoresetMode::SameStep
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> rlforge_core::error::Result<()> {
+        let (name, obs) = (self.name.clone(), &mut self.obs);
+        Python::attach(|py| {
+            let got = self.adapter.bind(py).call_method1("reset", (seed,))?;
+            copy_f32(&name, "observations", &got, obs)
+        })
+        .map_err(|e| self.fail(e))?;
+        self.running_return.fill(0.0);
+        self.running_length.fill(0);
+        self.final_mask.fill(false);
+        self.statuses.fill(Status::Running);
+        Ok(())
+    }
+
+    fn step(&mut self, actions: rlforge_core::ActionsRef<'_>) -> rlforge_core::error::Result<()> {
+        let name = self.name.clone();
+        let (obs, final_obs) = (&mut self.obs, &mut self.final_obs);
+        let got = Python::attach(
+            |py| -> PyResult<(Vec<f64>, Vec<bool>, Vec<bool>, Vec<bool>)> {
+                let a = match actions {
+                    rlforge_core::ActionsRef::Discrete(x) => PyArray1::from_slice(py, x).into_any(),
+                    rlforge_core::ActionsRef::Continuous(x) => {
+                        PyArray1::from_slice(py, x).into_any()
+                    }
+                    rlforge_core::ActionsRef::MultiDiscrete(x) => {
+                        PyArray1::from_slice(py, x).into_any()
+                    }
+                };
+                let out = self.adapter.bind(py).call_method1("step", (a,))?;
+                let (o, r, term, trunc, fo, mask): (
+                    Bound<'_, PyAny>,
+                    Vec<f64>,
+                    Vec<bool>,
+                    Vec<bool>,
+                    Bound<'_, PyAny>,
+                    Vec<bool>,
+                ) = out.extract()?;
+                copy_f32(&name, "observations", &o, obs)?;
+                copy_f32(&name, "final observations", &fo, final_obs)?;
+                Ok((r, term, trunc, mask))
+            },
+        )
+        .map_err(|e| self.fail(e))?;
+        let (r, term, trunc, mask) = got;
+        if [r.len(), term.len(), trunc.len(), mask.len()] != [self.n; 4] {
+            return Err(self.fail(PyValueError::new_err(format!(
+                "{name}: a step returned arrays of other lengths than num_envs = {}",
+                self.n
+            ))));
+        }
+        for i in 0..self.n {
+            let status = Status::from_flags(term[i], trunc[i]);
+            self.rewards[i] = r[i];
+            self.statuses[i] = status;
+            self.final_mask[i] = mask[i];
+            self.running_return[i] += r[i];
+            self.running_length[i] += 1;
+            if status != Status::Running {
+                self.returns[i] = self.running_return[i];
+                self.lengths[i] = self.running_length[i];
+                self.running_return[i] = 0.0;
+                self.running_length[i] = 0;
+            }
+        }
+        Ok(())
+    }
+
+    fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+    fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+    fn statuses(&self) -> &[Status] {
+        &self.statuses
+    }
+    fn final_observations(&self) -> &[f32] {
+        &self.final_obs
+    }
+    fn final_mask(&self) -> &[bool] {
+        &self.final_mask
+    }
+    fn reset_mask(&self) -> &[bool] {
+        &self.final_mask
+    }
+    fn infos(&self) -> &[Info] {
+        &self.infos
+    }
+    fn final_infos(&self) -> &[Info] {
+        &self.infos
+    }
+    fn episode_returns(&self) -> &[f64] {
+        &self.returns
+    }
+    fn episode_lengths(&self) -> &[u64] {
+        &self.lengths
+    }
+}
+
 // ---------------------------------------------------------------------------------------
 // The callback at update boundaries
 // ---------------------------------------------------------------------------------------
@@ -427,13 +640,15 @@ impl NativeAgent {
     /// Trains `total_timesteps` more env steps. `env_factory(i)`, if given, returns the
     /// `_EnvAdapter` of env `i` (a Python env) instead of the registry's; `callback(metrics)`
     /// is called after each update (`False` stops); returns the number of updates run.
-    #[pyo3(signature = (total_timesteps, *, callback=None, env_factory=None, progress_bar=false, env_name=None))]
+    #[pyo3(signature = (total_timesteps, *, callback=None, env_factory=None, vector_env=None, progress_bar=false, env_name=None))]
+    #[allow(clippy::too_many_arguments)]
     fn learn(
         &mut self,
         py: Python<'_>,
         total_timesteps: u64,
         callback: Option<Py<PyAny>>,
         env_factory: Option<Py<PyAny>>,
+        vector_env: Option<Py<PyAny>>,
         progress_bar: bool,
         env_name: Option<String>,
     ) -> PyResult<usize> {
@@ -479,12 +694,26 @@ impl NativeAgent {
             }))
         };
         let has_factory = env_factory.is_some();
+        let venv: Option<Box<dyn rlforge_core::VectorEnv>> = match vector_env {
+            Some(adapter) => {
+                let n: usize = adapter.bind(py).getattr("num_envs")?.extract()?;
+                Some(Box::new(PyVectorEnv::new(
+                    adapter,
+                    name.clone(),
+                    spaces.0.clone(),
+                    spaces.1.clone(),
+                    n,
+                    raised.clone(),
+                )))
+            }
+            None => None,
+        };
         let agent = &mut self.agent;
         let result = py.detach(|| {
             let factory: Option<rlforge_agents::train::EnvFactory<'_>> =
                 if has_factory { Some(&make_env) } else { None };
             agent
-                .learn(total_timesteps, Some(&mut boundary), factory)
+                .learn(total_timesteps, Some(&mut boundary), factory, venv)
                 .map(<[_]>::len)
         });
         if let Some(bar) = &boundary.bar {

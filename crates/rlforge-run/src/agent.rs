@@ -27,7 +27,7 @@ use rlforge_agents::policy::Policy;
 use rlforge_agents::rollout::Normalizer;
 use rlforge_agents::train::{Callback, EnvFactory, RunOptions, TrainResult, UpdateMetrics};
 use rlforge_core::fs::write_atomic;
-use rlforge_core::{Action, Rng, Space};
+use rlforge_core::{Action, Rng, Space, VectorEnv};
 use rlforge_envs::registry::{self, MakeOptions};
 
 use crate::presets;
@@ -135,13 +135,15 @@ impl Agent {
 
     /// Trains `steps` more env steps (see the module docs), calling `callback` after each
     /// update (`Control::Stop` ends the run early and keeps what it learned). `factory`
-    /// builds the envs when they are not the registry's. Returns the metrics of this
+    /// builds the envs when they are not the registry's, or `vector_env` is the vector env
+    /// to step (a `SameStep` one of the config's `num_envs` envs). Returns the metrics of this
     /// call's updates.
     pub fn learn<'a>(
         &mut self,
         steps: u64,
         callback: Option<&'a mut dyn Callback>,
         factory: Option<EnvFactory<'a>>,
+        vector_env: Option<Box<dyn VectorEnv + 'a>>,
     ) -> Result<&[UpdateMetrics]> {
         if steps == 0 {
             return Err(invalid("total_timesteps", 0, "at least 1 env step"));
@@ -167,6 +169,7 @@ impl Agent {
             env_factory: factory,
             resume_from: resume.as_ref().map(|t| t.path.clone()),
             keep_final_state: true,
+            vector_env,
         };
         let result = config.train_with(self.seed, opts)?;
         drop(resume);
