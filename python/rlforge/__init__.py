@@ -18,6 +18,7 @@ Example:
 
 from rlforge._native import ResetNeeded, __version__
 from rlforge.envs import NAMESPACE, RlforgeEnv, list_envs, make, register_envs
+from rlforge import mdp
 
 register_envs()
 
@@ -28,5 +29,6 @@ __all__ = [
     "__version__",
     "list_envs",
     "make",
+    "mdp",
     "register_envs",
 ]

@@ -139,6 +139,61 @@ impl MarkovChain {
         Ok(Self { ptr, next, prob })
     }
 
+    /// A chain from a row-stochastic matrix in row-major order, `p[i * n + j]` = p(j | i)
+    /// (the layout of numpy users and of pymdptoolbox's `P[a]`; `T` is its transpose): `n`·`n`
+    /// entries in [0, 1], every row summing to 1 (within 10⁻⁹). Errors name the entry
+    /// `P[i, j]` or the row.
+    pub fn from_row_stochastic(n: usize, p: &[f64]) -> Result<Self> {
+        if n == 0 {
+            return Err(MdpError::NoStates);
+        }
+        if n.checked_mul(n) != Some(p.len()) {
+            return Err(MdpError::ShapeMismatch {
+                what: "transition matrix P".into(),
+                expected: format!("({n}, {n}) = {} entries (a square matrix)", n * n),
+                found: p.len().to_string(),
+            });
+        }
+        let mut ptr = vec![0];
+        let mut next = Vec::new();
+        let mut prob = Vec::new();
+        for (i, row) in p.chunks_exact(n).enumerate() {
+            let mut sum = 0.0;
+            for (j, &x) in row.iter().enumerate() {
+                if !x.is_finite() {
+                    return Err(MdpError::NonFinite {
+                        what: "transition probability",
+                        location: format!("P[{i}, {j}]"),
+                        value: x,
+                    });
+                }
+                if x < 0.0 {
+                    return Err(MdpError::BadDistribution {
+                        what: "transition matrix",
+                        location: format!("P[{i}, {j}]"),
+                        problem: format!("probability {x} is negative"),
+                    });
+                }
+                if x > 0.0 {
+                    next.push(j as u32);
+                    prob.push(x);
+                    sum += x;
+                }
+            }
+            if (sum - 1.0).abs() > COLUMN_TOLERANCE {
+                return Err(MdpError::BadDistribution {
+                    what: "transition matrix",
+                    location: format!("row {i}"),
+                    problem: format!(
+                        "p(. | {i}) sums to {sum} (expected 1: rows of P are distributions)"
+                    ),
+                });
+            }
+            ptr.push(next.len());
+        }
+        Ok(Self { ptr, next, prob })
+    }
+
     /// Number of states.
     pub fn n_states(&self) -> usize {
         self.ptr.len() - 1
@@ -522,5 +577,22 @@ mod tests {
         assert_eq!(c.stationary().unwrap(), vec![0.0, 0.0, 1.0]);
         let mu = c.propagate(&[1.0, 0.0, 0.0], 2).unwrap();
         assert!((mu[0] - 0.25).abs() < 1e-15 && (mu[2] - 0.75).abs() < 1e-15);
+    }
+
+    #[test]
+    fn row_stochastic_matrices_are_the_transposed_chain() {
+        let p = [0.5, 0.5, 0.0, 0.1, 0.0, 0.9, 0.0, 1.0, 0.0];
+        let t: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| p[j * 3 + i]).collect()).collect();
+        let a = MarkovChain::from_row_stochastic(3, &p).unwrap();
+        assert_eq!(a, MarkovChain::from_matrix(&t).unwrap());
+        let mut bad = p;
+        bad[5] = 0.8;
+        let e = MarkovChain::from_row_stochastic(3, &bad).unwrap_err().to_string();
+        assert!(e.contains("row 1: p(. | 1) sums to 0.9"), "{e}");
+        bad[5] = -0.9;
+        let e = MarkovChain::from_row_stochastic(3, &bad).unwrap_err().to_string();
+        assert!(e.contains("P[1, 2]: probability -0.9 is negative"), "{e}");
+        assert!(MarkovChain::from_row_stochastic(2, &p).is_err());
+        assert_eq!(MarkovChain::from_row_stochastic(0, &[]).unwrap_err(), MdpError::NoStates);
     }
 }

@@ -205,6 +205,16 @@ pub enum MdpError {
         /// The problem.
         error: Box<MdpError>,
     },
+    /// A model problem found in an in-memory input array (pymdptoolbox's `P` or `R`), with
+    /// the array's name: `error` is the problem itself, as [`crate::Mdp::from_csr`] or
+    /// [`crate::MdpBuilder`] reports it.
+    #[error("{array}: {error}")]
+    InArray {
+        /// The array, e.g. `"P"`, `"P[2].indptr"` or `"R"`.
+        array: String,
+        /// The problem.
+        error: Box<MdpError>,
+    },
     /// A grid-world map (see `docs/grid-format.md`) is invalid. `line` and `column` are
     /// 1-based; the column counts characters, not bytes.
     #[error("{path}:{line}:{column}: {problem}")]

@@ -25,7 +25,7 @@
 
 use crate::error::{MdpError, Result};
 use crate::io::{read_text, write_atomic};
-use crate::model::{Mdp, MdpBuilder};
+use crate::model::{CsrModel, CsrRewards, Mdp, MdpBuilder, PROB_TOLERANCE, Storage};
 use serde_json::Value;
 use std::path::Path;
 
@@ -465,6 +465,346 @@ pub fn from_pymdptoolbox(
         }
     }
     b.build()
+}
+
+// ---------------------------------------------------------------------------------------------
+// pymdptoolbox, direct: borrowed arrays straight into `Mdp::from_csr`
+// ---------------------------------------------------------------------------------------------
+
+/// An index of a scipy CSR array (`indptr`, `indices`): scipy stores them as int32 or int64.
+pub trait CsrIndex: Copy + Sync + std::fmt::Display {
+    /// The index as a `usize`, or `None` when negative (or too large).
+    fn to_index(self) -> Option<usize>;
+}
+
+macro_rules! csr_index {
+    ($($t:ty),*) => {$(
+        impl CsrIndex for $t {
+            #[inline]
+            fn to_index(self) -> Option<usize> {
+                usize::try_from(self).ok()
+            }
+        }
+    )*};
+}
+csr_index!(i32, i64, u32, u64, usize);
+
+/// One (S, S) matrix of pymdptoolbox's lists `P` and `R` as scipy's CSR arrays (borrowed):
+/// the entries of row `i` are `indptr[i]..indptr[i + 1]` of `indices` (columns) and `data`.
+/// Columns need not be sorted and may repeat (scipy adds repeated entries up).
+#[derive(Clone, Copy, Debug)]
+pub struct CsrArrays<'a, I> {
+    /// The matrix's shape (rows, columns).
+    pub shape: (usize, usize),
+    /// Row pointers, length rows + 1.
+    pub indptr: &'a [I],
+    /// Column of each entry.
+    pub indices: &'a [I],
+    /// Value of each entry.
+    pub data: &'a [f64],
+}
+
+/// pymdptoolbox's transitions `P`, borrowed.
+#[derive(Clone, Copy, Debug)]
+pub enum PArrays<'a, I> {
+    /// An (A, S, S) C-order array, `P[a][s][s']`.
+    Dense {
+        /// The elements.
+        data: &'a [f64],
+        /// A.
+        n_actions: usize,
+        /// S.
+        n_states: usize,
+    },
+    /// A list of A sparse (S, S) matrices.
+    Csr(&'a [CsrArrays<'a, I>]),
+}
+
+/// pymdptoolbox's rewards `R`, borrowed, with `MDP._computeReward`'s meaning of each layout.
+#[derive(Clone, Copy, Debug)]
+pub enum RArrays<'a, I> {
+    /// Shape (S,): r(s), the same for every action.
+    PerState(&'a [f64]),
+    /// Shape (S, A), C order: r(s, a) = `R[s][a]`.
+    PerStateAction(&'a [f64]),
+    /// Shape (A, S, S), C order: r(s, a, s') = `R[a][s][s']`.
+    PerTransition(&'a [f64]),
+    /// A list of A sparse (S, S) matrices: r(s, a, s') = `R[a][s, s']` (0 where not stored).
+    PerTransitionCsr(&'a [CsrArrays<'a, I>]),
+}
+
+fn in_array(array: String, error: MdpError) -> MdpError {
+    MdpError::InArray {
+        array,
+        error: Box::new(error),
+    }
+}
+
+/// Checks one CSR matrix's structure (shape S x S, row pointers, column range) in one pass;
+/// `name` is e.g. `"P[2]"`.
+fn check_csr<I: CsrIndex>(m: &CsrArrays<'_, I>, n: usize, name: &str) -> Result<()> {
+    if m.shape != (n, n) {
+        return Err(in_array(
+            name.to_string(),
+            MdpError::ShapeMismatch {
+                what: "matrix".into(),
+                expected: format!("({n}, {n}) (S x S, S from P)"),
+                found: format!("({}, {})", m.shape.0, m.shape.1),
+            },
+        ));
+    }
+    if m.indptr.len() != n + 1 {
+        return Err(in_array(
+            format!("{name}.indptr"),
+            MdpError::ShapeMismatch {
+                what: "row pointers".into(),
+                expected: format!("S + 1 = {} entries", n + 1),
+                found: m.indptr.len().to_string(),
+            },
+        ));
+    }
+    if m.indices.len() != m.data.len() {
+        return Err(in_array(
+            format!("{name}.indices"),
+            MdpError::ShapeMismatch {
+                what: "column indices".into(),
+                expected: format!("one per entry of {name}.data ({})", m.data.len()),
+                found: m.indices.len().to_string(),
+            },
+        ));
+    }
+    let nnz = m.data.len();
+    let mut prev = 0usize;
+    for (i, &p) in m.indptr.iter().enumerate() {
+        let p = p.to_index().filter(|&p| p >= prev && p <= nnz && (i > 0 || p == 0));
+        let Some(p) = p else {
+            return Err(in_array(
+                format!("{name}.indptr[{i}]"),
+                MdpError::BadParameter {
+                    name: "row pointer",
+                    value: m.indptr[i].to_string(),
+                    expected: format!(
+                        "non-decreasing row pointers from 0 to the number of entries, {nnz}"
+                    ),
+                },
+            ));
+        };
+        prev = p;
+    }
+    if prev != nnz {
+        return Err(in_array(
+            format!("{name}.indptr[{n}]"),
+            MdpError::BadParameter {
+                name: "row pointer",
+                value: prev.to_string(),
+                expected: format!("the number of entries, {nnz}"),
+            },
+        ));
+    }
+    for (k, &j) in m.indices.iter().enumerate() {
+        if j.to_index().is_none_or(|j| j >= n) {
+            return Err(in_array(
+                format!("{name}.indices[{k}]"),
+                MdpError::BadParameter {
+                    name: "column index",
+                    value: j.to_string(),
+                    expected: format!("a state in 0..{n}"),
+                },
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// R[a][s, j] of a checked CSR reward matrix: the sum of the row's entries in column `j`
+/// (binary search when the row's columns are sorted, else a scan).
+fn csr_lookup<I: CsrIndex>(m: &CsrArrays<'_, I>, lo: usize, hi: usize, sorted: bool, j: usize) -> f64 {
+    let col = |k: usize| m.indices[k].to_index().unwrap_or(usize::MAX);
+    if sorted {
+        let (mut first, mut end) = (lo, hi);
+        while first < end {
+            let mid = first + (end - first) / 2;
+            if col(mid) < j {
+                first = mid + 1;
+            } else {
+                end = mid;
+            }
+        }
+        (first..hi).take_while(|&k| col(k) == j).map(|k| m.data[k]).sum()
+    } else {
+        (lo..hi).filter(|&k| col(k) == j).map(|k| m.data[k]).sum()
+    }
+}
+
+/// The model of pymdptoolbox arrays, without [`MdpBuilder`]: the arrays are checked and
+/// interleaved into [`Mdp::from_csr`]'s state-major rows in one linear pass, then validated
+/// there in another; the direct path for large models (the Python package's
+/// `MDP.from_arrays`). The model is the one [`from_pymdptoolbox`] builds from the same
+/// arrays (zero probabilities are not stored, every (state, action) pair is a row, no state
+/// is terminal). Problems name the array: `P[2].indptr[5]: ...`, `P: probabilities of state
+/// 3, action 1 sum to 0.9 (...)`, `R: ...`.
+pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
+    p: PArrays<'_, I>,
+    r: RArrays<'_, I>,
+    gamma: f64,
+    storage: Storage,
+) -> Result<Mdp> {
+    let (na, ns) = match p {
+        PArrays::Dense {
+            data,
+            n_actions,
+            n_states,
+        } => {
+            let len = n_actions
+                .checked_mul(n_states)
+                .and_then(|x| x.checked_mul(n_states));
+            if len != Some(data.len()) {
+                return Err(in_array(
+                    "P".into(),
+                    MdpError::ShapeMismatch {
+                        what: "transitions".into(),
+                        expected: format!("(A, S, S) = ({n_actions}, {n_states}, {n_states}) values"),
+                        found: format!("{} values", data.len()),
+                    },
+                ));
+            }
+            (n_actions, n_states)
+        }
+        PArrays::Csr(mats) => {
+            let n = mats.first().map_or(0, |m| m.shape.0);
+            for (a, m) in mats.iter().enumerate() {
+                check_csr(m, n, &format!("P[{a}]"))?;
+            }
+            (mats.len(), n)
+        }
+    };
+    if ns == 0 {
+        return Err(in_array("P".into(), MdpError::NoStates));
+    }
+    if na == 0 {
+        return Err(in_array("P".into(), MdpError::NoActions));
+    }
+    let r_len = |what: &str, expected: usize, found: usize| {
+        if expected == found {
+            Ok(())
+        } else {
+            Err(in_array(
+                "R".into(),
+                MdpError::ShapeMismatch {
+                    what: format!("rewards {what}"),
+                    expected: format!("{expected} values"),
+                    found: format!("{found} values"),
+                },
+            ))
+        }
+    };
+    match r {
+        RArrays::PerState(r) => r_len(&format!("(S,) = ({ns},)"), ns, r.len())?,
+        RArrays::PerStateAction(r) => r_len(&format!("(S, A) = ({ns}, {na})"), ns * na, r.len())?,
+        RArrays::PerTransition(r) => r_len(
+            &format!("(A, S, S) = ({na}, {ns}, {ns})"),
+            na * ns * ns,
+            r.len(),
+        )?,
+        RArrays::PerTransitionCsr(mats) => {
+            if mats.len() != na {
+                return Err(in_array(
+                    "R".into(),
+                    MdpError::ShapeMismatch {
+                        what: "list of reward matrices".into(),
+                        expected: format!("A = {na} matrices (one per action of P)"),
+                        found: mats.len().to_string(),
+                    },
+                ));
+            }
+            for (a, m) in mats.iter().enumerate() {
+                check_csr(m, ns, &format!("R[{a}]"))?;
+            }
+        }
+    }
+    let nrows = ns * na;
+    let cap = match p {
+        PArrays::Dense { .. } => nrows,
+        PArrays::Csr(mats) => mats.iter().map(|m| m.data.len()).sum(),
+    };
+    let mut row_ptr = Vec::with_capacity(nrows + 1);
+    let mut next: Vec<u32> = Vec::with_capacity(cap);
+    let mut prob = Vec::with_capacity(cap);
+    let per_entry = matches!(
+        r,
+        RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_)
+    );
+    let mut reward = Vec::with_capacity(if per_entry { cap } else { 0 });
+    row_ptr.push(0);
+    for s in 0..ns {
+        for a in 0..na {
+            let start = next.len();
+            // The row's stored non-zero successors (NaN is kept, to be reported).
+            match p {
+                PArrays::Dense { data, .. } => {
+                    let base = (a * ns + s) * ns;
+                    for (j, &x) in data[base..base + ns].iter().enumerate() {
+                        if x != 0.0 {
+                            next.push(j as u32);
+                            prob.push(x);
+                        }
+                    }
+                }
+                PArrays::Csr(mats) => {
+                    let m = &mats[a];
+                    // Checked by `check_csr`: pointers and columns are in range.
+                    let lo = m.indptr[s].to_index().unwrap_or(0);
+                    let hi = m.indptr[s + 1].to_index().unwrap_or(0);
+                    for k in lo..hi {
+                        if m.data[k] != 0.0 {
+                            next.push(m.indices[k].to_index().unwrap_or(0) as u32);
+                            prob.push(m.data[k]);
+                        }
+                    }
+                }
+            }
+            match r {
+                RArrays::PerTransition(r) => {
+                    let base = (a * ns + s) * ns;
+                    reward.extend(next[start..].iter().map(|&j| r[base + j as usize]));
+                }
+                RArrays::PerTransitionCsr(mats) => {
+                    let m = &mats[a];
+                    let lo = m.indptr[s].to_index().unwrap_or(0);
+                    let hi = m.indptr[s + 1].to_index().unwrap_or(0);
+                    let sorted = m.indices[lo..hi].is_sorted_by_key(|j| j.to_index());
+                    for &j in &next[start..] {
+                        reward.push(csr_lookup(m, lo, hi, sorted, j as usize));
+                    }
+                }
+                RArrays::PerState(_) | RArrays::PerStateAction(_) => {}
+            }
+            row_ptr.push(next.len());
+        }
+    }
+    let reward = match r {
+        RArrays::PerState(r) => CsrRewards::PerRow((0..nrows).map(|row| r[row / na]).collect()),
+        RArrays::PerStateAction(r) => CsrRewards::PerRow(r.to_vec()),
+        RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_) => CsrRewards::PerTransition(reward),
+    };
+    Mdp::from_csr(CsrModel {
+        n_states: ns,
+        n_actions: na,
+        row_ptr,
+        next,
+        prob,
+        reward,
+        gamma,
+        tolerance: PROB_TOLERANCE,
+        storage,
+    })
+    .map_err(|e| match e {
+        // γ is not an array; the rest is P's or R's.
+        MdpError::Gamma { .. } => e,
+        MdpError::NonFinite { what, .. } if what == "discount gamma" => e,
+        MdpError::NonFinite { what, .. } if what.starts_with("reward") => in_array("R".into(), e),
+        e => in_array("P".into(), e),
+    })
 }
 
 /// A model as pymdptoolbox arrays, all C order.
@@ -1116,5 +1456,200 @@ mod tests {
         assert!(e.contains("R[1]") && e.contains("expected 2"), "{e}");
         let v: Value = serde_json::from_str("[[1, \"x\"]]").unwrap();
         assert!(nested_array(&v, "R").unwrap_err().contains("R[0][1]"));
+    }
+
+    /// A small pymdptoolbox model: P (2, 3, 3) dense with zeros, and the three reward layouts.
+    fn toolbox_arrays() -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let p = vec![
+            0.5, 0.5, 0.0, /**/ 0.0, 0.25, 0.75, /**/ 1.0, 0.0, 0.0, //
+            0.0, 0.0, 1.0, /**/ 0.1, 0.2, 0.7, /**/ 0.0, 0.5, 0.5,
+        ];
+        let r3: Vec<f64> = (0..18).map(|i| (i as f64) * 0.5 - 3.0).collect();
+        let r2 = vec![1.0, -2.0, 0.5, 0.25, 3.0, -1.0];
+        let r1 = vec![1.0, 2.0, -3.0];
+        (p, r1, r2, r3)
+    }
+
+    /// `dense` (A, S, S) as A CSR matrices, each row's entries reversed and, in row 0 of
+    /// every matrix, the first non-zero split in two halves and an explicit zero added.
+    fn to_csr(dense: &[f64], na: usize, ns: usize) -> Vec<(Vec<i64>, Vec<i64>, Vec<f64>)> {
+        (0..na)
+            .map(|a| {
+                let (mut indptr, mut indices, mut data) = (vec![0i64], Vec::new(), Vec::new());
+                for s in 0..ns {
+                    let mut row: Vec<(i64, f64)> = (0..ns)
+                        .filter(|&j| dense[(a * ns + s) * ns + j] != 0.0)
+                        .map(|j| (j as i64, dense[(a * ns + s) * ns + j]))
+                        .collect();
+                    row.reverse();
+                    if s == 0 {
+                        let (j, x) = row.remove(0);
+                        row.extend([(j, x / 2.0), ((j + 1) % ns as i64, 0.0), (j, x / 2.0)]);
+                    }
+                    for (j, x) in row {
+                        indices.push(j);
+                        data.push(x);
+                    }
+                    indptr.push(indices.len() as i64);
+                }
+                (indptr, indices, data)
+            })
+            .collect()
+    }
+
+    fn views(m: &[(Vec<i64>, Vec<i64>, Vec<f64>)], ns: usize) -> Vec<CsrArrays<'_, i64>> {
+        m.iter()
+            .map(|(indptr, indices, data)| CsrArrays {
+                shape: (ns, ns),
+                indptr,
+                indices,
+                data,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn direct_dense_path_builds_the_builders_model_for_every_reward_layout() {
+        let (p, r1, r2, r3) = toolbox_arrays();
+        let dense: PArrays<'_, i64> = PArrays::Dense {
+            data: &p,
+            n_actions: 2,
+            n_states: 3,
+        };
+        for (direct, via_builder) in [
+            (RArrays::PerState(&r1), RewardArray::PerState(&r1)),
+            (RArrays::PerStateAction(&r2), RewardArray::PerStateAction(&r2)),
+            (RArrays::PerTransition(&r3), RewardArray::PerTransition(&r3)),
+        ] {
+            let got = from_pymdptoolbox_arrays_direct(dense, direct, 0.9, Storage::Auto).unwrap();
+            let expected = from_pymdptoolbox(&p, 2, 3, via_builder, 0.9).unwrap();
+            assert_eq!(got, expected, "{direct:?}");
+        }
+    }
+
+    #[test]
+    fn direct_csr_path_reads_scipy_layouts_as_the_dense_arrays() {
+        let (p, _, r2, r3) = toolbox_arrays();
+        let pm = to_csr(&p, 2, 3);
+        let pv = views(&pm, 3);
+        let got = from_pymdptoolbox_arrays_direct(
+            PArrays::Csr(&pv),
+            RArrays::<i64>::PerStateAction(&r2),
+            0.9,
+            Storage::Sparse,
+        )
+        .unwrap();
+        let expected = from_pymdptoolbox(&p, 2, 3, RewardArray::PerStateAction(&r2), 0.9)
+            .unwrap()
+            .to_storage(Storage::Sparse)
+            .unwrap();
+        // The split first entry of row 0 is two entries; everything else is the same.
+        for row in 0..6 {
+            let mut a = got.successors(row);
+            let mut merged: Vec<(usize, f64, f64)> = Vec::new();
+            a.sort_by_key(|t| t.0);
+            for (j, x, r) in a {
+                match merged.last_mut() {
+                    Some(last) if last.0 == j => last.1 += x,
+                    _ => merged.push((j, x, r)),
+                }
+            }
+            assert_eq!(merged, expected.successors(row), "row {row}");
+            assert_eq!(got.expected_reward(row), expected.expected_reward(row));
+        }
+        // Sparse rewards are looked up at P's entries (R's rows unsorted, as P's).
+        let rm = to_csr(&r3, 2, 3);
+        let rv = views(&rm, 3);
+        let dense_r = from_pymdptoolbox_arrays_direct(
+            PArrays::Csr(&pv),
+            RArrays::PerTransition(&r3),
+            0.9,
+            Storage::Sparse,
+        )
+        .unwrap();
+        let sparse_r = from_pymdptoolbox_arrays_direct(
+            PArrays::Csr(&pv),
+            RArrays::PerTransitionCsr(&rv),
+            0.9,
+            Storage::Sparse,
+        )
+        .unwrap();
+        // R's split entry sums back to the dense value (x/2 + x/2 = x exactly).
+        assert_eq!(sparse_r, dense_r);
+        for row in 0..6 {
+            let (s, a) = (row / 2, row % 2);
+            let er: f64 = (0..3)
+                .map(|j| p[(a * 3 + s) * 3 + j] * r3[(a * 3 + s) * 3 + j])
+                .sum();
+            assert!((dense_r.expected_reward(row) - er).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn direct_path_names_the_array_of_each_problem() {
+        let (p, _, r2, _) = toolbox_arrays();
+        let err = |pm: &[(Vec<i64>, Vec<i64>, Vec<f64>)], r: &[f64]| {
+            let pv = views(pm, 3);
+            from_pymdptoolbox_arrays_direct(
+                PArrays::Csr(&pv),
+                RArrays::PerStateAction(r),
+                0.9,
+                Storage::Sparse,
+            )
+            .unwrap_err()
+            .to_string()
+        };
+        let good = to_csr(&p, 2, 3);
+        let mut m = good.clone();
+        m[1].0[2] = 1;
+        assert!(err(&m, &r2).starts_with("P[1].indptr[2]: row pointer = 1 is invalid"), "{}", err(&m, &r2));
+        let mut m = good.clone();
+        m[0].1[3] = 3;
+        assert!(err(&m, &r2).starts_with("P[0].indices[3]: column index = 3 is invalid (expected a state in 0..3)"));
+        let mut m = good.clone();
+        m[0].1[3] = -1;
+        assert!(err(&m, &r2).starts_with("P[0].indices[3]: column index = -1"));
+        let mut m = good.clone();
+        m[1].2[0] = 0.25;
+        let e = err(&m, &r2);
+        assert!(e.starts_with("P: probabilities of state 0, action 1 sum to 0.75"), "{e}");
+        let mut m = good.clone();
+        m[1].2[0] = -1.0;
+        assert!(err(&m, &r2).starts_with("P: P(s'=2 | s=0, a=1) = -1 is negative"));
+        let mut r = r2.clone();
+        r[3] = f64::NAN;
+        assert!(err(&good, &r).starts_with("R: reward r(s,a) is NaN at s=1, a=1"), "{}", err(&good, &r));
+        assert!(err(&good, &r2[..5]).starts_with("R: rewards (S, A) = (3, 2): shape mismatch"));
+        let pv = views(&good, 3);
+        let bad_shape = [pv[0], CsrArrays { shape: (3, 4), ..pv[1] }];
+        let e = from_pymdptoolbox_arrays_direct(
+            PArrays::Csr(&bad_shape),
+            RArrays::PerStateAction(&r2),
+            0.9,
+            Storage::Sparse,
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("P[1]: matrix: shape mismatch (expected (3, 3)"), "{e}");
+        let e = from_pymdptoolbox_arrays_direct(
+            PArrays::Csr(&pv),
+            RArrays::PerStateAction(&r2),
+            1.5,
+            Storage::Sparse,
+        )
+        .unwrap_err();
+        assert_eq!(e, MdpError::Gamma { value: 1.5 });
+        let short: PArrays<'_, i64> = PArrays::Dense {
+            data: &p[..17],
+            n_actions: 2,
+            n_states: 3,
+        };
+        let e = from_pymdptoolbox_arrays_direct(
+            short,
+            RArrays::PerStateAction(&r2),
+            0.9,
+            Storage::Sparse,
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("P: transitions: shape mismatch"), "{e}");
     }
 }

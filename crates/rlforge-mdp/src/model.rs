@@ -386,6 +386,252 @@ impl Mdp {
     }
 }
 
+/// The rewards of a [`CsrModel`].
+#[derive(Clone, Debug, PartialEq)]
+pub enum CsrRewards {
+    /// r(s, a, s') of each entry, aligned with [`CsrModel::next`].
+    PerTransition(Vec<f64>),
+    /// r(s, a) of each row (`row = s * A + a`), the reward of every transition of the row —
+    /// the same model as [`MdpBuilder::reward_sa`] on zero-reward transitions, so R(s, a) is
+    /// exactly the value given.
+    PerRow(Vec<f64>),
+}
+
+/// A model already in compressed sparse row form, the input of [`Mdp::from_csr`]: every state
+/// offers every action and no state is terminal (the models of pymdptoolbox). Row `s * A + a`
+/// is (s, a); its successors are entries `row_ptr[row]..row_ptr[row + 1]` of `next` and
+/// `prob`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CsrModel {
+    /// Number of states S.
+    pub n_states: usize,
+    /// Number of actions A.
+    pub n_actions: usize,
+    /// Row pointers, length S·A + 1, from 0, non-decreasing, ending at the number of entries.
+    pub row_ptr: Vec<usize>,
+    /// Successor state of each entry.
+    pub next: Vec<u32>,
+    /// P(s' | s, a) of each entry. An entry may repeat a successor; the probabilities add.
+    pub prob: Vec<f64>,
+    /// The rewards.
+    pub reward: CsrRewards,
+    /// The discount γ.
+    pub gamma: f64,
+    /// Tolerance on |Σ_s' P(s'|s,a) − 1| ([`PROB_TOLERANCE`] is the builder's default).
+    pub tolerance: f64,
+    /// The storage to build.
+    pub storage: Storage,
+}
+
+impl Mdp {
+    /// Builds a model from CSR arrays in one linear pass, without [`MdpBuilder`]'s index
+    /// tables: the direct path for large array inputs (pymdptoolbox's sparse matrices).
+    ///
+    /// Checks the same things the builder checks, and reports the first problem with the
+    /// builder's error for it: the sizes and γ, the shapes of the arrays (each problem names
+    /// the array), then row by row every successor in range, every probability finite and
+    /// non-negative, every reward finite, and the row summing to 1 within `tolerance`.
+    /// Successors of a row are sorted by next state (stably) as the builder sorts them, and
+    /// R(s, a) is summed in that order, so on the same input the result equals the builder's
+    /// model (`tests` check this). Every episode starts uniformly over the states.
+    ///
+    /// ```
+    /// use rlforge_mdp::model::{CsrModel, CsrRewards, PROB_TOLERANCE};
+    /// use rlforge_mdp::{Mdp, Storage};
+    /// // Two states, one action: 0 -> 1 -> 0, reward 1 per step.
+    /// let m = Mdp::from_csr(CsrModel {
+    ///     n_states: 2,
+    ///     n_actions: 1,
+    ///     row_ptr: vec![0, 1, 2],
+    ///     next: vec![1, 0],
+    ///     prob: vec![1.0, 1.0],
+    ///     reward: CsrRewards::PerRow(vec![1.0, 1.0]),
+    ///     gamma: 0.9,
+    ///     tolerance: PROB_TOLERANCE,
+    ///     storage: Storage::Sparse,
+    /// })
+    /// .unwrap();
+    /// assert_eq!(m.successors(0), vec![(1, 1.0, 1.0)]);
+    /// ```
+    pub fn from_csr(model: CsrModel) -> Result<Mdp> {
+        let CsrModel {
+            n_states: ns,
+            n_actions: na,
+            row_ptr,
+            mut next,
+            mut prob,
+            reward,
+            gamma,
+            tolerance,
+            storage,
+        } = model;
+        if ns == 0 {
+            return Err(MdpError::NoStates);
+        }
+        if na == 0 {
+            return Err(MdpError::NoActions);
+        }
+        if ns > u32::MAX as usize || na > u32::MAX as usize {
+            return Err(MdpError::BadParameter {
+                name: "n_states/n_actions",
+                value: format!("{ns}/{na}"),
+                expected: format!("at most {}", u32::MAX),
+            });
+        }
+        let nrows = ns
+            .checked_mul(na)
+            .filter(|&n| n <= MAX_STATE_ACTION_PAIRS)
+            .ok_or_else(|| MdpError::BadParameter {
+                name: "n_states * n_actions",
+                value: format!("{ns} * {na}"),
+                expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
+            })?;
+        check_gamma(gamma)?;
+        if !(tolerance.is_finite() && tolerance >= 0.0) {
+            return Err(MdpError::BadParameter {
+                name: "tolerance",
+                value: tolerance.to_string(),
+                expected: "a finite number >= 0".into(),
+            });
+        }
+        let nnz = next.len();
+        if row_ptr.len() != nrows + 1 {
+            return Err(MdpError::ShapeMismatch {
+                what: "CSR row_ptr".into(),
+                expected: format!("S * A + 1 = {} row pointers", nrows + 1),
+                found: row_ptr.len().to_string(),
+            });
+        }
+        if prob.len() != nnz {
+            return Err(shape("CSR prob (one per entry of next)", nnz, prob.len()));
+        }
+        let mut reward = match reward {
+            CsrRewards::PerTransition(r) if r.len() != nnz => {
+                return Err(shape("CSR reward (one per entry of next)", nnz, r.len()));
+            }
+            CsrRewards::PerRow(r) if r.len() != nrows => {
+                return Err(shape("CSR reward (one per row, S * A)", nrows, r.len()));
+            }
+            r => r,
+        };
+        if row_ptr[0] != 0 || row_ptr[nrows] != nnz {
+            return Err(MdpError::BadParameter {
+                name: "CSR row_ptr",
+                value: format!("[{}, ..., {}]", row_ptr[0], row_ptr[nrows]),
+                expected: format!("row pointers from 0 to the number of entries, {nnz}"),
+            });
+        }
+        // The structure first, so no row is read out of bounds.
+        if let Some(row) = row_ptr.windows(2).position(|w| w[1] < w[0]) {
+            return Err(MdpError::BadParameter {
+                name: "CSR row_ptr",
+                value: format!(
+                    "{} then {} at rows {row} and {}",
+                    row_ptr[row],
+                    row_ptr[row + 1],
+                    row + 1
+                ),
+                expected: format!("non-decreasing row pointers from 0 to {nnz}"),
+            });
+        }
+        let mut row_reward = vec![0.0f64; nrows];
+        let mut scratch: Vec<(u32, f64, f64)> = Vec::new();
+        for row in 0..nrows {
+            let (s, a) = (row / na, row % na);
+            let (lo, hi) = (row_ptr[row], row_ptr[row + 1]);
+            // The builder's order: successors sorted by next state, stably; the row is then
+            // checked and summed in that order.
+            if !next[lo..hi].is_sorted() {
+                scratch.clear();
+                scratch.extend((lo..hi).map(|k| {
+                    let r = match &reward {
+                        CsrRewards::PerTransition(r) => r[k],
+                        CsrRewards::PerRow(_) => 0.0,
+                    };
+                    (next[k], prob[k], r)
+                }));
+                scratch.sort_by_key(|t| t.0);
+                for (j, &(n2, p2, r2)) in scratch.iter().enumerate() {
+                    next[lo + j] = n2;
+                    prob[lo + j] = p2;
+                    if let CsrRewards::PerTransition(r) = &mut reward {
+                        r[lo + j] = r2;
+                    }
+                }
+            }
+            for k in lo..hi {
+                let (s2, p) = (next[k] as usize, prob[k]);
+                if s2 >= ns {
+                    return Err(state_out_of_range("transition next state", s2, ns));
+                }
+                let loc = || format!("s={s}, a={a}, s'={s2}");
+                if !p.is_finite() {
+                    return Err(non_finite("probability", loc(), p));
+                }
+                if p < 0.0 {
+                    return Err(MdpError::NegativeProbability {
+                        state: s,
+                        action: a,
+                        next: s2,
+                        value: p,
+                    });
+                }
+                if let CsrRewards::PerTransition(r) = &reward {
+                    if !r[k].is_finite() {
+                        return Err(non_finite("reward", loc(), r[k]));
+                    }
+                }
+            }
+            let sum: f64 = prob[lo..hi].iter().fold(0.0, |acc, p| acc + p);
+            if (sum - 1.0).abs() > tolerance {
+                return Err(MdpError::RowSum {
+                    state: s,
+                    action: a,
+                    sum,
+                    tolerance,
+                });
+            }
+            // R(s, a) summed as the builder sums it (its r(s, a) term is added last).
+            row_reward[row] = match &reward {
+                CsrRewards::PerTransition(r) => {
+                    (lo..hi).map(|k| prob[k] * r[k]).sum::<f64>() + 0.0
+                }
+                CsrRewards::PerRow(r) => {
+                    if !r[row].is_finite() {
+                        return Err(non_finite("reward r(s,a)", format!("s={s}, a={a}"), r[row]));
+                    }
+                    (lo..hi).map(|k| prob[k] * 0.0).sum::<f64>() + r[row]
+                }
+            };
+        }
+        // Per-row rewards become each entry's reward r(s, a, s') = r(s, a).
+        let reward = match reward {
+            CsrRewards::PerTransition(r) => r,
+            CsrRewards::PerRow(r) => {
+                let mut out = vec![0.0f64; nnz];
+                for row in 0..nrows {
+                    out[row_ptr[row]..row_ptr[row + 1]].fill(0.0 + r[row]);
+                }
+                out
+            }
+        };
+        let trans = choose_storage(storage, ns, row_ptr, next, prob, reward);
+        Ok(Mdp {
+            n_states: ns,
+            n_actions: na,
+            state_ptr: (0..=ns).map(|s| s * na).collect(),
+            row_action: (0..nrows).map(|row| (row % na) as u32).collect(),
+            row_reward,
+            trans,
+            gamma,
+            terminal: vec![false; ns],
+            start: vec![1.0 / ns as f64; ns],
+            state_labels: None,
+            action_labels: (0..na).map(|a| a.to_string()).collect(),
+        })
+    }
+}
+
 fn shape(what: &str, expected: usize, found: usize) -> MdpError {
     MdpError::ShapeMismatch {
         what: what.to_string(),
@@ -865,51 +1111,7 @@ impl MdpBuilder {
         if !report.list.is_empty() {
             return None;
         }
-        let dense_bytes = nrows.saturating_mul(ns).saturating_mul(16);
-        let dense = match self.storage {
-            Storage::Dense => true,
-            Storage::Sparse => false,
-            // Dense storage merges duplicate (s, a, s') entries; automatic choice keeps sparse
-            // storage when duplicates carry different rewards, so sampling still returns each
-            // transition's own reward (e.g. CliffWalking's "stay" and "fall" entries).
-            Storage::Auto => {
-                dense_bytes <= DENSE_AUTO_LIMIT_BYTES
-                    && nnz * 4 >= nrows * ns
-                    && !has_conflicting_duplicates(&row_ptr, &next, &reward)
-            }
-        };
-        let trans = if dense {
-            let mut dp = vec![0.0f64; nrows * ns];
-            let mut dr = vec![0.0f64; nrows * ns];
-            for row in 0..nrows {
-                for k in row_ptr[row]..row_ptr[row + 1] {
-                    let i = row * ns + next[k] as usize;
-                    // Merge duplicates of (s,a,s'): probabilities add, the reward becomes the
-                    // probability-weighted mean so R(s,a) is unchanged.
-                    let p0 = dp[i];
-                    let p1 = p0 + prob[k];
-                    // p0 == 0: the first entry keeps its reward exactly ((r p) / p may be off by an ulp).
-                    if p1 > 0.0 && p0 != 0.0 {
-                        dr[i] = (dr[i] * p0 + reward[k] * prob[k]) / p1;
-                    } else {
-                        dr[i] = reward[k];
-                    }
-                    dp[i] = p1;
-                }
-            }
-            Transitions::Dense(DenseTransitions {
-                n_states: ns,
-                prob: dp,
-                reward: dr,
-            })
-        } else {
-            Transitions::Sparse(SparseTransitions {
-                row_ptr,
-                next,
-                prob,
-                reward,
-            })
-        };
+        let trans = choose_storage(self.storage, ns, row_ptr, next, prob, reward);
         Some(Mdp {
             n_states: ns,
             n_actions: na,
@@ -1108,6 +1310,63 @@ fn non_finite(what: &'static str, location: String, value: f64) -> MdpError {
     }
 }
 
+/// The transitions of a validated CSR model (successors of each row sorted by next state) in
+/// the storage `storage` asks for; [`Storage::Auto`] as documented there, and never dense when
+/// a row lists a successor twice with different rewards, so sampling still returns each
+/// transition's own reward (e.g. CliffWalking's "stay" and "fall" entries). Dense storage
+/// merges duplicates of (s, a, s'): probabilities add, the reward becomes the
+/// probability-weighted mean so R(s, a) is unchanged.
+fn choose_storage(
+    storage: Storage,
+    ns: usize,
+    row_ptr: Vec<usize>,
+    next: Vec<u32>,
+    prob: Vec<f64>,
+    reward: Vec<f64>,
+) -> Transitions {
+    let nrows = row_ptr.len() - 1;
+    let nnz = next.len();
+    let dense_bytes = nrows.saturating_mul(ns).saturating_mul(16);
+    let dense = match storage {
+        Storage::Dense => true,
+        Storage::Sparse => false,
+        Storage::Auto => {
+            dense_bytes <= DENSE_AUTO_LIMIT_BYTES
+                && nnz * 4 >= nrows * ns
+                && !has_conflicting_duplicates(&row_ptr, &next, &reward)
+        }
+    };
+    if !dense {
+        return Transitions::Sparse(SparseTransitions {
+            row_ptr,
+            next,
+            prob,
+            reward,
+        });
+    }
+    let mut dp = vec![0.0f64; nrows * ns];
+    let mut dr = vec![0.0f64; nrows * ns];
+    for row in 0..nrows {
+        for k in row_ptr[row]..row_ptr[row + 1] {
+            let i = row * ns + next[k] as usize;
+            let p0 = dp[i];
+            let p1 = p0 + prob[k];
+            // p0 == 0: the first entry keeps its reward exactly ((r p) / p may be off by an ulp).
+            if p1 > 0.0 && p0 != 0.0 {
+                dr[i] = (dr[i] * p0 + reward[k] * prob[k]) / p1;
+            } else {
+                dr[i] = reward[k];
+            }
+            dp[i] = p1;
+        }
+    }
+    Transitions::Dense(DenseTransitions {
+        n_states: ns,
+        prob: dp,
+        reward: dr,
+    })
+}
+
 /// Whether some row lists the same successor twice with different rewards (entries of a row
 /// are sorted by successor at this point).
 fn has_conflicting_duplicates(row_ptr: &[usize], next: &[u32], reward: &[f64]) -> bool {
@@ -1149,4 +1408,194 @@ pub fn distribution_problems(what: &'static str, d: &[f64], tol: f64) -> Vec<Mdp
         });
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A random full-action-set CSR model (rows of `k` entries, some successors repeated and
+    /// rows unsorted), with per-entry rewards.
+    fn random_csr(ns: usize, na: usize, k: usize, seed: u64) -> CsrModel {
+        let mut rng = Rng::seed_from_u64(seed);
+        let nrows = ns * na;
+        let mut row_ptr = vec![0];
+        let (mut next, mut prob, mut reward) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..nrows {
+            let w: Vec<f64> = (0..k).map(|_| rng.uniform() + 0.01).collect();
+            let total: f64 = w.iter().sum();
+            for x in w {
+                next.push(rng.index(ns) as u32);
+                prob.push(x / total);
+                reward.push(rng.uniform_range(-1.0, 1.0));
+            }
+            row_ptr.push(next.len());
+        }
+        CsrModel {
+            n_states: ns,
+            n_actions: na,
+            row_ptr,
+            next,
+            prob,
+            reward: CsrRewards::PerTransition(reward),
+            gamma: 0.9,
+            // Random weights normalised in f64 sum to 1 only within round-off.
+            tolerance: 1e-12,
+            storage: Storage::Sparse,
+        }
+    }
+
+    /// The builder's model of the same CSR input, entries in the same order.
+    fn via_builder(m: &CsrModel) -> Result<Mdp> {
+        let mut b = MdpBuilder::new(m.n_states, m.n_actions);
+        b.gamma(m.gamma).tolerance(m.tolerance).storage(m.storage);
+        for row in 0..m.n_states * m.n_actions {
+            let (s, a) = (row / m.n_actions, row % m.n_actions);
+            b.action(s, a);
+            for k in m.row_ptr[row]..m.row_ptr[row + 1] {
+                let r = match &m.reward {
+                    CsrRewards::PerTransition(r) => r[k],
+                    CsrRewards::PerRow(_) => 0.0,
+                };
+                b.transition(s, a, m.next[k] as usize, m.prob[k], r);
+            }
+            if let CsrRewards::PerRow(r) = &m.reward {
+                b.reward_sa(s, a, r[row]);
+            }
+        }
+        b.build()
+    }
+
+    #[test]
+    fn from_csr_builds_the_builders_model_in_every_storage() {
+        for (seed, (ns, na, k)) in [(1, (7, 3, 4)), (2, (30, 2, 9)), (3, (5, 1, 12))] {
+            for storage in [Storage::Sparse, Storage::Dense, Storage::Auto] {
+                let mut input = random_csr(ns, na, k, seed);
+                input.storage = storage;
+                let expected = via_builder(&input).unwrap();
+                let got = Mdp::from_csr(input).unwrap();
+                assert_eq!(got, expected, "seed {seed}, {storage:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn from_csr_per_row_rewards_are_the_builders_reward_sa() {
+        let mut input = random_csr(9, 3, 5, 4);
+        input.reward = CsrRewards::PerRow((0..27).map(|i| i as f64 * 0.37 - 4.0).collect());
+        let expected = via_builder(&input).unwrap();
+        let got = Mdp::from_csr(input).unwrap();
+        assert_eq!(got, expected);
+        // R(s, a) is the value given, exactly.
+        assert_eq!(got.expected_reward(5), 5.0 * 0.37 - 4.0);
+    }
+
+    /// A 2-state, 2-action model whose entry `k` (of 4) has probability `p`, to break.
+    fn small() -> CsrModel {
+        CsrModel {
+            n_states: 2,
+            n_actions: 2,
+            row_ptr: vec![0, 1, 3, 4, 5],
+            next: vec![0, 0, 1, 1, 0],
+            prob: vec![1.0, 0.5, 0.5, 1.0, 1.0],
+            reward: CsrRewards::PerTransition(vec![0.0, 1.0, 2.0, 3.0, 4.0]),
+            gamma: 0.9,
+            tolerance: PROB_TOLERANCE,
+            storage: Storage::Sparse,
+        }
+    }
+
+    #[test]
+    fn from_csr_rejects_bad_rows_naming_the_row() {
+        assert!(Mdp::from_csr(small()).is_ok());
+        let mut m = small();
+        m.prob[2] = 0.4;
+        match Mdp::from_csr(m) {
+            Err(MdpError::RowSum {
+                state: 0,
+                action: 1,
+                sum,
+                ..
+            }) => assert!((sum - 0.9).abs() < 1e-15),
+            other => panic!("{other:?}"),
+        }
+        let mut m = small();
+        (m.prob[1], m.prob[2]) = (-0.5, 1.5);
+        assert_eq!(
+            Mdp::from_csr(m).unwrap_err(),
+            MdpError::NegativeProbability {
+                state: 0,
+                action: 1,
+                next: 0,
+                value: -0.5
+            }
+        );
+        let mut m = small();
+        m.prob[3] = f64::NAN;
+        let e = Mdp::from_csr(m).unwrap_err().to_string();
+        assert!(e.contains("probability is NaN at s=1, a=0, s'=1"), "{e}");
+        let mut m = small();
+        m.reward = CsrRewards::PerTransition(vec![0.0, 1.0, 2.0, 3.0, f64::INFINITY]);
+        let e = Mdp::from_csr(m).unwrap_err().to_string();
+        assert!(e.contains("reward is inf at s=1, a=1, s'=0"), "{e}");
+        let mut m = small();
+        m.reward = CsrRewards::PerRow(vec![0.0, f64::NAN, 0.0, 0.0]);
+        let e = Mdp::from_csr(m).unwrap_err().to_string();
+        assert!(e.contains("reward r(s,a) is NaN at s=0, a=1"), "{e}");
+        let mut m = small();
+        m.next[4] = 2;
+        assert_eq!(
+            Mdp::from_csr(m).unwrap_err(),
+            state_out_of_range("transition next state", 2, 2)
+        );
+    }
+
+    #[test]
+    fn from_csr_rejects_bad_shapes_and_parameters() {
+        let mut m = small();
+        m.row_ptr.pop();
+        assert!(matches!(
+            Mdp::from_csr(m),
+            Err(MdpError::ShapeMismatch { what, .. }) if what == "CSR row_ptr"
+        ));
+        let mut m = small();
+        m.row_ptr = vec![0, 3, 1, 4, 5];
+        let e = Mdp::from_csr(m).unwrap_err().to_string();
+        assert!(e.contains("non-decreasing"), "{e}");
+        // A pointer past the end is caught before any row is read.
+        let mut m = small();
+        m.row_ptr = vec![0, 9, 1, 4, 5];
+        assert!(Mdp::from_csr(m).is_err());
+        let mut m = small();
+        m.row_ptr[4] = 4;
+        let e = Mdp::from_csr(m).unwrap_err().to_string();
+        assert!(e.contains("the number of entries, 5"), "{e}");
+        let mut m = small();
+        m.prob.pop();
+        assert!(matches!(
+            Mdp::from_csr(m),
+            Err(MdpError::ShapeMismatch { .. })
+        ));
+        let mut m = small();
+        m.reward = CsrRewards::PerRow(vec![0.0; 3]);
+        assert!(matches!(
+            Mdp::from_csr(m),
+            Err(MdpError::ShapeMismatch { .. })
+        ));
+        let mut m = small();
+        m.gamma = 1.5;
+        assert_eq!(
+            Mdp::from_csr(m).unwrap_err(),
+            MdpError::Gamma { value: 1.5 }
+        );
+        let mut m = small();
+        m.n_states = 0;
+        assert_eq!(Mdp::from_csr(m).unwrap_err(), MdpError::NoStates);
+        let mut m = small();
+        m.tolerance = f64::NAN;
+        assert!(matches!(
+            Mdp::from_csr(m),
+            Err(MdpError::BadParameter { name: "tolerance", .. })
+        ));
+    }
 }

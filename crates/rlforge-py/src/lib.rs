@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 pub mod convert;
 pub mod env;
 pub mod errors;
+pub mod mdp;
 
 /// The registered environments (`rlforge_envs::registry::list`), one dict per spec with keys
 /// `id`, `max_episode_steps`, `reward_threshold`, `nondeterministic`, `kwargs`,
@@ -46,5 +47,9 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ResetNeeded", m.py().get_type::<errors::ResetNeeded>())?;
     m.add_class::<env::NativeEnv>()?;
     m.add_function(wrap_pyfunction!(registry, m)?)?;
+    m.add_class::<mdp::NativeMdp>()?;
+    m.add_class::<mdp::NativeChain>()?;
+    m.add_class::<mdp::NativeGrid>()?;
+    m.add_class::<mdp::NativePomdp>()?;
     Ok(())
 }
