@@ -29,10 +29,10 @@ Example:
     >>> R = np.array([[5.0, 10.0], [-1.0, 2.0]])                            # (S, A)
     >>> m = MDP.from_arrays(P, R, gamma=0.96)
     >>> sol = m.value_iteration(epsilon=1e-8)
-    >>> sol.policy
+    >>> sol.policy  # the same as pymdptoolbox's PolicyIteration(P, R, 0.96)
     array([1, 0])
     >>> np.round(sol.V, 4)
-    array([ 89.5623, 77.3077])
+    array([100.6787,  94.457 ])
 """
 
 from __future__ import annotations
@@ -108,6 +108,8 @@ def _matrices(x: Any, field: str) -> Union[np.ndarray, List[Tuple[Any, ...]], An
             f"{field} is a single sparse matrix; pass a list of A sparse (S, S) matrices, "
             "one per action (pymdptoolbox's layout)"
         )
+    if isinstance(x, (list, tuple)) and len(x) == 0:
+        raise ValueError(f"{field} is an empty list, expected A >= 1 matrices of shape (S, S)")
     if isinstance(x, (list, tuple)) and any(_is_sparse(m) for m in x):
         parts = []
         for a, m in enumerate(x):
@@ -407,9 +409,11 @@ class MDP:
                 ``max |V_k+1 - V_k| < epsilon (1 - gamma) / (2 gamma)`` (Puterman Thm 6.3.1);
                 ``"span"`` uses pymdptoolbox's rule,
                 ``max(V_k+1 - V_k) - min(V_k+1 - V_k) < epsilon (1 - gamma) / gamma``: it runs
-                the same number of sweeps as pymdptoolbox's ``ValueIteration`` and returns
-                pymdptoolbox's ``V`` plus the constant that centres it between MacQueen's
-                bounds (so within ``epsilon / 2`` of ``V*``, which pymdptoolbox's is not).
+                the same number of sweeps as pymdptoolbox's ``ValueIteration`` (unless
+                pymdptoolbox stops first at the iteration bound its constructor computes,
+                ``_boundIter``, which rlforge does not have) and returns pymdptoolbox's ``V``
+                plus the constant that centres it between MacQueen's bounds (so within
+                ``epsilon / 2`` of ``V*``, which pymdptoolbox's is not).
             threads: worker threads (0 = all cores); results do not depend on it.
 
         Example:
@@ -472,7 +476,7 @@ class MDP:
             >>> import mdptoolbox.example
             >>> P, R = mdptoolbox.example.forest(S=3)
             >>> MDP.from_arrays(P, R, 0.9).evaluate([0, 0, 0]).round(4)
-            array([ 4.7362,  5.3029, 28.4931])
+            array([26.244, 29.484, 33.484])
         """
         return self._native.evaluate(policy, method, epsilon, max_iter)
 

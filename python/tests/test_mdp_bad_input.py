@@ -147,7 +147,7 @@ def test_bad_shapes_and_dtypes(name, mutate, exc, parts):
 
 POLICY_CASES = [
     ("too short", [0, 1], ValueError, ["policy", "(2,)", "(3,)"]),
-    ("action out of range", [0, 2, 1], ValueError, ["policy", "2", "not available" ]),
+    ("action out of range", [0, 2, 1], ValueError, ["policy[1]", "2", "0..2"]),
     ("negative action", [0, -1, 1], ValueError, ["policy[1]", "-1", "0..2"]),
     ("float actions", np.array([0.0, 1.0, 1.0]), TypeError, ["policy", "float64", "integer"]),
     ("table row not summing to 1", np.array([[0.5, 0.4], [1, 0], [0, 1]]), ValueError, ["policy", "0.9"]),
@@ -173,7 +173,7 @@ SOLVER_CASES = [
     ("max_iter zero", dict(max_iter=0), ValueError, ["max_iter", "0", "at least 1"]),
     ("max_iter negative", dict(max_iter=-3), ValueError, ["max_iter", "-3", "at least 1"]),
     ("max_iter float", dict(max_iter=2.5), TypeError, ["max_iter", "2.5", "int"]),
-    ("bad stopping", dict(stopping="max"), ValueError, ["stopping", "'max'", "\"sup\""]),
+    ("bad stopping", dict(stopping="max"), ValueError, ["stopping", '"max"', '"sup"']),
 ]
 
 
@@ -183,7 +183,7 @@ def test_bad_solver_options(name, kwargs, exc, parts):
         model().value_iteration(**kwargs)
     msg = str(info.value)
     for part in parts:
-        assert part.replace('"', "\"") in msg or part.replace("'", '"') in msg, f"{name}: {part!r} not in {msg!r}"
+        assert part in msg, f"{name}: {part!r} not in {msg!r}"
 
 
 def test_out_of_iterations_is_a_runtime_error():
@@ -192,7 +192,7 @@ def test_out_of_iterations_is_a_runtime_error():
 
 
 def test_bad_policy_iteration_evaluation():
-    with pytest.raises(ValueError, match=r"evaluation = 'lu' is invalid"):
+    with pytest.raises(ValueError, match=r'evaluation = "lu" is invalid \(expected "auto", "exact" or "iterative"\)'):
         model().policy_iteration(evaluation="lu")
 
 
@@ -232,7 +232,7 @@ def test_bad_beliefs():
         t.belief_update([0.5, 0.4], 0, 0)
     with pytest.raises(ValueError, match=r"action = 3 is out of range \(expected 0..3\)"):
         t.belief_update([0.5, 0.5], 3, 0)
-    with pytest.raises(ValueError, match=r"observation = 'roar' is not one of"):
+    with pytest.raises(ValueError, match=r'observation = "roar" is not one of \["hear-left", "hear-right"\]'):
         t.belief_update([0.5, 0.5], "listen", "roar")
     with pytest.raises(TypeError, match=r"action must be an int or a name"):
         t.belief_update([0.5, 0.5], 1.5, 0)
@@ -280,7 +280,7 @@ def test_bad_q_values_and_constructor():
         m.q_values([0.0, 1.0])
     with pytest.raises(TypeError, match=r"MDP.from_arrays"):
         MDP(None)
-    with pytest.raises(ValueError, match=r"storage = 'csr' is invalid"):
+    with pytest.raises(ValueError, match=r'storage = "csr" is invalid \(expected "auto", "dense" or "sparse"\)'):
         MDP.from_arrays(*good(), 0.9, storage="csr")
 
 

@@ -72,7 +72,7 @@ def test_frozenlake_preset_is_gymnasium_frozenlake():
 
 
 def test_taxi_table_splits_states_entered_both_ways():
-    u = gymnasium.make("Taxi-v3").unwrapped
+    u = gymnasium.make("Taxi-v4").unwrapped
     m = MDP.from_gymnasium(u.P, 0.9, u.initial_state_distrib)
     assert m.n_states == 500 + len(m.terminal_copies) and len(m.terminal_copies) == 4
     v_ref, _ = table_optimum(u.P, 0.9)
