@@ -10,6 +10,10 @@ The model comes from the Rust example `export_random_mdp` (raw .npy arrays):
 
 Set up once: python3 -m venv /work/venv-solvers && /work/venv-solvers/bin/pip install pymdptoolbox numpy scipy
 
+This script times rlforge's Rust example binary; python/bench/mdp.py times the Python package
+(rlforge.mdp.MDP.from_arrays on the same scipy matrices pymdptoolbox gets, then the solve)
+against pymdptoolbox with the patch below (it imports `patch_pymdptoolbox` from here).
+
 Timings ("end to end" starts from the numpy arrays in memory, file loading excluded):
 * pymdptoolbox end to end: build one scipy CSR matrix per action + the solver's constructor
   (input checks and, for ValueIteration with gamma < 1, `_boundIter`, a loop over all S

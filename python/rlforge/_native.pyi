@@ -60,3 +60,183 @@ class NativeEnv:
         """Applies an action: ``(obs, reward, terminated, truncated, info)``."""
     def render(self, mode: str) -> Union[np.ndarray, str]:
         """Renders in ``mode`` (``"rgb_array"`` or ``"ansi"``)."""
+
+# ---------------------------------------------------------------------------------------------
+# rlforge.mdp (crates/rlforge-py/src/mdp.rs): tabular models, solvers, chains, grids, POMDPs.
+# Use the wrappers of ``rlforge.mdp``; these are the native classes behind them.
+# ---------------------------------------------------------------------------------------------
+
+# (shape, indptr, indices, data) of one scipy CSR matrix; indices int32 or int64.
+CsrTuple = Tuple[Tuple[int, int], np.ndarray, np.ndarray, np.ndarray]
+# (V, Q, policy, iterations, sweeps, residual, elapsed, method): ``rlforge.mdp.Solution``.
+SolutionTuple = Tuple[np.ndarray, np.ndarray, np.ndarray, int, int, float, float, str]
+
+class NativeMdp:
+    """A validated tabular MDP (``rlforge_mdp::Mdp``); ``rlforge.mdp.MDP`` wraps it."""
+
+    @staticmethod
+    def from_arrays(
+        p: Union[np.ndarray, List[CsrTuple]],
+        r: Union[np.ndarray, List[CsrTuple]],
+        gamma: float,
+        storage: str = "auto",
+    ) -> "NativeMdp":
+        """Builds from pymdptoolbox arrays (``P`` (A, S, S) or A CSR tuples; ``R`` (S,),
+        (S, A), (A, S, S) or A CSR tuples), validated in one pass with the GIL released."""
+    @staticmethod
+    def from_gymnasium(
+        table: Any, gamma: float, initial_state_distrib: Optional[Any] = None
+    ) -> "NativeMdp":
+        """Builds from a Gymnasium toy-text table ``P[s][a]`` = list of
+        ``(prob, next_state, reward, terminated)``."""
+    @property
+    def n_states(self) -> int:
+        """The number of states S."""
+    @property
+    def n_actions(self) -> int:
+        """The number of actions A."""
+    @property
+    def gamma(self) -> float:
+        """The discount."""
+    @property
+    def n_entries(self) -> int:
+        """Stored transition entries."""
+    @property
+    def storage(self) -> str:
+        """``"dense"`` or ``"sparse"``."""
+    @property
+    def terminal(self) -> np.ndarray:
+        """Terminal flags, (S,) bool."""
+    @property
+    def start(self) -> np.ndarray:
+        """The start distribution, (S,)."""
+    @property
+    def state_labels(self) -> Optional[List[str]]:
+        """State names, or ``None``."""
+    @property
+    def action_labels(self) -> List[str]:
+        """Action names."""
+    @property
+    def gymnasium_states(self) -> Optional[Tuple[int, List[int]]]:
+        """For a Gymnasium import: ``(n_source_states, terminal_copies)``."""
+    def with_gamma(self, gamma: float) -> "NativeMdp":
+        """The same model with another discount."""
+    def reward_table(self) -> np.ndarray:
+        """R(s, a) as (S, A), NaN where unavailable."""
+    def to_arrays(self) -> Tuple[np.ndarray, np.ndarray]:
+        """pymdptoolbox arrays ``(P (A, S, S), R (S, A))``."""
+    def value_iteration(
+        self, epsilon: float, max_iter: int, stopping: str, threads: int
+    ) -> SolutionTuple:
+        """Value iteration (``stopping`` ``"sup"`` or ``"span"``)."""
+    def policy_iteration(
+        self, epsilon: float, max_iter: int, evaluation: str, threads: int
+    ) -> SolutionTuple:
+        """Policy iteration (``evaluation`` ``"auto"``, ``"exact"`` or ``"iterative"``)."""
+    def evaluate(self, policy: Any, method: str, epsilon: float, max_iter: int) -> np.ndarray:
+        """V of a policy ((S,) actions or (S, A) probabilities)."""
+    def q_values(self, v: Any) -> np.ndarray:
+        """Q = R + gamma P V as (S, A)."""
+    def chain(self, policy: Any) -> "NativeChain":
+        """The Markov chain of a policy."""
+
+class NativeChain:
+    """A finite Markov chain (``rlforge_mdp::MarkovChain``); ``rlforge.mdp.MarkovChain``
+    wraps it."""
+
+    @staticmethod
+    def from_matrix(p: Any) -> "NativeChain":
+        """A chain from a row-stochastic (S, S) matrix."""
+    @property
+    def n_states(self) -> int:
+        """The number of states."""
+    def matrix(self) -> np.ndarray:
+        """The row-stochastic matrix."""
+    def propagate(self, mu0: Any, n: int) -> np.ndarray:
+        """The distribution after ``n`` steps."""
+    def stationary(self) -> np.ndarray:
+        """The stationary distribution."""
+    def closed_classes(self) -> List[List[int]]:
+        """The closed communicating classes."""
+    def discounted_visitation(self, mu0: Any, gamma: float) -> np.ndarray:
+        """(1 - gamma) sum_t gamma^t mu_t."""
+
+class NativeGrid:
+    """A grid world (``rlforge_mdp::GridWorld``); ``rlforge.mdp.GridWorld`` wraps it."""
+
+    @staticmethod
+    def preset(name: str) -> "NativeGrid":
+        """A built-in preset."""
+    @staticmethod
+    def presets() -> List[str]:
+        """The preset names."""
+    @staticmethod
+    def parse(text: str) -> "NativeGrid":
+        """A map from text."""
+    @staticmethod
+    def from_file(path: str) -> "NativeGrid":
+        """A map from a file."""
+    @property
+    def name(self) -> str:
+        """The map's name."""
+    @property
+    def shape(self) -> Tuple[int, int]:
+        """(rows, cols)."""
+    @property
+    def n_states(self) -> int:
+        """The number of states."""
+    @property
+    def gamma(self) -> float:
+        """The discount."""
+    @property
+    def step_reward(self) -> float:
+        """The step reward."""
+    @property
+    def slip(self) -> str:
+        """The slip model's keyword."""
+    @property
+    def action_labels(self) -> List[str]:
+        """Action names."""
+    @property
+    def start_states(self) -> List[int]:
+        """The start states."""
+    def with_gamma(self, gamma: float) -> "NativeGrid":
+        """Another discount."""
+    def with_step_reward(self, step_reward: float) -> "NativeGrid":
+        """Another step reward."""
+    def with_slip(self, kind: str, intended: Optional[float] = None) -> "NativeGrid":
+        """Another slip model."""
+    def state_at(self, row: int, col: int) -> Optional[int]:
+        """The state of a cell."""
+    def coords(self, s: int) -> Optional[Tuple[int, int]]:
+        """The cell of a state."""
+    def to_text(self) -> str:
+        """The map as text."""
+    def to_mdp(self) -> NativeMdp:
+        """The exact model."""
+    def render_values(self, v: Any, decimals: int) -> str:
+        """Values on the map."""
+    def render_policy(self, policy: List[int]) -> str:
+        """A policy as arrows."""
+
+class NativePomdp:
+    """A POMDP (``rlforge_mdp::Pomdp``); ``rlforge.mdp.POMDP`` wraps it."""
+
+    @staticmethod
+    def tiger() -> "NativePomdp":
+        """The Tiger problem."""
+    def mdp(self) -> NativeMdp:
+        """The underlying MDP."""
+    @property
+    def observation_labels(self) -> List[str]:
+        """Observation names."""
+    def initial_belief(self) -> np.ndarray:
+        """The initial belief."""
+    def observation_table(self) -> np.ndarray:
+        """O(o | s', a) as (A, S, O)."""
+    def belief_update(self, belief: Any, action: Union[int, str], obs: Union[int, str]) -> np.ndarray:
+        """The belief after an action and an observation."""
+    def observation_distribution(self, belief: Any, action: Union[int, str]) -> np.ndarray:
+        """P(o | b, a)."""
+    def expected_reward(self, belief: Any, action: Union[int, str]) -> float:
+        """sum_s b(s) R(s, a)."""

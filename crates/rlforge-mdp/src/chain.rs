@@ -582,17 +582,26 @@ mod tests {
     #[test]
     fn row_stochastic_matrices_are_the_transposed_chain() {
         let p = [0.5, 0.5, 0.0, 0.1, 0.0, 0.9, 0.0, 1.0, 0.0];
-        let t: Vec<Vec<f64>> = (0..3).map(|i| (0..3).map(|j| p[j * 3 + i]).collect()).collect();
+        let t: Vec<Vec<f64>> = (0..3)
+            .map(|i| (0..3).map(|j| p[j * 3 + i]).collect())
+            .collect();
         let a = MarkovChain::from_row_stochastic(3, &p).unwrap();
         assert_eq!(a, MarkovChain::from_matrix(&t).unwrap());
         let mut bad = p;
         bad[5] = 0.8;
-        let e = MarkovChain::from_row_stochastic(3, &bad).unwrap_err().to_string();
+        let e = MarkovChain::from_row_stochastic(3, &bad)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("row 1: p(. | 1) sums to 0.9"), "{e}");
         bad[5] = -0.9;
-        let e = MarkovChain::from_row_stochastic(3, &bad).unwrap_err().to_string();
+        let e = MarkovChain::from_row_stochastic(3, &bad)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("P[1, 2]: probability -0.9 is negative"), "{e}");
         assert!(MarkovChain::from_row_stochastic(2, &p).is_err());
-        assert_eq!(MarkovChain::from_row_stochastic(0, &[]).unwrap_err(), MdpError::NoStates);
+        assert_eq!(
+            MarkovChain::from_row_stochastic(0, &[]).unwrap_err(),
+            MdpError::NoStates
+        );
     }
 }

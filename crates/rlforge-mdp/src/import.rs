@@ -576,7 +576,9 @@ fn check_csr<I: CsrIndex>(m: &CsrArrays<'_, I>, n: usize, name: &str) -> Result<
     let nnz = m.data.len();
     let mut prev = 0usize;
     for (i, &p) in m.indptr.iter().enumerate() {
-        let p = p.to_index().filter(|&p| p >= prev && p <= nnz && (i > 0 || p == 0));
+        let p = p
+            .to_index()
+            .filter(|&p| p >= prev && p <= nnz && (i > 0 || p == 0));
         let Some(p) = p else {
             return Err(in_array(
                 format!("{name}.indptr[{i}]"),
@@ -618,7 +620,13 @@ fn check_csr<I: CsrIndex>(m: &CsrArrays<'_, I>, n: usize, name: &str) -> Result<
 
 /// R[a][s, j] of a checked CSR reward matrix: the sum of the row's entries in column `j`
 /// (binary search when the row's columns are sorted, else a scan).
-fn csr_lookup<I: CsrIndex>(m: &CsrArrays<'_, I>, lo: usize, hi: usize, sorted: bool, j: usize) -> f64 {
+fn csr_lookup<I: CsrIndex>(
+    m: &CsrArrays<'_, I>,
+    lo: usize,
+    hi: usize,
+    sorted: bool,
+    j: usize,
+) -> f64 {
     let col = |k: usize| m.indices[k].to_index().unwrap_or(usize::MAX);
     if sorted {
         let (mut first, mut end) = (lo, hi);
@@ -630,7 +638,10 @@ fn csr_lookup<I: CsrIndex>(m: &CsrArrays<'_, I>, lo: usize, hi: usize, sorted: b
                 end = mid;
             }
         }
-        (first..hi).take_while(|&k| col(k) == j).map(|k| m.data[k]).sum()
+        (first..hi)
+            .take_while(|&k| col(k) == j)
+            .map(|k| m.data[k])
+            .sum()
     } else {
         (lo..hi).filter(|&k| col(k) == j).map(|k| m.data[k]).sum()
     }
@@ -663,7 +674,9 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
                     "P".into(),
                     MdpError::ShapeMismatch {
                         what: "transitions".into(),
-                        expected: format!("(A, S, S) = ({n_actions}, {n_states}, {n_states}) values"),
+                        expected: format!(
+                            "(A, S, S) = ({n_actions}, {n_states}, {n_states}) values"
+                        ),
                         found: format!("{} values", data.len()),
                     },
                 ));
@@ -700,10 +713,14 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     };
     match r {
         RArrays::PerState(r) => r_len(&format!("(S,) = ({ns},)"), ns, r.len())?,
-        RArrays::PerStateAction(r) => r_len(&format!("(S, A) = ({ns}, {na})"), ns * na, r.len())?,
+        RArrays::PerStateAction(r) => r_len(
+            &format!("(S, A) = ({ns}, {na})"),
+            ns.saturating_mul(na),
+            r.len(),
+        )?,
         RArrays::PerTransition(r) => r_len(
             &format!("(A, S, S) = ({na}, {ns}, {ns})"),
-            na * ns * ns,
+            na.saturating_mul(ns).saturating_mul(ns),
             r.len(),
         )?,
         RArrays::PerTransitionCsr(mats) => {
@@ -722,7 +739,23 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
             }
         }
     }
-    let nrows = ns * na;
+    // Sizes the arrays cannot justify are refused before anything is allocated.
+    let nrows = ns
+        .checked_mul(na)
+        .filter(|&n| n <= crate::model::MAX_STATE_ACTION_PAIRS)
+        .ok_or_else(|| {
+            in_array(
+                "P".into(),
+                MdpError::BadParameter {
+                    name: "n_states * n_actions",
+                    value: format!("{ns} * {na}"),
+                    expected: format!(
+                        "at most {} (state, action) pairs",
+                        crate::model::MAX_STATE_ACTION_PAIRS
+                    ),
+                },
+            )
+        })?;
     let cap = match p {
         PArrays::Dense { .. } => nrows,
         PArrays::Csr(mats) => mats.iter().map(|m| m.data.len()).sum(),
@@ -730,10 +763,7 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     let mut row_ptr = Vec::with_capacity(nrows + 1);
     let mut next: Vec<u32> = Vec::with_capacity(cap);
     let mut prob = Vec::with_capacity(cap);
-    let per_entry = matches!(
-        r,
-        RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_)
-    );
+    let per_entry = matches!(r, RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_));
     let mut reward = Vec::with_capacity(if per_entry { cap } else { 0 });
     row_ptr.push(0);
     for s in 0..ns {
@@ -785,7 +815,9 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     let reward = match r {
         RArrays::PerState(r) => CsrRewards::PerRow((0..nrows).map(|row| r[row / na]).collect()),
         RArrays::PerStateAction(r) => CsrRewards::PerRow(r.to_vec()),
-        RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_) => CsrRewards::PerTransition(reward),
+        RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_) => {
+            CsrRewards::PerTransition(reward)
+        }
     };
     Mdp::from_csr(CsrModel {
         n_states: ns,
@@ -801,7 +833,10 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     .map_err(|e| match e {
         // γ is not an array; the rest is P's or R's.
         MdpError::Gamma { .. } => e,
-        MdpError::NonFinite { what, .. } if what == "discount gamma" => e,
+        MdpError::NonFinite {
+            what: "discount gamma",
+            ..
+        } => e,
         MdpError::NonFinite { what, .. } if what.starts_with("reward") => in_array("R".into(), e),
         e => in_array("P".into(), e),
     })
@@ -1518,7 +1553,10 @@ mod tests {
         };
         for (direct, via_builder) in [
             (RArrays::PerState(&r1), RewardArray::PerState(&r1)),
-            (RArrays::PerStateAction(&r2), RewardArray::PerStateAction(&r2)),
+            (
+                RArrays::PerStateAction(&r2),
+                RewardArray::PerStateAction(&r2),
+            ),
             (RArrays::PerTransition(&r3), RewardArray::PerTransition(&r3)),
         ] {
             let got = from_pymdptoolbox_arrays_direct(dense, direct, 0.9, Storage::Auto).unwrap();
@@ -1602,26 +1640,45 @@ mod tests {
         let good = to_csr(&p, 2, 3);
         let mut m = good.clone();
         m[1].0[2] = 1;
-        assert!(err(&m, &r2).starts_with("P[1].indptr[2]: row pointer = 1 is invalid"), "{}", err(&m, &r2));
+        assert!(
+            err(&m, &r2).starts_with("P[1].indptr[2]: row pointer = 1 is invalid"),
+            "{}",
+            err(&m, &r2)
+        );
         let mut m = good.clone();
         m[0].1[3] = 3;
-        assert!(err(&m, &r2).starts_with("P[0].indices[3]: column index = 3 is invalid (expected a state in 0..3)"));
+        assert!(err(&m, &r2).starts_with(
+            "P[0].indices[3]: column index = 3 is invalid (expected a state in 0..3)"
+        ));
         let mut m = good.clone();
         m[0].1[3] = -1;
         assert!(err(&m, &r2).starts_with("P[0].indices[3]: column index = -1"));
         let mut m = good.clone();
         m[1].2[0] = 0.25;
         let e = err(&m, &r2);
-        assert!(e.starts_with("P: probabilities of state 0, action 1 sum to 0.75"), "{e}");
+        assert!(
+            e.starts_with("P: probabilities of state 0, action 1 sum to 0.75"),
+            "{e}"
+        );
         let mut m = good.clone();
         m[1].2[0] = -1.0;
         assert!(err(&m, &r2).starts_with("P: P(s'=2 | s=0, a=1) = -1 is negative"));
         let mut r = r2.clone();
         r[3] = f64::NAN;
-        assert!(err(&good, &r).starts_with("R: reward r(s,a) is NaN at s=1, a=1"), "{}", err(&good, &r));
+        assert!(
+            err(&good, &r).starts_with("R: reward r(s,a) is NaN at s=1, a=1"),
+            "{}",
+            err(&good, &r)
+        );
         assert!(err(&good, &r2[..5]).starts_with("R: rewards (S, A) = (3, 2): shape mismatch"));
         let pv = views(&good, 3);
-        let bad_shape = [pv[0], CsrArrays { shape: (3, 4), ..pv[1] }];
+        let bad_shape = [
+            pv[0],
+            CsrArrays {
+                shape: (3, 4),
+                ..pv[1]
+            },
+        ];
         let e = from_pymdptoolbox_arrays_direct(
             PArrays::Csr(&bad_shape),
             RArrays::PerStateAction(&r2),
@@ -1629,7 +1686,11 @@ mod tests {
             Storage::Sparse,
         )
         .unwrap_err();
-        assert!(e.to_string().starts_with("P[1]: matrix: shape mismatch (expected (3, 3)"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("P[1]: matrix: shape mismatch (expected (3, 3)"),
+            "{e}"
+        );
         let e = from_pymdptoolbox_arrays_direct(
             PArrays::Csr(&pv),
             RArrays::PerStateAction(&r2),
@@ -1650,6 +1711,9 @@ mod tests {
             Storage::Sparse,
         )
         .unwrap_err();
-        assert!(e.to_string().starts_with("P: transitions: shape mismatch"), "{e}");
+        assert!(
+            e.to_string().starts_with("P: transitions: shape mismatch"),
+            "{e}"
+        );
     }
 }

@@ -542,22 +542,11 @@ impl Mdp {
             // The builder's order: successors sorted by next state, stably; the row is then
             // checked and summed in that order.
             if !next[lo..hi].is_sorted() {
-                scratch.clear();
-                scratch.extend((lo..hi).map(|k| {
-                    let r = match &reward {
-                        CsrRewards::PerTransition(r) => r[k],
-                        CsrRewards::PerRow(_) => 0.0,
-                    };
-                    (next[k], prob[k], r)
-                }));
-                scratch.sort_by_key(|t| t.0);
-                for (j, &(n2, p2, r2)) in scratch.iter().enumerate() {
-                    next[lo + j] = n2;
-                    prob[lo + j] = p2;
-                    if let CsrRewards::PerTransition(r) = &mut reward {
-                        r[lo + j] = r2;
-                    }
-                }
+                let r = match &mut reward {
+                    CsrRewards::PerTransition(r) => Some(&mut r[lo..hi]),
+                    CsrRewards::PerRow(_) => None,
+                };
+                sort_row(&mut next[lo..hi], &mut prob[lo..hi], r, &mut scratch);
             }
             for k in lo..hi {
                 let (s2, p) = (next[k] as usize, prob[k]);
@@ -593,9 +582,7 @@ impl Mdp {
             }
             // R(s, a) summed as the builder sums it (its r(s, a) term is added last).
             row_reward[row] = match &reward {
-                CsrRewards::PerTransition(r) => {
-                    (lo..hi).map(|k| prob[k] * r[k]).sum::<f64>() + 0.0
-                }
+                CsrRewards::PerTransition(r) => (lo..hi).map(|k| prob[k] * r[k]).sum::<f64>() + 0.0,
                 CsrRewards::PerRow(r) => {
                     if !r[row].is_finite() {
                         return Err(non_finite("reward r(s,a)", format!("s={s}, a={a}"), r[row]));
@@ -608,9 +595,11 @@ impl Mdp {
         let reward = match reward {
             CsrRewards::PerTransition(r) => r,
             CsrRewards::PerRow(r) => {
-                let mut out = vec![0.0f64; nnz];
+                // Written once (no zero-fill first): this is the biggest array built here.
+                let mut out = Vec::with_capacity(nnz);
                 for row in 0..nrows {
-                    out[row_ptr[row]..row_ptr[row + 1]].fill(0.0 + r[row]);
+                    let n = row_ptr[row + 1] - row_ptr[row];
+                    out.extend(std::iter::repeat_n(0.0 + r[row], n));
                 }
                 out
             }
@@ -629,6 +618,45 @@ impl Mdp {
             state_labels: None,
             action_labels: (0..na).map(|a| a.to_string()).collect(),
         })
+    }
+}
+
+/// Sorts one row's entries by successor, stably, moving probabilities and rewards along:
+/// in place by insertion for short rows (the common case, no copies), through `scratch`
+/// (a stable sort of triples) for long ones.
+fn sort_row(
+    next: &mut [u32],
+    prob: &mut [f64],
+    mut reward: Option<&mut [f64]>,
+    scratch: &mut Vec<(u32, f64, f64)>,
+) {
+    const INSERTION_MAX: usize = 32;
+    if next.len() <= INSERTION_MAX {
+        for i in 1..next.len() {
+            let mut j = i;
+            while j > 0 && next[j - 1] > next[j] {
+                next.swap(j - 1, j);
+                prob.swap(j - 1, j);
+                if let Some(r) = reward.as_deref_mut() {
+                    r.swap(j - 1, j);
+                }
+                j -= 1;
+            }
+        }
+        return;
+    }
+    scratch.clear();
+    scratch.extend((0..next.len()).map(|k| {
+        let r = reward.as_deref().map_or(0.0, |r| r[k]);
+        (next[k], prob[k], r)
+    }));
+    scratch.sort_by_key(|t| t.0);
+    for (j, &(n2, p2, r2)) in scratch.iter().enumerate() {
+        next[j] = n2;
+        prob[j] = p2;
+        if let Some(r) = reward.as_deref_mut() {
+            r[j] = r2;
+        }
     }
 }
 
@@ -1468,7 +1496,12 @@ mod tests {
 
     #[test]
     fn from_csr_builds_the_builders_model_in_every_storage() {
-        for (seed, (ns, na, k)) in [(1, (7, 3, 4)), (2, (30, 2, 9)), (3, (5, 1, 12))] {
+        for (seed, (ns, na, k)) in [
+            (1, (7, 3, 4)),
+            (2, (30, 2, 9)),
+            (3, (5, 1, 12)),
+            (4, (50, 2, 45)),
+        ] {
             for storage in [Storage::Sparse, Storage::Dense, Storage::Auto] {
                 let mut input = random_csr(ns, na, k, seed);
                 input.storage = storage;
@@ -1595,7 +1628,10 @@ mod tests {
         m.tolerance = f64::NAN;
         assert!(matches!(
             Mdp::from_csr(m),
-            Err(MdpError::BadParameter { name: "tolerance", .. })
+            Err(MdpError::BadParameter {
+                name: "tolerance",
+                ..
+            })
         ));
     }
 }

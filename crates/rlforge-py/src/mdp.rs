@@ -20,15 +20,15 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use rlforge_mdp::grid::{self, GridWorld, Slip};
 use rlforge_mdp::import::{
-    CsrArrays, CsrIndex, GymTransition, GymnasiumTable, PArrays, RArrays,
-    from_gymnasium, from_pymdptoolbox_arrays_direct, to_pymdptoolbox,
+    CsrArrays, CsrIndex, GymTransition, GymnasiumTable, PArrays, RArrays, from_gymnasium,
+    from_pymdptoolbox_arrays_direct, to_pymdptoolbox,
 };
 use rlforge_mdp::solve::{
     EvalMethod, Solution, SolveOptions, Stopping, evaluate_iterative_with, per_row_table,
 };
 use rlforge_mdp::{
-    MarkovChain, Mdp, MdpError, Policy, Pomdp, Storage, evaluate_exact,
-    policy_iteration, q_values, value_iteration,
+    MarkovChain, Mdp, MdpError, Policy, Pomdp, Storage, evaluate_exact, policy_iteration, q_values,
+    value_iteration,
 };
 
 /// An [`MdpError`] as a Python exception: `RuntimeError` for a solver out of iterations,
@@ -75,8 +75,9 @@ fn ndarray<'py>(obj: &Bound<'py, PyAny>, field: &str) -> PyResult<Bound<'py, PyU
             "{field} must be a numpy array (or convertible to one): {e}"
         ))
     })?;
-    a.cast_into::<PyUntypedArray>()
-        .map_err(|e| PyTypeError::new_err(format!("{field}: numpy.asarray did not give an array: {e}")))
+    a.cast_into::<PyUntypedArray>().map_err(|e| {
+        PyTypeError::new_err(format!("{field}: numpy.asarray did not give an array: {e}"))
+    })
 }
 
 /// `obj` as a C-contiguous float64 array (bool, integer and float dtypes are converted;
@@ -108,7 +109,10 @@ fn real(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<f64> {
     obj.extract::<f64>().map_err(|_| {
         PyTypeError::new_err(format!(
             "{field} must be a real number, found {} {}",
-            obj.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+            obj.get_type()
+                .name()
+                .map(|n| n.to_string())
+                .unwrap_or_default(),
             obj.repr().map(|r| r.to_string()).unwrap_or_default()
         ))
     })
@@ -428,10 +432,16 @@ fn vector(v: &Bound<'_, PyAny>, field: &str, n: usize) -> PyResult<Vec<f64>> {
 }
 
 /// Solver options from the Python keywords.
-fn options(epsilon: &Bound<'_, PyAny>, max_iter: &Bound<'_, PyAny>, threads: usize) -> PyResult<SolveOptions> {
+fn options(
+    epsilon: &Bound<'_, PyAny>,
+    max_iter: &Bound<'_, PyAny>,
+    threads: usize,
+) -> PyResult<SolveOptions> {
     let epsilon = real(epsilon, "epsilon")?;
     if max_iter.is_instance_of::<pyo3::types::PyBool>() {
-        return Err(PyTypeError::new_err("max_iter must be an int, found a bool"));
+        return Err(PyTypeError::new_err(
+            "max_iter must be an int, found a bool",
+        ));
     }
     let max_iter: i64 = max_iter.extract().map_err(|_| {
         PyTypeError::new_err(format!(
@@ -440,7 +450,9 @@ fn options(epsilon: &Bound<'_, PyAny>, max_iter: &Bound<'_, PyAny>, threads: usi
         ))
     })?;
     let max_iterations = usize::try_from(max_iter).map_err(|_| {
-        PyValueError::new_err(format!("max_iter = {max_iter} is invalid (expected at least 1)"))
+        PyValueError::new_err(format!(
+            "max_iter = {max_iter} is invalid (expected at least 1)"
+        ))
     })?;
     let opts = SolveOptions {
         epsilon,
@@ -534,7 +546,9 @@ impl NativeMdp {
             for (a, list) in acts.iter().enumerate() {
                 let path = format!("P[{s}][{a}]");
                 let entries = list.try_iter().map_err(|_| {
-                    PyTypeError::new_err(format!("{path} must be a list of (prob, next_state, reward, terminated)"))
+                    PyTypeError::new_err(format!(
+                        "{path} must be a list of (prob, next_state, reward, terminated)"
+                    ))
                 })?;
                 let mut out = Vec::new();
                 for (i, e) in entries.enumerate() {
@@ -665,18 +679,19 @@ impl NativeMdp {
 
     /// pymdptoolbox arrays `(P (A, S, S), R (S, A))` of the model (terminal states become
     /// absorbing zero-reward self-loops).
-    fn to_arrays<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    fn to_arrays<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
         let arr = to_pymdptoolbox(&self.mdp).map_err(mdp_err)?;
         let (na, ns) = (arr.n_actions, arr.n_states);
-        let p = PyArray1::from_vec(py, arr.p).reshape([na, ns, ns])?.into_any();
-        let r = PyArray1::from_vec(py, arr.r_expected).reshape([ns, na])?.into_any();
+        let p = PyArray1::from_vec(py, arr.p)
+            .reshape([na, ns, ns])?
+            .into_any();
+        let r = PyArray1::from_vec(py, arr.r_expected)
+            .reshape([ns, na])?
+            .into_any();
         Ok((p, r))
     }
 
-    /// Value iteration; returns the tuple of [`solution_to_py`].
+    /// Value iteration; returns `(V, Q, policy, iterations, sweeps, residual, elapsed, method)`.
     #[pyo3(signature = (epsilon, max_iter, stopping, threads))]
     fn value_iteration<'py>(
         &self,
@@ -702,7 +717,7 @@ impl NativeMdp {
         solution_to_py(py, &self.mdp, sol)
     }
 
-    /// Policy iteration; returns the tuple of [`solution_to_py`].
+    /// Policy iteration; returns `(V, Q, policy, iterations, sweeps, residual, elapsed, method)`.
     #[pyo3(signature = (epsilon, max_iter, evaluation, threads))]
     fn policy_iteration<'py>(
         &self,
@@ -804,7 +819,10 @@ fn indexed_items<'py>(obj: &Bound<'py, PyAny>, path: &str) -> PyResult<Vec<Bound
     }
     Err(PyTypeError::new_err(format!(
         "{path} must be a dict keyed 0..n-1 or a list, found {}",
-        obj.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+        obj.get_type()
+            .name()
+            .map(|n| n.to_string())
+            .unwrap_or_default()
     )))
 }
 
@@ -1071,10 +1089,7 @@ impl NativeGrid {
 
     /// A policy ((S,) actions, -1 for none) drawn as arrows on the map.
     fn render_policy(&self, policy: Vec<i64>) -> PyResult<String> {
-        let p: Vec<Option<usize>> = policy
-            .iter()
-            .map(|&a| usize::try_from(a).ok())
-            .collect();
+        let p: Vec<Option<usize>> = policy.iter().map(|&a| usize::try_from(a).ok()).collect();
         grid::render_policy(&self.grid, &p).map_err(mdp_err)
     }
 }
@@ -1098,9 +1113,7 @@ impl NativePomdp {
     fn index(&self, x: &Bound<'_, PyAny>, field: &str, labels: &[String]) -> PyResult<usize> {
         if let Ok(name) = x.extract::<String>() {
             return labels.iter().position(|l| *l == name).ok_or_else(|| {
-                PyValueError::new_err(format!(
-                    "{field} = {name:?} is not one of {labels:?}"
-                ))
+                PyValueError::new_err(format!("{field} = {name:?} is not one of {labels:?}"))
             });
         }
         if x.is_instance_of::<pyo3::types::PyBool>() {
@@ -1162,7 +1175,9 @@ impl NativePomdp {
                 out.extend_from_slice(self.pomdp.observation_row(a, s2));
             }
         }
-        Ok(PyArray1::from_vec(py, out).reshape([na, ns, no])?.into_any())
+        Ok(PyArray1::from_vec(py, out)
+            .reshape([na, ns, no])?
+            .into_any())
     }
 
     /// The belief after `action` and observation `obs` (ints or names).
@@ -1197,7 +1212,11 @@ impl NativePomdp {
     }
 
     /// Σ_s b(s) R(s, a).
-    fn expected_reward(&self, belief: &Bound<'_, PyAny>, action: &Bound<'_, PyAny>) -> PyResult<f64> {
+    fn expected_reward(
+        &self,
+        belief: &Bound<'_, PyAny>,
+        action: &Bound<'_, PyAny>,
+    ) -> PyResult<f64> {
         let b = self.belief(belief)?;
         let a = self.index(action, "action", self.pomdp.mdp().action_labels())?;
         self.pomdp.expected_reward(&b, a).map_err(mdp_err)
