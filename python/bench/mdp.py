@@ -79,13 +79,15 @@ def build_csr(nxt, prob):
 
 
 def best(fn, repeat):
-    """(best wall seconds, last result) of ``repeat`` calls."""
-    times, out = [], None
+    """(best wall seconds, best CPU seconds, last result) of ``repeat`` calls; on a loaded
+    machine CPU time is the fairer measure."""
+    wall, cpu, out = [], [], None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        w0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu), out
 
 
 def main() -> None:
@@ -102,41 +104,55 @@ def main() -> None:
     gamma, eps = args.gamma, args.epsilon
 
     nxt, prob, reward = random_arrays(S, A, K, args.seed)
-    t_csr, P = best(lambda: build_csr(nxt, prob), args.repeat)
+    csr_w, csr_c, P = best(lambda: build_csr(nxt, prob), args.repeat)
 
     load_patch()()
+    py_solve = []
 
     def pymdptoolbox_vi():
         vi = mdptoolbox.mdp.ValueIteration(P, reward, gamma, epsilon=eps, max_iter=1_000_000)
         vi.run()
+        py_solve.append(vi.time)
         return vi
 
     def rlforge_build():
         return MDP.from_arrays(P, reward, gamma)
 
-    t_py, vi = best(pymdptoolbox_vi, args.repeat)
-    t_build, m = best(rlforge_build, args.repeat)
-    t_span, span = best(lambda: m.value_iteration(epsilon=eps, stopping="span"), args.repeat)
-    t_sup, sup = best(lambda: m.value_iteration(epsilon=eps), args.repeat)
-    t_e2e, _ = best(lambda: rlforge_build().value_iteration(epsilon=eps, stopping="span"), args.repeat)
+    rows = []
+    py_w, py_c, vi = best(pymdptoolbox_vi, args.repeat)
+    rows.append(("pymdptoolbox ValueIteration (patched), constructor + run()", None, None, min(py_solve), None, py_w, py_c, vi.iter))
+    build_w, build_c, m = best(rlforge_build, args.repeat)
+    span_w, span_c, span = best(lambda: m.value_iteration(epsilon=eps, stopping="span"), args.repeat)
+    e2e_w, e2e_c, _ = best(lambda: rlforge_build().value_iteration(epsilon=eps, stopping="span"), args.repeat)
+    rows.append(('rlforge MDP.from_arrays + value_iteration(stopping="span")', build_w, build_c, span_w, span_c, e2e_w, e2e_c, span.iterations))
+    sup_w, sup_c, sup = best(lambda: m.value_iteration(epsilon=eps), args.repeat)
+    rows.append(("rlforge MDP.from_arrays + value_iteration() (sup-norm rule)", build_w, build_c, sup_w, sup_c, build_w + sup_w, build_c + sup_c, sup.iterations))
+
+    def f(x):
+        return "—" if x is None else f"{x:.4f}"
 
     shift = span.V - np.asarray(vi.V)
     print(
         f"model: S={S} A={A} K={K} gamma={gamma} epsilon={eps} seed={args.seed}; "
-        f"best of {args.repeat}, wall seconds, one thread"
+        f"best of {args.repeat}, seconds wall (CPU), one thread"
     )
-    print(f"scipy CSR matrices from the arrays (both sides): {t_csr:.4f} s")
+    print(f"scipy CSR matrices from the arrays (given to both sides, not counted): {csr_w:.4f} ({csr_c:.4f})")
     print()
     print("| side | build | solve | build + solve | sweeps |")
     print("|---|---|---|---|---|")
-    print(f"| pymdptoolbox ValueIteration (patched) | (in constructor) | {vi.time:.4f} | {t_py:.4f} | {vi.iter} |")
-    print(f"| rlforge from_arrays + value_iteration(stopping=\"span\") | {t_build:.4f} | {t_span:.4f} | {t_e2e:.4f} | {span.iterations} |")
-    print(f"| rlforge from_arrays + value_iteration() (sup-norm rule) | {t_build:.4f} | {t_sup:.4f} | {t_build + t_sup:.4f} | {sup.iterations} |")
+    for name, bw, bc, sw, sc, ew, ec, it in rows:
+        build = "in the constructor" if bw is None else f"{f(bw)} ({f(bc)})"
+        solve = f(sw) if sc is None else f"{f(sw)} ({f(sc)})"
+        print(f"| {name} | {build} | {solve} | {f(ew)} ({f(ec)}) | {it} |")
     print()
-    print(f"end to end (span rule, same sweeps): rlforge is {t_py / t_e2e:.1f}x faster than pymdptoolbox")
+    print(
+        f"end to end, same stopping rule and sweeps: pymdptoolbox / rlforge = "
+        f"{py_w / e2e_w:.2f} wall, {py_c / e2e_c:.2f} CPU"
+    )
     print(
         f"same iterate: sweeps {vi.iter} vs {span.iterations}; V_rlforge - V_pymdptoolbox is the constant "
-        f"{shift.mean():.6g} (spread {np.ptp(shift):.2e}); policies differ in {int((span.policy != np.asarray(vi.policy)).sum())} states"
+        f"{shift.mean():.6g} (spread {np.ptp(shift):.2e}); greedy policies differ in "
+        f"{int((span.policy != np.asarray(vi.policy)).sum())} states (pymdptoolbox's is greedy for the previous iterate)"
     )
 
 
