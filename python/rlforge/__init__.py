@@ -21,6 +21,7 @@ Example:
 from rlforge._native import ResetNeeded, __version__
 from rlforge.agents import A2C, A3C, PPO, REINFORCE, ActorCritic, BaseAlgorithm, evaluate_policy
 from rlforge.envs import NAMESPACE, RlforgeEnv, list_envs, make, register_envs
+from rlforge import mdp
 
 register_envs()
 
@@ -38,5 +39,6 @@ __all__ = [
     "evaluate_policy",
     "list_envs",
     "make",
+    "mdp",
     "register_envs",
 ]

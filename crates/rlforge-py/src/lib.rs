@@ -19,6 +19,7 @@ pub mod agent;
 pub mod convert;
 pub mod env;
 pub mod errors;
+pub mod mdp;
 
 /// The registered environments (`rlforge_envs::registry::list`), one dict per spec with keys
 /// `id`, `max_episode_steps`, `reward_threshold`, `nondeterministic`, `kwargs`,
@@ -50,5 +51,9 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<agent::NativeAgent>()?;
     m.add_function(wrap_pyfunction!(registry, m)?)?;
+    m.add_class::<mdp::NativeMdp>()?;
+    m.add_class::<mdp::NativeChain>()?;
+    m.add_class::<mdp::NativeGrid>()?;
+    m.add_class::<mdp::NativePomdp>()?;
     Ok(())
 }
