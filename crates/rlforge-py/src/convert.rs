@@ -34,7 +34,7 @@ pub fn space_to_py<'py>(py: Python<'py>, space: &Space) -> PyResult<Bound<'py, P
 }
 
 /// A shape the way Python prints it: `(4,)`, `(2, 3)`, `()`.
-fn py_shape(shape: &[usize]) -> String {
+pub fn py_shape(shape: &[usize]) -> String {
     match shape {
         [n] => format!("({n},)"),
         _ => {

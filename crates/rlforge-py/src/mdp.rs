@@ -31,6 +31,8 @@ use rlforge_mdp::{
     value_iteration,
 };
 
+use crate::convert::py_shape;
+
 /// An [`MdpError`] as a Python exception: `RuntimeError` for a solver out of iterations,
 /// `ValueError` otherwise, with the Rust message.
 pub fn mdp_err(e: MdpError) -> PyErr {
@@ -51,17 +53,6 @@ fn field_err(field: &str, e: MdpError) -> PyErr {
 // ---------------------------------------------------------------------------------------------
 // Arrays
 // ---------------------------------------------------------------------------------------------
-
-/// A shape the way Python prints it: `(4,)`, `(2, 3)`.
-fn py_shape(shape: &[usize]) -> String {
-    match shape {
-        [n] => format!("({n},)"),
-        _ => {
-            let parts: Vec<String> = shape.iter().map(|n| n.to_string()).collect();
-            format!("({})", parts.join(", "))
-        }
-    }
-}
 
 /// `obj` as a numpy array (`numpy.asarray` for lists and scalars), with its field name in
 /// errors.
