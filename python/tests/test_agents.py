@@ -514,3 +514,11 @@ def test_unreadable_and_mismatched_files_raise_value_errors(tmp_path: Any) -> No
     with pytest.raises(ValueError) as e:
         rlforge.PPO("MlpPolicy", "CartPole-v1", clip_range=0.0)
     assert "clip_range = 0" in str(e.value)
+
+
+def test_verbose_prints_updates_and_the_progress_bar_runs(capsys: Any) -> None:
+    model = rlforge.A2C("MlpPolicy", "CartPole-v1", seed=0, verbose=1)
+    model.learn(2_000, progress_bar=True, log_interval=10)
+    out = capsys.readouterr().out.splitlines()
+    assert out and all(line.startswith("update ") for line in out)
+    assert [int(line.split()[1]) % 10 for line in out] == [0] * len(out)
