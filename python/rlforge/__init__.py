@@ -18,6 +18,7 @@ Example:
 
 from rlforge._native import ResetNeeded, __version__
 from rlforge.envs import NAMESPACE, RlforgeEnv, list_envs, make, register_envs
+from rlforge.vector import RlforgeVectorEnv, make_vec
 
 register_envs()
 
@@ -25,8 +26,10 @@ __all__ = [
     "NAMESPACE",
     "ResetNeeded",
     "RlforgeEnv",
+    "RlforgeVectorEnv",
     "__version__",
     "list_envs",
     "make",
+    "make_vec",
     "register_envs",
 ]

@@ -758,6 +758,28 @@ impl CartPoleVec {
         Ok(())
     }
 
+    /// Resets every env, env `i` reseeded with `seed(i)` when that is `Some` (`None`
+    /// continues its stream).
+    fn reset_seeded(&mut self, seed: impl Fn(usize) -> Option<u64>) {
+        let mut l = self.lanes_mut();
+        for i in 0..l.len() {
+            if let Some(s) = seed(i) {
+                l.rngs[i] = Rng::seed_from_u64(s);
+            }
+            l.reset_env(i);
+        }
+        let l = self.lanes_mut();
+        l.rewards.fill(0.0);
+        l.statuses.fill(Status::Running);
+        l.autoreset.fill(false);
+        l.was_reset.fill(false);
+        l.final_mask.fill(false);
+        l.ep_return.fill(0.0);
+        l.done_return.fill(0.0);
+        l.done_length.fill(0);
+        self.ready = true;
+    }
+
     /// Env `i`'s float64 state `[x, x_dot, theta, theta_dot]` (Gymnasium's `state`).
     pub fn state(&self, i: usize) -> Option<[f64; 4]> {
         let l = self.lanes();
@@ -1126,23 +1148,13 @@ impl VectorEnv for CartPoleVec {
         }
     }
     fn reset(&mut self, seed: Option<u64>) -> rlforge_core::error::Result<()> {
-        let mut l = self.lanes_mut();
-        for i in 0..l.len() {
-            if let Some(s) = seed {
-                l.rngs[i] = Rng::seed_from_u64(s.wrapping_add(i as u64));
-            }
-            l.reset_env(i);
-        }
-        let l = self.lanes_mut();
-        l.rewards.fill(0.0);
-        l.statuses.fill(Status::Running);
-        l.autoreset.fill(false);
-        l.was_reset.fill(false);
-        l.final_mask.fill(false);
-        l.ep_return.fill(0.0);
-        l.done_return.fill(0.0);
-        l.done_length.fill(0);
-        self.ready = true;
+        self.reset_seeded(|i| seed.map(|s| s.wrapping_add(i as u64)));
+        Ok(())
+    }
+
+    fn reset_each(&mut self, seeds: &[Option<u64>]) -> rlforge_core::error::Result<()> {
+        check_len("seeds", seeds.len(), self.num_envs())?;
+        self.reset_seeded(|i| seeds[i]);
         Ok(())
     }
 
@@ -1480,6 +1492,38 @@ mod tests {
             Err(CoreError::InEnv { index: 0, .. })
         ));
         assert!(v.step(ActionsRef::Continuous(&[0.0, 0.0])).is_err());
+    }
+
+    #[test]
+    fn reset_each_matches_scalar_envs_reset_each() {
+        let seeds = [Some(9), None, Some(2), Some(9), None];
+        let envs = (0..5)
+            .map(|_| make_typed::<CartPole>("CartPole-v1", &MakeOptions::default()).unwrap())
+            .collect();
+        let mut reference = SyncVectorEnv::new(envs, AutoresetMode::NextStep).unwrap();
+        let mut fast = CartPoleVec::new(5).unwrap();
+        reference.reset(Some(50)).unwrap();
+        fast.reset(Some(50)).unwrap();
+        reference.reset_each(&seeds).unwrap();
+        fast.reset_each(&seeds).unwrap();
+        assert_eq!(bits(reference.observations()), bits(fast.observations()));
+        assert_eq!(
+            bits(&fast.observations()[0..4]),
+            bits(&fast.observations()[12..16])
+        );
+        assert!(matches!(
+            fast.reset_each(&[Some(1); 4]),
+            Err(CoreError::BufferLength { what: "seeds", .. })
+        ));
+        // Stepping after `reset_each` goes on bit-identically.
+        for _ in 0..50 {
+            reference
+                .step(ActionsRef::Discrete(&[1, 0, 1, 0, 1]))
+                .unwrap();
+            fast.step(ActionsRef::Discrete(&[1, 0, 1, 0, 1])).unwrap();
+            assert_eq!(bits(reference.observations()), bits(fast.observations()));
+            assert_eq!(reference.statuses(), fast.statuses());
+        }
     }
 
     /// Every (num_envs, threads) `with_options` allows: the first split and any split

@@ -16,6 +16,7 @@ use pyo3::prelude::*;
 pub mod convert;
 pub mod env;
 pub mod errors;
+pub mod vector;
 
 /// The registered environments (`rlforge_envs::registry::list`), one dict per spec with keys
 /// `id`, `max_episode_steps`, `reward_threshold`, `nondeterministic`, `kwargs`,
@@ -45,6 +46,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("ResetNeeded", m.py().get_type::<errors::ResetNeeded>())?;
     m.add_class::<env::NativeEnv>()?;
+    m.add_class::<vector::NativeVectorEnv>()?;
     m.add_function(wrap_pyfunction!(registry, m)?)?;
     Ok(())
 }

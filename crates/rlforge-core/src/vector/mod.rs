@@ -120,6 +120,9 @@ pub trait VectorEnv: Send {
     fn autoreset_mode(&self) -> AutoresetMode;
     /// Resets every env (env `i` with `seed + i`).
     fn reset(&mut self, seed: Option<u64>) -> Result<()>;
+    /// Resets every env, env `i` with `seeds[i]` (`None` continues its stream): Gymnasium's
+    /// `reset(seed=[...])`. Errors unless `seeds.len() == num_envs()`.
+    fn reset_each(&mut self, seeds: &[Option<u64>]) -> Result<()>;
     /// Steps every env with its action. On error (the lowest failing env index is reported
     /// in [`CoreError::InEnv`]) the batch is left mid-step and must be `reset`.
     fn step(&mut self, actions: ActionsRef<'_>) -> Result<()>;
@@ -271,17 +274,37 @@ pub(crate) fn check_actions(
     crate::error::check_len("actions", actions.len(), expected)
 }
 
+/// The seeds of a reset: one base seed (env `i` gets `seed + i`) or one per env.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Seeds<'a> {
+    /// `reset(seed)`: env `i` with `seed + i` (wrapping), or `None` for all.
+    Base(Option<u64>),
+    /// `reset_each(seeds)`: env `i` with `seeds[i]` (length checked by the caller).
+    Each(&'a [Option<u64>]),
+}
+
+impl Seeds<'_> {
+    /// The seed of env `i` (a global index).
+    #[inline]
+    pub(crate) fn get(&self, i: usize) -> Option<u64> {
+        match self {
+            Seeds::Base(seed) => seed.map(|s| s.wrapping_add(i as u64)),
+            Seeds::Each(seeds) => seeds[i],
+        }
+    }
+}
+
 /// Resets envs `envs` (global indices from `first`), writing into `rows`.
 /// Returns the local index of the first failing env.
 pub(crate) fn reset_range<E: Env>(
     envs: &mut [E],
     first: usize,
-    seed: Option<u64>,
+    seeds: Seeds<'_>,
     obs_dim: usize,
     rows: Rows<'_>,
 ) -> std::result::Result<(), (usize, CoreError)> {
     for (i, env) in envs.iter_mut().enumerate() {
-        let s = seed.map(|s| s.wrapping_add((first + i) as u64));
+        let s = seeds.get(first + i);
         rows.infos[i].clear();
         rows.final_infos[i].clear();
         env.reset_into(

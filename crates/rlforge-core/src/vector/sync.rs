@@ -5,7 +5,7 @@ use crate::error::{CoreError, Result};
 use crate::space::Space;
 
 use super::{
-    ActionsRef, AutoresetMode, Buffers, VectorEnv, check_actions, check_envs, reset_range,
+    ActionsRef, AutoresetMode, Buffers, Seeds, VectorEnv, check_actions, check_envs, reset_range,
     step_range,
 };
 
@@ -52,6 +52,18 @@ impl<E: Env> SyncVectorEnv<E> {
         &mut self.envs
     }
 
+    fn reset_seeds(&mut self, seeds: Seeds<'_>) -> Result<()> {
+        self.ready = false;
+        reset_range(&mut self.envs, 0, seeds, self.obs_dim, self.buf.rows()).map_err(
+            |(index, e)| CoreError::InEnv {
+                index,
+                source: Box::new(e),
+            },
+        )?;
+        self.ready = true;
+        Ok(())
+    }
+
     /// Unwraps into the envs.
     pub fn into_envs(self) -> Vec<E> {
         self.envs
@@ -78,15 +90,11 @@ impl<E: Env> VectorEnv for SyncVectorEnv<E> {
         self.mode
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<()> {
-        self.ready = false;
-        reset_range(&mut self.envs, 0, seed, self.obs_dim, self.buf.rows()).map_err(
-            |(index, e)| CoreError::InEnv {
-                index,
-                source: Box::new(e),
-            },
-        )?;
-        self.ready = true;
-        Ok(())
+        self.reset_seeds(Seeds::Base(seed))
+    }
+    fn reset_each(&mut self, seeds: &[Option<u64>]) -> Result<()> {
+        crate::error::check_len("seeds", seeds.len(), self.envs.len())?;
+        self.reset_seeds(Seeds::Each(seeds))
     }
     #[inline]
     fn step(&mut self, actions: ActionsRef<'_>) -> Result<()> {

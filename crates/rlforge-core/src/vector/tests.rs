@@ -224,6 +224,53 @@ fn vector_reset_seeds_env_i_with_seed_plus_i() {
     assert_ne!(v.observations(), &seeded[..]);
 }
 
+#[test]
+fn reset_each_seeds_env_i_with_seeds_i_sync_and_threaded() {
+    let mk = || TimeLimit::new(IdentityEnv::new(1000, 5).unwrap(), 5).unwrap();
+    let seeds = [Some(7), None, Some(3), Some(7)];
+    let mut sync =
+        SyncVectorEnv::new((0..4).map(|_| mk()).collect(), AutoresetMode::NextStep).unwrap();
+    let opts = ThreadedOptions {
+        threads: 2,
+        min_chunk: 1,
+        ..ThreadedOptions::default()
+    };
+    let mut threaded = ThreadedVectorEnv::with_options(
+        (0..4).map(|_| mk()).collect(),
+        AutoresetMode::NextStep,
+        opts,
+    )
+    .unwrap();
+    for v in [&mut sync as &mut dyn VectorEnv, &mut threaded] {
+        // Equal seeds give equal starts; `None` continues env 1's stream (a fresh draw,
+        // not its seeded start again).
+        v.reset(Some(100)).unwrap();
+        let seeded_1 = v.observations()[1];
+        v.reset_each(&seeds).unwrap();
+        let obs = v.observations().to_vec();
+        assert_eq!(obs[0], mk().reset(Some(7)).unwrap().0[0]);
+        assert_eq!(obs[0], obs[3]);
+        assert_eq!(obs[2], mk().reset(Some(3)).unwrap().0[0]);
+        let mut cont = mk();
+        cont.reset(Some(101)).unwrap();
+        assert_eq!(obs[1], cont.reset(None).unwrap().0[0]);
+        assert_ne!(obs[1], seeded_1);
+        // `reset(Some(s))` is `reset_each` with `s + i`.
+        v.reset_each(&[Some(5), Some(6), Some(7), Some(8)]).unwrap();
+        let each = v.observations().to_vec();
+        v.reset(Some(5)).unwrap();
+        assert_eq!(v.observations(), &each[..]);
+        assert!(matches!(
+            v.reset_each(&[Some(1)]),
+            Err(CoreError::BufferLength {
+                what: "seeds",
+                expected: 4,
+                found: 1
+            })
+        ));
+    }
+}
+
 /// Every buffer of a vector env, bit for bit.
 #[derive(Debug, PartialEq)]
 struct Snapshot {

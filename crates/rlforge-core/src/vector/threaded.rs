@@ -8,8 +8,8 @@ use crate::space::Space;
 
 use super::pool::Pool;
 use super::{
-    ActionsRef, AutoresetMode, Buffers, Rows, VectorEnv, check_actions, check_envs, reset_range,
-    step_range,
+    ActionsRef, AutoresetMode, Buffers, Rows, Seeds, VectorEnv, check_actions, check_envs,
+    reset_range, step_range,
 };
 
 /// Options of a [`ThreadedVectorEnv`].
@@ -228,6 +228,14 @@ impl<E: Env> ThreadedVectorEnv<E> {
         &mut self.envs
     }
 
+    fn reset_seeds(&mut self, seeds: Seeds<'_>) -> Result<()> {
+        self.ready = false;
+        let obs_dim = self.obs_dim;
+        self.run_chunks(|envs, first, rows| reset_range(envs, first, seeds, obs_dim, rows))?;
+        self.ready = true;
+        Ok(())
+    }
+
     /// Runs `task(envs, first_index, rows)` on every chunk in parallel and reports the
     /// lowest failing env.
     fn run_chunks<F>(&mut self, task: F) -> Result<()>
@@ -307,11 +315,11 @@ impl<E: Env> VectorEnv for ThreadedVectorEnv<E> {
         self.mode
     }
     fn reset(&mut self, seed: Option<u64>) -> Result<()> {
-        self.ready = false;
-        let obs_dim = self.obs_dim;
-        self.run_chunks(|envs, first, rows| reset_range(envs, first, seed, obs_dim, rows))?;
-        self.ready = true;
-        Ok(())
+        self.reset_seeds(Seeds::Base(seed))
+    }
+    fn reset_each(&mut self, seeds: &[Option<u64>]) -> Result<()> {
+        crate::error::check_len("seeds", seeds.len(), self.envs.len())?;
+        self.reset_seeds(Seeds::Each(seeds))
     }
     fn step(&mut self, actions: ActionsRef<'_>) -> Result<()> {
         if !self.ready {
