@@ -283,7 +283,8 @@ def make_vec(
             ``"next_step"``/``"same_step"``.
         render_mode: ``None``, ``"rgb_array"`` or ``"ansi"``.
         threads: threads stepping the batch (default 1).
-        **kwargs: ``max_episode_steps`` and the env's keywords.
+        **kwargs: ``mode`` (see :class:`RlforgeVectorEnv`), ``max_episode_steps`` and the
+            env's keywords.
 
     Example:
         >>> import rlforge
@@ -310,6 +311,8 @@ def make_vec(
         options["autoreset_mode"] = autoreset_mode
     if threads is not None:
         options["threads"] = threads
+    if "mode" in kwargs:
+        options["mode"] = kwargs.pop("mode")
     mode_name = getattr(vectorization_mode, "value", vectorization_mode)
     if mode_name is None or mode_name == "vector_entry_point":
         options.setdefault("mode", "auto")
