@@ -184,10 +184,11 @@ class RlforgeVectorEnv(gymnasium.vector.VectorEnv):  # type: ignore[type-arg]
             raise ValueError(
                 f"`{self.env_id}` takes no reset options: got {sorted(map(str, options))}"
             )
+        out = self._native.reset(seed)  # checks the seed
         if isinstance(seed, int) and not isinstance(seed, bool):
             # Seeds `self.np_random` as Gymnasium's VectorEnv.reset does.
             super().reset(seed=seed)
-        return self._native.reset(seed)  # type: ignore[no-any-return]
+        return out  # type: ignore[no-any-return]
 
     def step(
         self, actions: Any
