@@ -101,7 +101,7 @@ def bench_gym_sync(n: int, repeat: int, min_time: float) -> float:
 def bench_rlox(n: int, repeat: int, min_time: float) -> float:
     import rlox
 
-    envs = rlox.VecEnv(n_envs=n, seed=0)
+    envs = rlox.VecEnv(n, seed=0)
     envs.reset_all()
     rows = [list(map(int, r)) for r in actions(n)] if not _rlox_takes_numpy(envs, n) else actions(n)
     return best_rate(lambda k: envs.step_all(rows[k % ROWS]), n, repeat, min_time)
@@ -202,6 +202,17 @@ def sb3_curve(which: str, seeds: List[int], every: int = 10_000, total: int = 50
     return curves
 
 
+def bench_cli(binary: str, n: int, threads: int, repeat: int) -> Optional[float]:
+    """The same batch stepped by the ``rlforge bench-env`` binary (no Python at all): the
+    ceiling for make_vec on this machine at this load."""
+    cmd = [binary, "bench-env", "CartPole-v1", "--num-envs", str(n), "--threads", str(threads), "--repeat", str(repeat)]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    if out.returncode != 0:
+        return None
+    last = out.stdout.strip().splitlines()[-1]  # "best of R runs: X M steps/s" or one run
+    return float(last.split(":")[-1].split("M")[0]) * 1e6
+
+
 PEERS = {"rlox": bench_rlox, "envpool": bench_envpool}
 
 
@@ -236,6 +247,7 @@ def main() -> None:
     p.add_argument("--repeat", type=int, default=5)
     p.add_argument("--min-time", type=float, default=0.5)
     p.add_argument("--peer-python", default=None, help="a Python with rlox/envpool installed")
+    p.add_argument("--rlforge-bin", default=None, help="the rlforge CLI (default: target/release/rlforge if built)")
     p.add_argument("--curve", action="store_true", help="also SB3 PPO evaluation curves (slow)")
     p.add_argument("--skip-sb3", action="store_true")
     p.add_argument("--peer", default=None, help=argparse.SUPPRESS)
@@ -264,6 +276,12 @@ def main() -> None:
     add("rl1", vec, f"rlforge {rlforge.__version__} make_vec, 1 thread", n, bench_rlforge(n, R, T))
     add("rl2", vec, "rlforge make_vec, threads=2", n, bench_rlforge(n, R, T, threads=2))
     add("rl1n", vec, "rlforge: the native step alone (no Python method)", n, bench_rlforge(n, R, T, native=True))
+    binary = args.rlforge_bin or os.path.join(os.path.dirname(__file__), "..", "..", "target", "release", "rlforge")
+    if os.path.exists(binary):
+        for t in (1, 2):
+            add(f"cli{t}", vec.replace("numpy actions", "pure Rust"), f"`rlforge bench-env --threads {t}` (CartPoleVec, no Python)", n, bench_cli(binary, n, t, R))
+    else:
+        add("cli1", vec.replace("numpy actions", "pure Rust"), "`rlforge bench-env`", n, None, "skipped: no target/release/rlforge (cargo build --release -p rlforge-cli)")
     add("gym_vec", vec, f"Gymnasium {gymnasium.__version__} vector_entry_point (numpy)", n, bench_gym_vector_entry_point(n, R, T))
     add("gym_sync", vec, "gymnasium.vector.SyncVectorEnv", n, bench_gym_sync(n, R, max(T, 1.0)))
     for name in PEERS:
@@ -298,6 +316,10 @@ def main() -> None:
     batch = 1e6 * n / rl
     print(f"* a {n}-env step costs {batch:.2f} µs from Python, of which ~{per_call:.2f} µs is the per-call cost "
           f"(1-env step); native call alone: {1e6 * n / results['rl1n']:.2f} µs")
+    for t in (1, 2):
+        if f"cli{t}" in results:
+            mine = results["rl1" if t == 1 else "rl2"]
+            print(f"* make_vec from Python / the same batch in pure Rust, {t} thread(s): {mine / results[f'cli{t}']:.2f}")
     print(f"* rlforge.make / gymnasium.make, one env: {results['single_rl'] / results['single_gym']:.1f}x")
     if "sb3_rl" in results and "sb3_dummy" in results:
         print(f"* SB3 PPO steps/s, rlforge adapter / DummyVecEnv: {results['sb3_rl'] / results['sb3_dummy']:.2f}x")

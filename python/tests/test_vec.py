@@ -43,6 +43,13 @@ def assert_same(a: List[Tuple[Any, ...]], b: List[Tuple[Any, ...]]) -> None:
 
 
 def test_make_vec_is_a_gymnasium_vector_env(env_id: str) -> None:
+    """Gymnasium has no checker for vector envs (1.4's env_checker takes one Env); its
+    passive checker's space and observation checks run here on the batched spaces, with
+    warnings as errors, beside checks of the vector API's shapes and dtypes."""
+    import warnings
+
+    from gymnasium.utils.passive_env_checker import check_action_space, check_obs, check_observation_space
+
     envs = rlforge.make_vec(env_id, 3)
     single = rlforge.make(env_id)
     assert isinstance(envs, gymnasium.vector.VectorEnv)
@@ -53,11 +60,19 @@ def test_make_vec_is_a_gymnasium_vector_env(env_id: str) -> None:
     assert envs.action_space == batch_space(single.action_space, 3)
     assert envs.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     assert envs.spec is not None and envs.spec.max_episode_steps == single.spec.max_episode_steps
-    obs, infos = envs.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_observation_space(envs.observation_space)
+        check_action_space(envs.action_space)
+        obs, infos = envs.reset(seed=0)
+        check_obs(obs, envs.observation_space, "reset")
     assert isinstance(infos, dict)
     assert obs in envs.observation_space and obs.dtype == envs.observation_space.dtype
     for a in random_actions(envs, 30, 0):
         obs, rew, te, tr, infos = envs.step(a)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_obs(obs, envs.observation_space, "step")
         assert obs in envs.observation_space
         assert obs.dtype == envs.observation_space.dtype
         assert rew.shape == te.shape == tr.shape == (3,)
