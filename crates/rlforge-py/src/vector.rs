@@ -820,6 +820,7 @@ impl NativeVectorEnv {
             backend.venv().step(acts)
         })
         .map_err(vec_err)?;
+        let batched = matches!(backend, Backend::Batched(_));
         let venv = backend.venv_ref();
         let obs = batch_obs_to_py(py, &self.observation_space, n, venv.observations())?;
         let rewards = PyArray1::from_slice(py, venv.rewards());
@@ -868,7 +869,11 @@ impl NativeVectorEnv {
                 infos.set_item("_final_info", PyArray1::from_slice(py, mask))?;
             }
         }
-        add_infos(py, &infos, venv.infos(), |_| true)?;
+        // CartPoleVec never writes an info (its `infos()` are empty by construction): its
+        // hot path skips the scan over them.
+        if !batched {
+            add_infos(py, &infos, venv.infos(), |_| true)?;
+        }
         Ok((obs, rewards, term, trunc, infos))
     }
 
