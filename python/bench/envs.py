@@ -185,20 +185,33 @@ def bench_sb3(which: str, repeat: int, steps: int = 8192) -> float:
 
 
 def sb3_curve(which: str, seeds: List[int], every: int = 10_000, total: int = 50_000) -> List[List[float]]:
-    """Mean return over 10 deterministic evaluation episodes after every ``every`` steps."""
+    """Mean return over 10 deterministic evaluation episodes after every ``every`` steps of
+    one ``learn(total)`` run per seed (the linear schedules anneal over ``total``)."""
     import torch
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.evaluation import evaluate_policy
 
     torch.set_num_threads(1)
+
+    class Curve(BaseCallback):  # type: ignore[misc]
+        def __init__(self, seed: int) -> None:
+            super().__init__()
+            self.seed, self.next = seed, every
+            self.points: List[float] = []
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next:
+                env = make_sb3_env(which, 1, 1000 + self.seed)
+                mean, _ = evaluate_policy(self.model, env, n_eval_episodes=10, deterministic=True)
+                self.points.append(float(mean))
+                self.next += every
+            return True
+
     curves = []
     for seed in seeds:
-        model = ppo(make_sb3_env(which, 8, seed), seed)
-        points = []
-        for _ in range(total // every):
-            model.learn(every, reset_num_timesteps=False)
-            mean, _ = evaluate_policy(model, make_sb3_env(which, 1, 1000 + seed), n_eval_episodes=10, deterministic=True)
-            points.append(float(mean))
-        curves.append(points)
+        cb = Curve(seed)
+        ppo(make_sb3_env(which, 8, seed), seed).learn(total, callback=cb)
+        curves.append(cb.points)
     return curves
 
 

@@ -529,12 +529,13 @@ fn seeds_from_py(seed: Option<&Bound<'_, PyAny>>, num_envs: usize) -> PyResult<S
     let Some(seed) = seed.filter(|s| !s.is_none()) else {
         return Ok(Seeds::Base(None));
     };
-    // An int (numpy's included) or a bool, which `seed_from_py` rejects with its message.
-    if seed.is_instance_of::<pyo3::types::PyInt>() || seed.hasattr("__index__")? {
+    let sequence = seed.hasattr("__len__")? && !seed.is_instance_of::<pyo3::types::PyString>();
+    // An int (numpy's scalars included) or a bool, which `seed_from_py` rejects with its
+    // message; an array of seeds also has `__index__`, so sequences are told apart first.
+    if seed.is_instance_of::<pyo3::types::PyInt>() || !sequence && seed.hasattr("__index__")? {
         return convert::seed_from_py(Some(seed)).map(Seeds::Base);
     }
-    if seed.is_instance_of::<pyo3::types::PyString>() || seed.hasattr("__len__").ok() != Some(true)
-    {
+    if !sequence {
         return Err(PyTypeError::new_err(format!(
             "seed must be an int, a list of {num_envs} ints or Nones, or None, found {} {}",
             seed.get_type().name()?,
