@@ -186,9 +186,17 @@ def _plan(env: Any) -> _EnvPlan:
             env = env[len(NAMESPACE) + 1 :]
         return _EnvPlan(env)
     if isinstance(env, gymnasium.vector.VectorEnv):
-        native_id = getattr(env, "rlforge_id", None)
-        if isinstance(native_id, str):
-            return _EnvPlan(native_id, num_envs=int(env.num_envs), env=env)
+        from rlforge.vector import RlforgeVectorEnv
+
+        if isinstance(env, RlforgeVectorEnv):
+            base = gymnasium.spec(f"{NAMESPACE}/{env.env_id}")
+            if (
+                env.spec is not None
+                and env.spec.kwargs == base.kwargs
+                and env.spec.max_episode_steps == base.max_episode_steps
+            ):
+                # Registered settings: the Rust loop builds the same envs itself.
+                return _EnvPlan(env.env_id, num_envs=int(env.num_envs), env=env)
         mode = env.metadata.get("autoreset_mode")
         if mode == gymnasium.vector.AutoresetMode.SAME_STEP:
             for field in ("single_observation_space", "single_action_space"):

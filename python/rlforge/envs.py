@@ -229,6 +229,7 @@ def register_envs() -> None:
         gymnasium.register(
             id=gym_id,
             entry_point="rlforge.envs:gymnasium_entry_point",
+            vector_entry_point="rlforge.vector:gymnasium_vector_entry_point",
             kwargs={"env_id": spec["id"]},
             max_episode_steps=spec["max_episode_steps"],
             reward_threshold=spec["reward_threshold"],

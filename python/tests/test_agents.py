@@ -522,3 +522,17 @@ def test_verbose_prints_updates_and_the_progress_bar_runs(capsys: Any) -> None:
     out = capsys.readouterr().out.splitlines()
     assert out and all(line.startswith("update ") for line in out)
     assert [int(line.split()[1]) % 10 for line in out] == [0] * len(out)
+
+
+def test_vector_envs_of_rlforge_train_natively_and_gymnasium_make_vec_builds_them() -> None:
+    venv = rlforge.make_vec("CartPole-v1", 4)
+    m = rlforge.PPO("MlpPolicy", venv, seed=0)
+    assert m.env_id == "CartPole-v1" and m.n_envs == 4
+    g = gymnasium.make_vec("rlforge/CartPole-v1", 3)
+    assert isinstance(g, rlforge.RlforgeVectorEnv) and g.num_envs == 3
+    obs, _ = g.reset(seed=0)
+    assert obs.shape == (3, 4) and obs.dtype == np.float32
+    same = rlforge.make_vec("CartPole-v1", 2, autoreset_mode="same_step", max_episode_steps=50)
+    m2 = rlforge.PPO("MlpPolicy", same, seed=0, n_steps=64)  # other settings: stepped from Python
+    assert m2.env_id.startswith("python:") and m2.n_envs == 2
+    m2.learn(512)

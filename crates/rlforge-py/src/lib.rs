@@ -20,6 +20,7 @@ pub mod convert;
 pub mod env;
 pub mod errors;
 pub mod mdp;
+pub mod vector;
 
 /// The registered environments (`rlforge_envs::registry::list`), one dict per spec with keys
 /// `id`, `max_episode_steps`, `reward_threshold`, `nondeterministic`, `kwargs`,
@@ -50,6 +51,7 @@ fn native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ResetNeeded", m.py().get_type::<errors::ResetNeeded>())?;
     m.add_class::<env::NativeEnv>()?;
     m.add_class::<agent::NativeAgent>()?;
+    m.add_class::<vector::NativeVectorEnv>()?;
     m.add_function(wrap_pyfunction!(registry, m)?)?;
     m.add_class::<mdp::NativeMdp>()?;
     m.add_class::<mdp::NativeChain>()?;
