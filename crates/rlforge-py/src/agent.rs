@@ -324,6 +324,24 @@ impl PyVectorEnv {
             reason,
         }
     }
+
+    /// `reset(seed)` on the Python side (an int, None or a list of them), fresh episodes.
+    fn reset_with<S>(&mut self, seed: S) -> rlforge_core::error::Result<()>
+    where
+        S: for<'py> IntoPyObject<'py>,
+    {
+        let (name, obs) = (self.name.clone(), &mut self.obs);
+        Python::attach(|py| {
+            let got = self.adapter.bind(py).call_method1("reset", (seed,))?;
+            copy_f32(&name, "observations", &got, obs)
+        })
+        .map_err(|e| self.fail(e))?;
+        self.running_return.fill(0.0);
+        self.running_length.fill(0);
+        self.final_mask.fill(false);
+        self.statuses.fill(Status::Running);
+        Ok(())
+    }
 }
 
 /// Copies the float32 array `src` (flat length `dst.len()`) into `dst`.
@@ -362,17 +380,18 @@ impl rlforge_core::VectorEnv for PyVectorEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> rlforge_core::error::Result<()> {
-        let (name, obs) = (self.name.clone(), &mut self.obs);
-        Python::attach(|py| {
-            let got = self.adapter.bind(py).call_method1("reset", (seed,))?;
-            copy_f32(&name, "observations", &got, obs)
-        })
-        .map_err(|e| self.fail(e))?;
-        self.running_return.fill(0.0);
-        self.running_length.fill(0);
-        self.final_mask.fill(false);
-        self.statuses.fill(Status::Running);
-        Ok(())
+        self.reset_with(seed)
+    }
+
+    fn reset_each(&mut self, seeds: &[Option<u64>]) -> rlforge_core::error::Result<()> {
+        if seeds.len() != self.n {
+            return Err(CoreError::BufferLength {
+                what: "seeds",
+                found: seeds.len(),
+                expected: self.n,
+            });
+        }
+        self.reset_with(seeds.to_vec())
     }
 
     fn step(&mut self, actions: rlforge_core::ActionsRef<'_>) -> rlforge_core::error::Result<()> {
