@@ -344,6 +344,14 @@ impl PyVectorEnv {
     }
 }
 
+/// What `_VectorAdapter.step` returns besides the observation buffers.
+struct VectorStep {
+    rewards: Vec<f64>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    final_mask: Vec<bool>,
+}
+
 /// Copies the float32 array `src` (flat length `dst.len()`) into `dst`.
 fn copy_f32(name: &str, what: &str, src: &Bound<'_, PyAny>, dst: &mut [f32]) -> PyResult<()> {
     let arr = src.cast::<PyArray1<f32>>()?.readonly();
@@ -397,33 +405,33 @@ impl rlforge_core::VectorEnv for PyVectorEnv {
     fn step(&mut self, actions: rlforge_core::ActionsRef<'_>) -> rlforge_core::error::Result<()> {
         let name = self.name.clone();
         let (obs, final_obs) = (&mut self.obs, &mut self.final_obs);
-        let got = Python::attach(
-            |py| -> PyResult<(Vec<f64>, Vec<bool>, Vec<bool>, Vec<bool>)> {
-                let a = match actions {
-                    rlforge_core::ActionsRef::Discrete(x) => PyArray1::from_slice(py, x).into_any(),
-                    rlforge_core::ActionsRef::Continuous(x) => {
-                        PyArray1::from_slice(py, x).into_any()
-                    }
-                    rlforge_core::ActionsRef::MultiDiscrete(x) => {
-                        PyArray1::from_slice(py, x).into_any()
-                    }
-                };
-                let out = self.adapter.bind(py).call_method1("step", (a,))?;
-                let (o, r, term, trunc, fo, mask): (
-                    Bound<'_, PyAny>,
-                    Vec<f64>,
-                    Vec<bool>,
-                    Vec<bool>,
-                    Bound<'_, PyAny>,
-                    Vec<bool>,
-                ) = out.extract()?;
-                copy_f32(&name, "observations", &o, obs)?;
-                copy_f32(&name, "final observations", &fo, final_obs)?;
-                Ok((r, term, trunc, mask))
-            },
-        )
+        let got = Python::attach(|py| -> PyResult<VectorStep> {
+            let a = match actions {
+                rlforge_core::ActionsRef::Discrete(x) => PyArray1::from_slice(py, x).into_any(),
+                rlforge_core::ActionsRef::Continuous(x) => PyArray1::from_slice(py, x).into_any(),
+                rlforge_core::ActionsRef::MultiDiscrete(x) => {
+                    PyArray1::from_slice(py, x).into_any()
+                }
+            };
+            let out = self.adapter.bind(py).call_method1("step", (a,))?;
+            let o = out.get_item(0)?;
+            let fo = out.get_item(4)?;
+            copy_f32(&name, "observations", &o, obs)?;
+            copy_f32(&name, "final observations", &fo, final_obs)?;
+            Ok(VectorStep {
+                rewards: out.get_item(1)?.extract()?,
+                terminated: out.get_item(2)?.extract()?,
+                truncated: out.get_item(3)?.extract()?,
+                final_mask: out.get_item(5)?.extract()?,
+            })
+        })
         .map_err(|e| self.fail(e))?;
-        let (r, term, trunc, mask) = got;
+        let VectorStep {
+            rewards: r,
+            terminated: term,
+            truncated: trunc,
+            final_mask: mask,
+        } = got;
         if [r.len(), term.len(), trunc.len(), mask.len()] != [self.n; 4] {
             return Err(self.fail(PyValueError::new_err(format!(
                 "{name}: a step returned arrays of other lengths than num_envs = {}",
