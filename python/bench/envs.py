@@ -184,6 +184,26 @@ def bench_sb3(which: str, repeat: int, steps: int = 8192) -> float:
     return best
 
 
+def bench_sb3_rollout(which: str, repeat: int, rollouts: int = 64) -> float:
+    """SB3 PPO's rollout phase alone (policy forward passes and env steps, no gradient
+    epochs): the part of SB3's training that the vector env changes."""
+    import torch
+
+    torch.set_num_threads(1)
+    best = 0.0
+    for r in range(max(1, min(repeat, 3))):
+        model = ppo(make_sb3_env(which, 8, r), r)
+        _total, callback = model._setup_learn(10**9, None)
+        callback.on_training_start(locals(), globals())
+        t0 = time.perf_counter()
+        for _ in range(rollouts):
+            model.collect_rollouts(model.env, callback, model.rollout_buffer,
+                                   n_rollout_steps=model.n_steps)
+        steps = rollouts * model.n_steps * model.n_envs
+        best = max(best, steps / (time.perf_counter() - t0))
+    return best
+
+
 def sb3_curve(which: str, seeds: List[int], every: int = 10_000, total: int = 50_000) -> List[List[float]]:
     """Mean return over 10 deterministic evaluation episodes after every ``every`` steps of
     one ``learn(total)`` run per seed (the linear schedules anneal over ``total``)."""
@@ -309,8 +329,19 @@ def main() -> None:
     add("single_gym", "CartPole-v1, one env, Python loop", "gymnasium.make", 1, bench_single("gymnasium", R, T))
     if not args.skip_sb3:
         try:
-            add("sb3_rl", "SB3 PPO training, CartPole-v1", "rlforge.sb3.make_vec_env", 8, bench_sb3("rlforge", R))
-            add("sb3_dummy", "SB3 PPO training, CartPole-v1", "DummyVecEnv(gymnasium.make)", 8, bench_sb3("dummy", R))
+            # Torch's first model in a process runs slower: warm up, then alternate the two
+            # sides and keep each one's best.
+            bench_sb3("dummy", 1, steps=2048)
+            rates: Dict[str, float] = {"rlforge": 0.0, "dummy": 0.0}
+            for _ in range(2):
+                for which in ("dummy", "rlforge"):
+                    rates[which] = max(rates[which], bench_sb3(which, R, steps=16384))
+            add("sb3_rl", "SB3 PPO training, CartPole-v1", "rlforge.sb3.make_vec_env", 8, rates["rlforge"])
+            add("sb3_dummy", "SB3 PPO training, CartPole-v1", "DummyVecEnv(gymnasium.make)", 8, rates["dummy"])
+            add("sb3_roll_rl", "SB3 PPO rollout phase, CartPole-v1", "rlforge.sb3.make_vec_env", 8,
+                bench_sb3_rollout("rlforge", R))
+            add("sb3_roll_dummy", "SB3 PPO rollout phase, CartPole-v1", "DummyVecEnv(gymnasium.make)", 8,
+                bench_sb3_rollout("dummy", R))
         except ImportError as e:
             add("sb3", "SB3 PPO training", "-", 8, None, f"skipped: {e}")
 
@@ -336,6 +367,9 @@ def main() -> None:
     print(f"* rlforge.make / gymnasium.make, one env: {results['single_rl'] / results['single_gym']:.1f}x")
     if "sb3_rl" in results and "sb3_dummy" in results:
         print(f"* SB3 PPO steps/s, rlforge adapter / DummyVecEnv: {results['sb3_rl'] / results['sb3_dummy']:.2f}x")
+    if "sb3_roll_rl" in results and "sb3_roll_dummy" in results:
+        print(f"* SB3 PPO rollout-phase steps/s, rlforge adapter / DummyVecEnv: "
+              f"{results['sb3_roll_rl'] / results['sb3_roll_dummy']:.2f}x")
     if args.curve:
         seeds = [0, 1, 2]
         print("\nSB3 PPO (zoo CartPole settings), mean evaluation return (10 episodes) every 10k steps:\n")

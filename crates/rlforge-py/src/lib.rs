@@ -12,6 +12,9 @@
 //!   carrying the Rust message; nothing reachable from Python panics.
 //! * [`registry`]: the registered specs as Python dicts.
 #![warn(missing_docs)]
+// No unsafe of our own (the numpy arrays are built by safe copies); PyO3's generated code
+// allows itself what it needs.
+#![deny(unsafe_code)]
 
 use pyo3::prelude::*;
 

@@ -13,6 +13,7 @@
 
 use std::sync::{Mutex, MutexGuard, PoisonError};
 
+use numpy::ndarray::ArrayViewD;
 use numpy::{
     IxDyn, PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
     PyUntypedArrayMethods,
@@ -361,20 +362,14 @@ fn batch_obs_to_py<'py>(
                 .collect();
             match b.dtype() {
                 Dtype::F32 => {
-                    // SAFETY: every element is written below before numpy sees the array.
-                    let arr = unsafe { PyArrayDyn::<f32>::new(py, IxDyn(&shape), false) };
-                    // SAFETY: fresh, C-contiguous and not shared.
-                    unsafe { arr.as_slice_mut() }?.copy_from_slice(obs);
-                    Ok(arr.into_any())
+                    let view = ArrayViewD::from_shape(IxDyn(&shape), obs)
+                        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+                    Ok(PyArrayDyn::from_array(py, &view).into_any())
                 }
                 Dtype::F64 => {
-                    // SAFETY: as above.
-                    let arr = unsafe { PyArrayDyn::<f64>::new(py, IxDyn(&shape), false) };
-                    // SAFETY: as above.
-                    for (o, &x) in unsafe { arr.as_slice_mut() }?.iter_mut().zip(obs) {
-                        *o = f64::from(x);
-                    }
-                    Ok(arr.into_any())
+                    let view = ArrayViewD::from_shape(IxDyn(&shape), obs)
+                        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+                    Ok(PyArrayDyn::from_array(py, &view.mapv(f64::from)).into_any())
                 }
             }
         }
@@ -826,21 +821,8 @@ impl NativeVectorEnv {
         let obs = batch_obs_to_py(py, &self.observation_space, n, venv.observations())?;
         let rewards = PyArray1::from_slice(py, venv.rewards());
         let statuses = venv.statuses();
-        // SAFETY: both arrays are fully written below before numpy sees them.
-        let (term, trunc) = unsafe {
-            (
-                PyArray1::<bool>::new(py, n, false),
-                PyArray1::<bool>::new(py, n, false),
-            )
-        };
-        {
-            // SAFETY: fresh, C-contiguous, not shared.
-            let (te, tr) = unsafe { (term.as_slice_mut()?, trunc.as_slice_mut()?) };
-            for ((te, tr), s) in te.iter_mut().zip(tr.iter_mut()).zip(statuses) {
-                *te = *s == Status::Terminated;
-                *tr = *s == Status::Truncated;
-            }
-        }
+        let term = PyArray1::from_iter(py, statuses.iter().map(|s| *s == Status::Terminated));
+        let trunc = PyArray1::from_iter(py, statuses.iter().map(|s| *s == Status::Truncated));
         let infos = PyDict::new(py);
         if self.mode == AutoresetMode::SameStep {
             let mask = venv.final_mask();
