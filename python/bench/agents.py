@@ -132,9 +132,14 @@ def main() -> None:
         if secs is None:
             print(f"| {name} | – | – | {note} |")
             continue
-        ratio = "1.0×" if name == rows[0][0] or not ours else f"{secs / ours:.1f}× faster"
-        if name.endswith("(CLI)") and ours:
-            ratio = f"{ours / secs:.2f}× the CLI's time"
+        if name == rows[0][0] or not ours:
+            ratio = "—"
+        elif name.endswith("(CLI)"):
+            ratio = f"takes {ours / secs:.2f}× the CLI's time"
+        elif "Python env" in name:
+            ratio = "— (other settings: 1 env, n_steps 256)"
+        else:
+            ratio = f"{secs / ours:.1f}× faster"
         print(f"| {name} | {secs:.2f} | {n / secs:,.0f} | {ratio} |")
 
 
