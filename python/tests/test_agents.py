@@ -536,3 +536,28 @@ def test_vector_envs_of_rlforge_train_natively_and_gymnasium_make_vec_builds_the
     m2 = rlforge.PPO("MlpPolicy", same, seed=0, n_steps=64)  # other settings: stepped from Python
     assert m2.env_id.startswith("python:") and m2.n_envs == 2
     m2.learn(512)
+
+
+def test_learn_releases_the_gil_while_training() -> None:
+    """Another Python thread keeps running while a model trains (the GIL is taken back only
+    at update boundaries)."""
+    import threading
+
+    model = rlforge.PPO("MlpPolicy", "CartPole-v1", seed=0)
+    done = threading.Event()
+    ticks = [0]
+
+    def spin() -> None:
+        while not done.is_set():
+            ticks[0] += 1
+
+    t = threading.Thread(target=spin)
+    t.start()
+    start = time.perf_counter()
+    model.learn(30_000)
+    elapsed = time.perf_counter() - start
+    done.set()
+    t.join()
+    # A held GIL would leave the spinner only the update boundaries; released, it spins
+    # for the whole run (a Python loop does millions of increments a second).
+    assert ticks[0] > 200_000 * elapsed, (ticks[0], elapsed)
