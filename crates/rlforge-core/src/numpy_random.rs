@@ -1,0 +1,218 @@
+//! NumPy's random streams, bit for bit: [`SeedSequence`] (NumPy's entropy pool and hash
+//! mixing), [`Pcg64`] seeded from it the way `numpy.random.PCG64(seed)` is, and the
+//! [`Generator`] draws Gymnasium's envs make (`random`, `uniform`). This is the generator
+//! behind `gymnasium.utils.seeding.np_random(seed)`, so a stream drawn here equals the one a
+//! Gymnasium env draws from the same seed (tested against values recorded from NumPy by
+//! `scripts/record_numpy_random.py`).
+//!
+//! rlforge's own streams (envs today, agents) use [`crate::Rng`]; this module is the first
+//! part of the Gymnasium-exact seeding issue and is not wired into the envs yet.
+//!
+//! The algorithms are NumPy's (`numpy/random/bit_generator.pyx`, `_pcg64.pyx`,
+//! `src/pcg64/pcg64.h`, `src/distributions/distributions.c`), written from their
+//! descriptions: SeedSequence's pool of four 32-bit words with its `hashmix`/`mix`
+//! functions; PCG64 as a 128-bit LCG (NumPy's multiplier) with the XSL-RR output.
+
+// NumPy's SeedSequence constants (bit_generator.pyx).
+const INIT_A: u32 = 0x43b0_d7e5;
+const MULT_A: u32 = 0x931e_8875;
+const INIT_B: u32 = 0x8b51_f9dd;
+const MULT_B: u32 = 0x58f3_8ded;
+const MIX_MULT_L: u32 = 0xca01_f9dd;
+const MIX_MULT_R: u32 = 0x4973_f715;
+const XSHIFT: u32 = 16;
+/// The words in SeedSequence's entropy pool (NumPy's default `pool_size`).
+pub const POOL_SIZE: usize = 4;
+
+fn hashmix(value: u32, hash_const: &mut u32) -> u32 {
+    let mut v = value ^ *hash_const;
+    *hash_const = hash_const.wrapping_mul(MULT_A);
+    v = v.wrapping_mul(*hash_const);
+    v ^ (v >> XSHIFT)
+}
+
+fn mix(x: u32, y: u32) -> u32 {
+    let r = MIX_MULT_L
+        .wrapping_mul(x)
+        .wrapping_sub(MIX_MULT_R.wrapping_mul(y));
+    r ^ (r >> XSHIFT)
+}
+
+/// NumPy's `SeedSequence` for a non-negative integer seed (no spawn key): its entropy pool,
+/// from which [`SeedSequence::generate_state`] draws seeding words.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SeedSequence {
+    pool: [u32; POOL_SIZE],
+}
+
+impl SeedSequence {
+    /// The sequence of the integer whose 32-bit words, least significant first, are
+    /// `words` (NumPy's `_coerce_to_uint32_array`: `0` is `[0]`).
+    pub fn from_words(words: &[u32]) -> Self {
+        let entropy: &[u32] = if words.is_empty() { &[0] } else { words };
+        let mut pool = [0u32; POOL_SIZE];
+        let mut hash_const = INIT_A;
+        for (i, slot) in pool.iter_mut().enumerate() {
+            *slot = hashmix(entropy.get(i).copied().unwrap_or(0), &mut hash_const);
+        }
+        for src in 0..POOL_SIZE {
+            for dst in 0..POOL_SIZE {
+                if src != dst {
+                    let h = hashmix(pool[src], &mut hash_const);
+                    pool[dst] = mix(pool[dst], h);
+                }
+            }
+        }
+        for &word in entropy.iter().skip(POOL_SIZE) {
+            for slot in pool.iter_mut() {
+                let h = hashmix(word, &mut hash_const);
+                *slot = mix(*slot, h);
+            }
+        }
+        SeedSequence { pool }
+    }
+
+    /// `SeedSequence(seed)` for an integer below 2^128.
+    pub fn new(seed: u128) -> Self {
+        let mut words = Vec::with_capacity(4);
+        let mut s = seed;
+        loop {
+            words.push(s as u32);
+            s >>= 32;
+            if s == 0 {
+                break;
+            }
+        }
+        Self::from_words(&words)
+    }
+
+    /// `generate_state(n, np.uint32)`: `n` seeding words.
+    pub fn generate_state(&self, n: usize) -> Vec<u32> {
+        let mut hash_const = INIT_B;
+        (0..n)
+            .map(|i| {
+                let mut v = self.pool[i % POOL_SIZE] ^ hash_const;
+                hash_const = hash_const.wrapping_mul(MULT_B);
+                v = v.wrapping_mul(hash_const);
+                v ^ (v >> XSHIFT)
+            })
+            .collect()
+    }
+
+    /// `generate_state(n, np.uint64)`: pairs of 32-bit words, the first the low half.
+    pub fn generate_state_u64(&self, n: usize) -> Vec<u64> {
+        self.generate_state(2 * n)
+            .chunks(2)
+            .map(|w| u64::from(w[0]) | (u64::from(w[1]) << 32))
+            .collect()
+    }
+}
+
+/// NumPy's PCG64 multiplier (`PCG_DEFAULT_MULTIPLIER_128`).
+const PCG_MULT: u128 = 0x2360_ed05_1fc6_5da4_4385_df64_9fcc_f645;
+
+/// NumPy's `PCG64` bit generator: a 128-bit LCG with the XSL-RR 64-bit output.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Pcg64 {
+    state: u128,
+    inc: u128,
+}
+
+impl Pcg64 {
+    /// `numpy.random.PCG64(SeedSequence(seed))`.
+    pub fn new(seed: u128) -> Self {
+        Self::from_seed_sequence(&SeedSequence::new(seed))
+    }
+
+    /// Seeded from `seq` as `PCG64(seq)` is: four 64-bit words give the initial state and
+    /// the stream (each from a high and a low word).
+    pub fn from_seed_sequence(seq: &SeedSequence) -> Self {
+        let v = seq.generate_state_u64(4);
+        let initstate = (u128::from(v[0]) << 64) | u128::from(v[1]);
+        let initseq = (u128::from(v[2]) << 64) | u128::from(v[3]);
+        let mut rng = Pcg64 {
+            state: 0,
+            inc: (initseq << 1) | 1,
+        };
+        rng.step();
+        rng.state = rng.state.wrapping_add(initstate);
+        rng.step();
+        rng
+    }
+
+    fn step(&mut self) {
+        self.state = self.state.wrapping_mul(PCG_MULT).wrapping_add(self.inc);
+    }
+
+    /// The next raw 64-bit output (`random_raw()`).
+    pub fn next_u64(&mut self) -> u64 {
+        self.step();
+        let hi = (self.state >> 64) as u64;
+        let lo = self.state as u64;
+        (hi ^ lo).rotate_right((hi >> 58) as u32)
+    }
+}
+
+/// `numpy.random.Generator` over [`Pcg64`]: the draws Gymnasium's envs make.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Generator {
+    bits: Pcg64,
+}
+
+impl Generator {
+    /// `gymnasium.utils.seeding.np_random(seed)`'s generator.
+    pub fn new(seed: u128) -> Self {
+        Generator {
+            bits: Pcg64::new(seed),
+        }
+    }
+
+    /// The bit generator.
+    pub fn bit_generator(&mut self) -> &mut Pcg64 {
+        &mut self.bits
+    }
+
+    /// `random()`: a double in [0, 1) from the top 53 bits of one output.
+    pub fn random(&mut self) -> f64 {
+        (self.bits.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)
+    }
+
+    /// `uniform(low, high)`: `low + (high - low) * random()`.
+    pub fn uniform(&mut self, low: f64, high: f64) -> f64 {
+        low + (high - low) * self.random()
+    }
+
+    /// `uniform(low, high, size=out.len())`, in order.
+    pub fn uniform_into(&mut self, low: f64, high: f64, out: &mut [f64]) {
+        for x in out {
+            *x = self.uniform(low, high);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_seed_is_split_into_32_bit_words_least_significant_first() {
+        assert_eq!(SeedSequence::new(0), SeedSequence::from_words(&[0]));
+        assert_eq!(SeedSequence::new(0), SeedSequence::from_words(&[]));
+        assert_eq!(
+            SeedSequence::new((5u128 << 64) | (3 << 32) | 7),
+            SeedSequence::from_words(&[7, 3, 5])
+        );
+        assert_ne!(SeedSequence::new(1), SeedSequence::new(0));
+    }
+
+    #[test]
+    fn random_is_in_the_unit_interval_and_uniform_in_its_range() {
+        let mut g = Generator::new(9);
+        for _ in 0..1000 {
+            let r = g.random();
+            assert!((0.0..1.0).contains(&r));
+            let u = g.uniform(-0.05, 0.05);
+            assert!((-0.05..0.05).contains(&u));
+        }
+    }
+}

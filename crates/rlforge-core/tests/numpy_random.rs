@@ -1,0 +1,67 @@
+//! rlforge-core's NumPy-compatible generator against values recorded from NumPy itself
+//! (`scripts/record_numpy_random.py` writes tests/data/numpy_random.json).
+
+use rlforge_core::numpy_random::{Generator, Pcg64, SeedSequence};
+use serde_json::Value;
+
+fn cases() -> Vec<Value> {
+    let text = include_str!("data/numpy_random.json");
+    let v: Value = serde_json::from_str(text).unwrap();
+    v["cases"].as_array().unwrap().clone()
+}
+
+fn seed(c: &Value) -> u128 {
+    c["seed"].as_str().unwrap().parse().unwrap()
+}
+
+fn u64s(c: &Value, key: &str) -> Vec<u64> {
+    c[key]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_str().unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn seed_sequence_generate_state_equals_numpys() {
+    let all = cases();
+    assert!(all.len() >= 10);
+    for c in &all {
+        let want: Vec<u32> = c["generate_state_u32"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap() as u32)
+            .collect();
+        assert_eq!(
+            SeedSequence::new(seed(c)).generate_state(8),
+            want,
+            "seed {}",
+            c["seed"]
+        );
+    }
+}
+
+#[test]
+fn pcg64_raw_outputs_equal_numpys() {
+    for c in &cases() {
+        let mut g = Pcg64::new(seed(c));
+        let got: Vec<u64> = (0..8).map(|_| g.next_u64()).collect();
+        assert_eq!(got, u64s(c, "pcg64_raw"), "seed {}", c["seed"]);
+    }
+}
+
+#[test]
+fn generator_random_and_cartpoles_uniform_draw_equal_numpys_bits() {
+    for c in &cases() {
+        let mut g = Generator::new(seed(c));
+        let got: Vec<u64> = (0..8).map(|_| g.random().to_bits()).collect();
+        assert_eq!(got, u64s(c, "random_bits"), "seed {}", c["seed"]);
+        let mut g = Generator::new(seed(c));
+        let mut u = [0.0f64; 4];
+        g.uniform_into(-0.05, 0.05, &mut u);
+        let got: Vec<u64> = u.iter().map(|x| x.to_bits()).collect();
+        assert_eq!(got, u64s(c, "uniform_cartpole_bits"), "seed {}", c["seed"]);
+    }
+}
