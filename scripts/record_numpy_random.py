@@ -3,7 +3,7 @@
 Writes crates/rlforge-core/tests/data/numpy_random.json: for each seed, SeedSequence's
 `generate_state(8)` words and PCG64's first raw 64-bit outputs, `Generator.random()` values and
 `Generator.uniform(-0.05, 0.05, size=4)` (Gymnasium's CartPole reset draw; floats as their
-IEEE bits), all from
+IEEE bits), `integers` on its 32-bit and 64-bit paths and interleaved with `random`, all from
 `numpy.random.Generator(numpy.random.PCG64(numpy.random.SeedSequence(seed)))` as Gymnasium's
 `seeding.np_random(seed)` builds it.
 
@@ -29,8 +29,22 @@ def record(seed: int) -> dict:
     randoms = gen.random(8)
     gen = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
     uniform = gen.uniform(low=-0.05, high=0.05, size=(4,))
+    gen = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+    small = gen.integers(0, 2, size=9)  # 32-bit path, buffered halves
+    wide = gen.integers(-(10**12), 10**12, size=4)  # 64-bit Lemire path
+    # Interleaved draws: random() leaves the 32-bit half buffered by integers() in place.
+    gen = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+    mixed = []
+    for k in range(6):
+        if k % 2:
+            mixed.append(["random", str(int(np.float64(gen.random()).view(np.uint64)))])
+        else:
+            mixed.append(["integers", str(int(gen.integers(3, 17)))])
     return {
         "seed": str(seed),
+        "integers_0_2": [int(x) for x in small],
+        "integers_wide": [str(int(x)) for x in wide],
+        "mixed": mixed,
         "generate_state_u32": [int(x) for x in state],
         "pcg64_raw": [str(int(x)) for x in raw],
         # float64 values as their IEEE bits (exact, and readable without hex-float parsing).

@@ -1,6 +1,6 @@
 //! NumPy's random streams, bit for bit: [`SeedSequence`] (NumPy's entropy pool and hash
 //! mixing), [`Pcg64`] seeded from it the way `numpy.random.PCG64(seed)` is, and the
-//! [`Generator`] draws Gymnasium's envs make (`random`, `uniform`). This is the generator
+//! [`Generator`] draws Gymnasium's envs make (`random`, `uniform`, `integers`). This is the generator
 //! behind `gymnasium.utils.seeding.np_random(seed)`, so a stream drawn here equals the one a
 //! Gymnasium env draws from the same seed (tested against values recorded from NumPy by
 //! `scripts/record_numpy_random.py`).
@@ -111,11 +111,14 @@ impl SeedSequence {
 /// NumPy's PCG64 multiplier (`PCG_DEFAULT_MULTIPLIER_128`).
 const PCG_MULT: u128 = 0x2360_ed05_1fc6_5da4_4385_df64_9fcc_f645;
 
-/// NumPy's `PCG64` bit generator: a 128-bit LCG with the XSL-RR 64-bit output.
+/// NumPy's `PCG64` bit generator: a 128-bit LCG with the XSL-RR 64-bit output, and the
+/// buffered upper half that its 32-bit draws keep (`has_uint32`/`uinteger`).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Pcg64 {
     state: u128,
     inc: u128,
+    /// The upper 32 bits of the last output a 32-bit draw split, if not used yet.
+    half: Option<u32>,
 }
 
 impl Pcg64 {
@@ -133,6 +136,7 @@ impl Pcg64 {
         let mut rng = Pcg64 {
             state: 0,
             inc: (initseq << 1) | 1,
+            half: None,
         };
         rng.step();
         rng.state = rng.state.wrapping_add(initstate);
@@ -150,6 +154,17 @@ impl Pcg64 {
         let hi = (self.state >> 64) as u64;
         let lo = self.state as u64;
         (hi ^ lo).rotate_right((hi >> 58) as u32)
+    }
+
+    /// The next 32-bit output (`next_uint32`): the low half of a fresh 64-bit output, the
+    /// buffered high half on the following call.
+    pub fn next_u32(&mut self) -> u32 {
+        if let Some(h) = self.half.take() {
+            return h;
+        }
+        let next = self.next_u64();
+        self.half = Some((next >> 32) as u32);
+        next as u32
     }
 }
 
@@ -180,6 +195,49 @@ impl Generator {
     /// `uniform(low, high)`: `low + (high - low) * random()`.
     pub fn uniform(&mut self, low: f64, high: f64) -> f64 {
         low + (high - low) * self.random()
+    }
+
+    /// `integers(low, high)` (int64, `high` exclusive): NumPy's bounded draw — Lemire's
+    /// multiply-and-reject on 32-bit outputs when the range fits in 32 bits, on 64-bit
+    /// outputs otherwise. `None` when `low >= high` (NumPy raises).
+    pub fn integers(&mut self, low: i64, high: i64) -> Option<i64> {
+        if low >= high {
+            return None;
+        }
+        // The inclusive range `high - 1 - low`, as NumPy's `rng`.
+        let rng = (high as i128 - 1 - low as i128) as u64;
+        let off = low as i128;
+        let draw = if rng == 0 {
+            0
+        } else if rng <= u64::from(u32::MAX) {
+            let rng = rng as u32;
+            if rng == u32::MAX {
+                u64::from(self.bits.next_u32())
+            } else {
+                let excl = u64::from(rng) + 1;
+                let mut m = u64::from(self.bits.next_u32()) * excl;
+                if (m as u32 as u64) < excl {
+                    let threshold = (u32::MAX - rng) % (rng + 1);
+                    while (m as u32) < threshold {
+                        m = u64::from(self.bits.next_u32()) * excl;
+                    }
+                }
+                m >> 32
+            }
+        } else if rng == u64::MAX {
+            self.bits.next_u64()
+        } else {
+            let excl = u128::from(rng) + 1;
+            let mut m = u128::from(self.bits.next_u64()) * excl;
+            if (m as u64 as u128) < excl {
+                let threshold = (u64::MAX - rng) % (rng + 1);
+                while (m as u64) < threshold {
+                    m = u128::from(self.bits.next_u64()) * excl;
+                }
+            }
+            (m >> 64) as u64
+        };
+        Some((off + i128::from(draw)) as i64)
     }
 
     /// `uniform(low, high, size=out.len())`, in order.

@@ -65,3 +65,38 @@ fn generator_random_and_cartpoles_uniform_draw_equal_numpys_bits() {
         assert_eq!(got, u64s(c, "uniform_cartpole_bits"), "seed {}", c["seed"]);
     }
 }
+
+#[test]
+fn integers_on_both_paths_and_interleaved_with_random_equal_numpys() {
+    for c in &cases() {
+        let mut g = Generator::new(seed(c));
+        let small: Vec<i64> = (0..9).map(|_| g.integers(0, 2).unwrap()).collect();
+        let want: Vec<i64> = c["integers_0_2"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_i64().unwrap())
+            .collect();
+        assert_eq!(small, want, "seed {}", c["seed"]);
+        let wide: Vec<i64> = (0..4)
+            .map(|_| g.integers(-1_000_000_000_000, 1_000_000_000_000).unwrap())
+            .collect();
+        let want: Vec<i64> = c["integers_wide"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_str().unwrap().parse().unwrap())
+            .collect();
+        assert_eq!(wide, want, "seed {}", c["seed"]);
+        let mut g = Generator::new(seed(c));
+        for step in c["mixed"].as_array().unwrap() {
+            let (kind, value) = (step[0].as_str().unwrap(), step[1].as_str().unwrap());
+            match kind {
+                "random" => assert_eq!(g.random().to_bits().to_string(), value),
+                _ => assert_eq!(g.integers(3, 17).unwrap().to_string(), value),
+            }
+        }
+    }
+    assert_eq!(Generator::new(0).integers(5, 5), None);
+    assert_eq!(Generator::new(0).integers(5, 6), Some(5));
+}
