@@ -1,9 +1,9 @@
 //! NumPy's random streams, bit for bit: [`SeedSequence`] (NumPy's entropy pool and hash
 //! mixing), [`Pcg64`] seeded from it the way `numpy.random.PCG64(seed)` is, and the
-//! [`Generator`] draws Gymnasium's envs make (`random`, `uniform`, `integers`). This is the generator
-//! behind `gymnasium.utils.seeding.np_random(seed)`, so a stream drawn here equals the one a
-//! Gymnasium env draws from the same seed (tested against values recorded from NumPy by
-//! `scripts/record_numpy_random.py`).
+//! [`Generator`] draws Gymnasium's envs make (`random`, `uniform`, `integers`). This is the
+//! generator behind `gymnasium.utils.seeding.np_random(seed)`, so a stream drawn here equals
+//! the one a Gymnasium env draws from the same seed (tested against values recorded from
+//! NumPy by `scripts/record_numpy_random.py`).
 //!
 //! rlforge's own streams (envs today, agents) use [`crate::Rng`]; this module is the first
 //! part of the Gymnasium-exact seeding issue and is not wired into the envs yet.
