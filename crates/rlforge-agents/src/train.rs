@@ -17,7 +17,7 @@ use rlforge_nn::optim::AnyOptimizer;
 use crate::algo::Algorithm;
 use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
 pub use crate::config::{EnvConfig, RunConfig};
-use crate::error::Result;
+use crate::error::{AgentsError, Result};
 use crate::policy::Policy;
 use crate::rollout::Normalizer;
 
@@ -83,7 +83,8 @@ where
         resume_from,
         history: Vec::new(),
         stopped_early: false,
-        kept: keep_final_state.then(KeptState::default),
+        keep_final_state,
+        kept: None,
     };
     Ok((venv, policy, Rng::child(seed, 1), run))
 }
@@ -132,18 +133,29 @@ pub(crate) struct Run<'a> {
     resume_from: Option<PathBuf>,
     history: Vec<UpdateMetrics>,
     stopped_early: bool,
-    /// With [`RunOptions::keep_final_state`]: the learner state of the latest update.
+    /// [`RunOptions::keep_final_state`].
+    keep_final_state: bool,
+    /// With it: the learner state of the latest update.
     kept: Option<KeptState>,
 }
 
 /// What [`Run::checkpoint`] keeps of each update when the run returns its final state
-/// (the policy itself is the one `finish` receives): a copy of the optimizer, generator
-/// and normaliser, reusing the previous copy's memory, and the config as JSON.
-#[derive(Default)]
+/// (the policy itself is the one `finish` receives): the counters, copies of the
+/// optimizer, generator and normaliser (reusing the previous copies' memory), and a copy
+/// of the config, serialised only when the run ends.
 struct KeptState {
-    // Raw JSON: the config's fields in the order its type writes them, as `save` does.
-    state: Option<TrainState<Box<serde_json::value::RawValue>>>,
+    update: u64,
+    global_step: u64,
+    rng: Rng,
+    optimizer: AnyOptimizer,
+    normalizer: Normalizer,
+    /// A copy of the config.
+    config: KeptConfig,
 }
+
+/// A config copy that writes itself as raw JSON (its fields in the order its type writes
+/// them, as `save` does).
+type KeptConfig = Box<dyn Fn() -> serde_json::Result<Box<serde_json::value::RawValue>>>;
 
 impl Run<'_> {
     /// Resuming: loads the checkpoint named in the run options (checked against this run:
@@ -237,38 +249,32 @@ impl Run<'_> {
     /// The checkpoint boundary of this update: at a boundary writes the checkpoint (if a
     /// path is set) with `config` recorded, and returns the seed the loop resets its envs
     /// with (see [`Boundary`]); `None` between boundaries.
-    pub fn checkpoint<C: Serialize + Clone>(
+    pub fn checkpoint<C: Serialize + Clone + 'static>(
         &mut self,
         metrics: &UpdateMetrics,
         config: &C,
         learner: Learner<'_>,
     ) -> Result<Option<u64>> {
-        if let Some(kept) = &mut self.kept {
-            let config = serde_json::value::to_raw_value(config).map_err(|e| {
-                crate::error::AgentsError::CheckpointFormat {
-                    path: PathBuf::new(),
-                    message: e.to_string(),
-                }
-            })?;
-            match &mut kept.state {
-                Some(s) => {
-                    s.config = config;
-                    s.update = metrics.update;
-                    s.global_step = metrics.global_step;
-                    s.rng.clone_from(learner.rng);
-                    s.optimizer.clone_from(learner.optimizer);
-                    s.normalizer.clone_from(learner.normalizer);
+        if self.keep_final_state {
+            let copy = config.clone();
+            let config: KeptConfig = Box::new(move || serde_json::value::to_raw_value(&copy));
+            let (update, global_step) = (metrics.update, metrics.global_step);
+            match &mut self.kept {
+                Some(k) => {
+                    (k.update, k.global_step, k.config) = (update, global_step, config);
+                    k.rng.clone_from(learner.rng);
+                    k.optimizer.clone_from(learner.optimizer);
+                    k.normalizer.clone_from(learner.normalizer);
                 }
                 None => {
-                    kept.state = Some(train_state(
-                        self.algorithm,
-                        &self.env_id,
-                        self.num_envs,
-                        self.seed,
+                    self.kept = Some(KeptState {
+                        update,
+                        global_step,
+                        rng: learner.rng.clone(),
+                        optimizer: learner.optimizer.clone(),
+                        normalizer: learner.normalizer.clone(),
                         config,
-                        metrics,
-                        learner,
-                    ))
+                    })
                 }
             }
         }
@@ -311,8 +317,34 @@ impl Run<'_> {
     /// The result of the run (with [`RunOptions::keep_final_state`], its final state as
     /// checkpoint bytes).
     pub fn finish(self, policy: Policy, normalizer: Normalizer) -> Result<TrainResult> {
-        let final_checkpoint = match self.kept.and_then(|k| k.state) {
-            Some(state) => Some(checkpoint::to_bytes(&policy, &state)?),
+        let final_checkpoint = match &self.kept {
+            Some(k) => {
+                let config = (k.config)().map_err(|e| AgentsError::CheckpointFormat {
+                    path: PathBuf::new(),
+                    message: e.to_string(),
+                })?;
+                let at = UpdateMetrics {
+                    update: k.update,
+                    global_step: k.global_step,
+                    ..UpdateMetrics::default()
+                };
+                let learner = Learner {
+                    policy: &policy,
+                    rng: &k.rng,
+                    optimizer: &k.optimizer,
+                    normalizer: &k.normalizer,
+                };
+                let state = train_state(
+                    self.algorithm,
+                    &self.env_id,
+                    self.num_envs,
+                    self.seed,
+                    config,
+                    &at,
+                    learner,
+                );
+                Some(checkpoint::to_bytes(&policy, &state)?)
+            }
             None => None,
         };
         Ok(TrainResult {
