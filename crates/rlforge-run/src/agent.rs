@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use rlforge_agents::algo::{Algo, AlgoConfig};
-use rlforge_agents::checkpoint::{self, FORMAT_VERSION, STATE_KEY};
+use rlforge_agents::checkpoint::FORMAT_VERSION;
 use rlforge_agents::error::{AgentsError, Result, invalid};
 use rlforge_agents::policy::Policy;
 use rlforge_agents::rollout::Normalizer;
@@ -265,25 +265,15 @@ impl Agent {
                 found: algo.name().to_owned(),
             });
         }
-        let bytes = std::fs::read(&file).map_err(|source| AgentsError::Io {
-            path: file.clone(),
-            source,
-        })?;
-        let is_checkpoint = safetensors::SafeTensors::read_metadata(&bytes)
-            .ok()
-            .and_then(|(_, m)| m.metadata().as_ref().map(|m| m.contains_key(STATE_KEY)))
-            .unwrap_or(false);
-        let (config, seed, updates, state) = if is_checkpoint {
-            let ck = checkpoint::load::<serde_json::Value>(&file)?;
-            let s = ck.state;
-            let config = algo.config_from_checkpoint(&s.config)?;
-            (config, s.seed, s.update, Some(bytes))
-        } else {
-            let meta = policy_meta(&bytes, &file)?;
-            let mut config = algo.default_config();
-            config.set_env_id(&loaded.env_id);
-            (config, meta.seed, meta.updates, None)
+        let (config, state) = match loaded.training {
+            Some(t) => (algo.config_from_checkpoint(&t.config)?, Some(t.bytes)),
+            None => {
+                let mut config = algo.default_config();
+                config.set_env_id(&loaded.env_id);
+                (config, None)
+            }
         };
+        let (seed, updates) = (loaded.seed, loaded.updates);
         Ok(Agent {
             config,
             seed,
@@ -341,21 +331,6 @@ impl Agent {
 
 fn obs_dim(policy: &Policy) -> usize {
     policy.observation_space().buffer_len()
-}
-
-fn policy_meta(bytes: &[u8], path: &Path) -> Result<PolicyMeta> {
-    let fmt = |message: String| AgentsError::CheckpointFormat {
-        path: path.to_path_buf(),
-        message,
-    };
-    let (_, meta) =
-        safetensors::SafeTensors::read_metadata(bytes).map_err(|e| fmt(e.to_string()))?;
-    let json = meta
-        .metadata()
-        .as_ref()
-        .and_then(|m| m.get(runlog::POLICY_KEY))
-        .ok_or_else(|| fmt("no policy metadata".into()))?;
-    serde_json::from_str(json).map_err(|e| fmt(e.to_string()))
 }
 
 /// A checkpoint written to the temp dir for a resumed `learn`, removed when dropped.

@@ -457,6 +457,21 @@ pub struct LoadedPolicy {
     pub algorithm: String,
     /// Env steps of training.
     pub global_step: u64,
+    /// Training seed.
+    pub seed: u64,
+    /// Updates of training.
+    pub updates: u64,
+    /// For a training checkpoint: its config (JSON) and the file's bytes, to continue from.
+    pub training: Option<Training>,
+}
+
+/// What a training checkpoint holds beyond a policy (see [`LoadedPolicy::training`]).
+#[derive(Clone, Debug)]
+pub struct Training {
+    /// The config the checkpoint records (its state's `config`).
+    pub config: serde_json::Value,
+    /// The checkpoint file's bytes.
+    pub bytes: Vec<u8>,
 }
 
 /// Loads a policy file ([`save_policy`]) or a training checkpoint (`checkpoint::save`):
@@ -478,7 +493,7 @@ pub fn load_policy_with(path: &Path, spaces: Option<(&Space, &Space)>) -> Result
     let (_, meta) =
         safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| fmt(e.to_string()))?;
     let map = meta.metadata().clone().unwrap_or_default();
-    let (env_id, algorithm, network, policy_cfg, normalizer, global_step, recorded) =
+    let (env_id, algorithm, network, policy_cfg, normalizer, counts, recorded, config) =
         if let Some(json) = map.get(POLICY_KEY) {
             let m: PolicyMeta = serde_json::from_str(json).map_err(|e| fmt(e.to_string()))?;
             (
@@ -487,8 +502,9 @@ pub fn load_policy_with(path: &Path, spaces: Option<(&Space, &Space)>) -> Result
                 m.network,
                 m.policy,
                 m.normalizer,
-                m.global_step,
+                (m.global_step, m.seed, m.updates),
                 (m.observation_space, m.action_space),
+                None,
             )
         } else if map.contains_key(checkpoint::STATE_KEY) {
             let ck = checkpoint::load::<serde_json::Value>(path)?;
@@ -503,8 +519,9 @@ pub fn load_policy_with(path: &Path, spaces: Option<(&Space, &Space)>) -> Result
                 s.network,
                 policy_cfg,
                 s.normalizer,
-                s.global_step,
+                (s.global_step, s.seed, s.update),
                 (s.observation_space, s.action_space),
+                Some(s.config),
             )
         } else {
             return Err(fmt(format!(
@@ -554,12 +571,16 @@ pub fn load_policy_with(path: &Path, spaces: Option<(&Space, &Space)>) -> Result
         });
     }
     load_safetensors_bytes(policy.net_mut(), &bytes, path)?;
+    let (global_step, seed, updates) = counts;
     Ok(LoadedPolicy {
         policy,
         normalizer,
         env_id,
         algorithm,
         global_step,
+        seed,
+        updates,
+        training: config.map(|config| Training { config, bytes }),
     })
 }
 
