@@ -564,8 +564,9 @@ class A2C(BaseAlgorithm):
 class A3C(BaseAlgorithm):
     """Asynchronous Advantage Actor-Critic (worker threads on shared parameters). With
     one worker it is deterministic; with several, the interleaving of their updates is
-    not. ``learn`` may be called once per model (its workers keep no single final state to
-    continue from), and ``save`` writes a policy file."""
+    not: then ``learn`` continues from the state of the last applied update (the
+    shared parameters and optimizer, with the generator and statistics of the worker that
+    applied it), as ``rlforge resume`` does."""
 
     algorithm = "a3c"
 

@@ -96,22 +96,26 @@ def test_save_load_round_trip_predicts_and_continues_identically(tmp_path: Any) 
     np.testing.assert_array_equal(a.parameters(), b.parameters())
 
 
-def test_continuing_equals_rlforge_resume(rlforge_bin: str, tmp_path: Any) -> None:
+@pytest.mark.parametrize("cls,extra", [(rlforge.A2C, []), (rlforge.A3C, ["--set", "workers=1"])])
+def test_continuing_equals_rlforge_resume(
+    rlforge_bin: str, tmp_path: Any, cls: Any, extra: List[str]
+) -> None:
     """learn(n1) then learn(n2) is the run of n1 + n2 steps resumed after n1, as the CLI's
-    pause-and-resume gives it."""
+    pause-and-resume gives it (A3C with one worker, whose runs are deterministic)."""
     out = str(tmp_path / "run")
     subprocess.run(
-        [rlforge_bin, "train", "a2c", "CartPole-v1", "--seed", "2", "--steps", "20000",
+        [rlforge_bin, "train", cls.algorithm, "CartPole-v1", "--seed", "2", "--steps", "20000",
          "--out", out, "--quiet", "--eval-every", "0", "--checkpoint-every", "1",
-         "--stop-after-steps", "10000"],
+         "--stop-after-steps", "10000", *extra],
         check=True, capture_output=True,
     )
     subprocess.run([rlforge_bin, "resume", out, "--quiet"], check=True, capture_output=True)
-    cli = rlforge.A2C.load(out)
-    model = rlforge.A2C("MlpPolicy", "CartPole-v1", seed=2, checkpoint_every=1)
+    cli = cls.load(out)
+    kwargs = {"workers": 1} if cls is rlforge.A3C else {}
+    model = cls("MlpPolicy", "CartPole-v1", seed=2, checkpoint_every=1, **kwargs)
     model.learn(10_000)
     model.learn(10_000)
-    assert model.num_timesteps == cli.num_timesteps
+    assert model.num_timesteps == cli.num_timesteps == 20_000
     np.testing.assert_array_equal(model.parameters(), cli.parameters())
 
 

@@ -123,7 +123,7 @@ use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer};
 use crate::train::{
     Boundary, Control, EnvFactory, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
-    make_vector_env, notify,
+    make_vector_env, notify, train_state,
 };
 use rlforge_nn::engine::Loss;
 
@@ -592,6 +592,18 @@ struct Ctx<'a> {
     first_step: u64,
     /// The generators of the workers (worker 0's from the checkpoint when resuming).
     rngs: Vec<Rng>,
+    /// With [`RunOptions::keep_final_state`]: what a checkpoint of the latest applied
+    /// update would hold beyond the shared section.
+    last: Option<Mutex<Option<LastUpdate>>>,
+}
+
+/// The state of the worker that applied update `update`, taken where a checkpoint boundary
+/// at that update snapshots it (after the update, before a boundary's env reset).
+struct LastUpdate {
+    update: u64,
+    global_step: u64,
+    rng: Rng,
+    normalizer: Normalizer,
 }
 
 fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -606,9 +618,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         mut callback,
         env_factory,
         resume_from,
-        // A3C returns no final state (its learner state lives in the workers' shared
-        // section; `final_checkpoint` stays `None`).
-        keep_final_state: _,
+        keep_final_state,
         vector_env,
     } = opts;
     if vector_env.is_some() {
@@ -691,6 +701,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         started,
         first_step: global_step,
         rngs,
+        last: keep_final_state.then(|| Mutex::new(None)),
     };
     let mut view = policy.clone();
     let mut history = Vec::new();
@@ -776,8 +787,40 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         return Err(e);
     }
     let wall = started.elapsed();
+    let last = ctx
+        .last
+        .and_then(|m| m.into_inner().unwrap_or_else(|e| e.into_inner()));
     let sh = shared.into_inner().unwrap_or_else(|e| e.into_inner());
     policy.net_mut().params_mut().copy_from_slice(&sh.params);
+    // The final state: the shared section after the last applied update, with the
+    // generator and statistics of the worker that applied it (what a checkpoint boundary
+    // at that update writes); none if this run applied no update.
+    let final_checkpoint = match last {
+        Some(l) if l.update == sh.applied => {
+            let at = UpdateMetrics {
+                update: l.update,
+                global_step: l.global_step,
+                ..UpdateMetrics::default()
+            };
+            let learner = Learner {
+                policy: &policy,
+                rng: &l.rng,
+                optimizer: &sh.optimizer,
+                normalizer: &l.normalizer,
+            };
+            let state = train_state(
+                "a3c",
+                &config.env_id,
+                config.envs_per_worker,
+                seed,
+                config.clone(),
+                &at,
+                learner,
+            );
+            Some(checkpoint::to_bytes(&policy, &state)?)
+        }
+        _ => None,
+    };
     Ok(A3cRun {
         result: TrainResult {
             policy,
@@ -786,7 +829,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
             global_step: sh.global_step,
             updates: sh.applied,
             stopped_early: stopped && sh.applied < num_updates,
-            final_checkpoint: None,
+            final_checkpoint,
         },
         workers: stats,
         wall,
@@ -974,6 +1017,18 @@ fn worker_loop(
                 normalizer: &collector.normalizer,
             };
             boundary.checkpoint(&m, learner)?;
+        }
+        if let Some(last) = &ctx.last {
+            let mut l = last.lock().unwrap_or_else(|e| e.into_inner());
+            // Workers finish updates out of order: keep the latest.
+            if l.as_ref().is_none_or(|l| l.update < update) {
+                *l = Some(LastUpdate {
+                    update,
+                    global_step,
+                    rng: rng.clone(),
+                    normalizer: collector.normalizer.clone(),
+                });
+            }
         }
 
         // Checkpoint boundary (any worker's): fresh episodes from the boundary seed (before

@@ -524,7 +524,7 @@ impl<C: Serialize + Clone> Boundary<'_, C> {
 }
 
 /// The checkpoint state of a run after the update of `metrics`.
-fn train_state<C>(
+pub(crate) fn train_state<C>(
     algorithm: &str,
     env_id: &str,
     num_envs: usize,

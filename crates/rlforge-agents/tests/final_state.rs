@@ -7,17 +7,27 @@ use rlforge_agents::algo::{Algo, AlgoConfig};
 use rlforge_agents::checkpoint;
 use rlforge_agents::train::{RunOptions, TrainResult};
 
-/// The single-learner algorithms (A3C returns no final state) with short CartPole runs.
+/// Every algorithm (A3C with one worker, whose checkpoints are written in update order)
+/// with short CartPole runs.
 fn configs() -> Vec<AlgoConfig> {
-    [Algo::Ppo, Algo::A2c, Algo::ActorCritic, Algo::Reinforce]
-        .into_iter()
-        .map(|a| {
-            let mut c = a.default_config();
-            c.set_env_id("CartPole-v1");
-            c.set_total_timesteps(3 * c.steps_per_update().max(200));
-            c
-        })
-        .collect()
+    [
+        Algo::Ppo,
+        Algo::A2c,
+        Algo::A3c,
+        Algo::ActorCritic,
+        Algo::Reinforce,
+    ]
+    .into_iter()
+    .map(|a| {
+        let mut c = a.default_config();
+        if let AlgoConfig::A3c(a3c) = &mut c {
+            a3c.workers = 1;
+        }
+        c.set_env_id("CartPole-v1");
+        c.set_total_timesteps(3 * c.steps_per_update().max(200));
+        c
+    })
+    .collect()
 }
 
 fn train(c: &AlgoConfig, keep: bool, callback: Option<u64>) -> TrainResult {
@@ -75,5 +85,30 @@ fn an_early_stop_keeps_the_state_of_the_update_it_stopped_after() {
             "{name}"
         );
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a3c_with_two_workers_keeps_the_state_of_its_last_applied_update() {
+    let mut c = Algo::A3c.default_config();
+    if let AlgoConfig::A3c(a3c) = &mut c {
+        a3c.workers = 2;
+    }
+    c.set_env_id("CartPole-v1");
+    c.set_total_timesteps(6 * c.steps_per_update());
+    let r = train(&c, true, None);
+    let dir = common::temp_dir("final-state-a3c2");
+    let path = dir.join("final.safetensors");
+    std::fs::write(
+        &path,
+        r.final_checkpoint.as_deref().expect("final state kept"),
+    )
+    .unwrap();
+    let ck = checkpoint::load::<serde_json::Value>(&path).unwrap();
+    assert_eq!(
+        (ck.state.update, ck.state.global_step),
+        (r.updates, r.global_step)
+    );
+    assert_eq!(r.updates, 6);
     let _ = std::fs::remove_dir_all(&dir);
 }

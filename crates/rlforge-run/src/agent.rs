@@ -14,7 +14,7 @@
 //!   the run grows by `n`, so annealed rates continue over the longer run).
 //! * `save` writes that state as a training checkpoint (the CLI's `checkpoints/*.safetensors`
 //!   format, which `rlforge eval` and `render` read); an agent without one (loaded from a
-//!   policy file, or A3C, whose workers keep no single final state) writes a policy file
+//!   policy file) writes a policy file
 //!   (the CLI's `final.safetensors` format). `load` reads either, or a run folder.
 
 use std::path::{Path, PathBuf};
@@ -156,8 +156,8 @@ impl Agent {
                     "learn",
                     "a policy without training state",
                     "an agent trained in this process or loaded from a training checkpoint \
-                     (a policy file holds weights only; A3C keeps no final state: train it \
-                     with one learn call)",
+                     (a policy file holds weights only: load the run's checkpoint to train \
+                     on)",
                 ));
             }
             None => None,
