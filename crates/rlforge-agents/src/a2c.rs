@@ -620,4 +620,129 @@ mod tests {
         let e = crate::a3c::train_with(&a, 0, opts).unwrap_err().to_string();
         assert!(e.contains("callback = 2"), "{e}");
     }
+
+    /// The one-pass gradient of `loss` on `rows` (left in `p`'s gradients) and the mean
+    /// losses.
+    fn one_pass(p: &mut Policy, loss: &A2cLoss<'_>, rows: &[usize]) -> Losses {
+        p.net_mut().zero_grad();
+        let k = loss.consts(rows);
+        let sums = loss
+            .gradient(p, rows, &k, &mut LossScratch::default())
+            .unwrap();
+        sums.mean(rows.len())
+    }
+
+    /// A2C's gradient (which A3C's workers also use) is the derivative of the loss it
+    /// reports: central finite differences in every third parameter, discrete and Gaussian,
+    /// advantages raw and normalised.
+    #[test]
+    fn gradient_matches_finite_differences_of_the_loss() {
+        let obs_space = rlforge_core::Space::box_f32(&[-1.0; 3], &[1.0; 3]).unwrap();
+        for (act, normalize) in [
+            (rlforge_core::Space::discrete(3).unwrap(), false),
+            (
+                rlforge_core::Space::box_f32(&[-1.0; 2], &[1.0; 2]).unwrap(),
+                true,
+            ),
+        ] {
+            let mut rng = rlforge_core::Rng::seed_from_u64(6);
+            let cfg = PolicyConfig {
+                hidden: vec![6],
+                ..PolicyConfig::default()
+            };
+            let mut p = Policy::new(&obs_space, &act, &cfg, &mut rng).unwrap();
+            for x in p.net_mut().params_mut() {
+                *x *= 2.0;
+            }
+            let (m, ad) = (7, p.action_dim());
+            let mut buf = RolloutBuffer::new(m, 1, 3, ad);
+            for i in 0..m {
+                for j in 0..3 {
+                    buf.obs[i * 3 + j] = ((i * 3 + j) as f32 * 0.7).sin();
+                }
+                for j in 0..ad {
+                    buf.actions[i * ad + j] = if ad == 1 {
+                        (i % 3) as f32
+                    } else {
+                        ((i + 2 * j) as f32 * 0.9).cos()
+                    };
+                }
+                buf.advantages[i] = (i as f32 - 3.0) * 0.4;
+                buf.returns[i] = (i as f32 * 0.3).cos();
+            }
+            let coefs = LossCoefs::of(0.05, 0.5, normalize);
+            let loss = A2cLoss { buf: &buf, coefs };
+            let rows: Vec<usize> = (0..m).collect();
+            let total = |o: &Losses| o.policy - 0.05 * o.entropy + 0.5 * o.value;
+            one_pass(&mut p, &loss, &rows);
+            let grads = p.net().grads().to_vec();
+            for k in (0..grads.len()).step_by(3) {
+                let orig = p.net().params()[k];
+                let h = 1e-3f32;
+                p.net_mut().params_mut()[k] = orig + h;
+                let lp = total(&one_pass(&mut p, &loss, &rows));
+                p.net_mut().params_mut()[k] = orig - h;
+                let lm = total(&one_pass(&mut p, &loss, &rows));
+                p.net_mut().params_mut()[k] = orig;
+                let fd = (lp - lm) / (2.0 * h as f64);
+                assert!(
+                    (fd - grads[k] as f64).abs() < 3e-3 + 2e-2 * fd.abs(),
+                    "{act:?} param {k}: fd {fd} vs {}",
+                    grads[k]
+                );
+            }
+        }
+    }
+
+    /// One A2C update equals Stable-Baselines3's own (`A2C.train()` on one rollout,
+    /// recorded by `scripts/record_sb3_updates.py`): the logged losses, the gradient norm,
+    /// the clipped gradient and torch's RMSprop step, discrete and Gaussian.
+    #[test]
+    fn one_update_equals_stable_baselines3s() {
+        use rlforge_nn::optim::clip_grad_norm;
+        let cases = crate::sb3_reference::cases("a2c");
+        assert_eq!(cases.len(), 2);
+        for case in cases {
+            let mut p = case.policy();
+            let buf = case.buffer(&p);
+            let coefs = LossCoefs::of(case.hyper("ent_coef"), case.hyper("vf_coef"), false);
+            let loss = A2cLoss { buf: &buf, coefs };
+            let rows: Vec<usize> = (0..case.rows()).collect();
+            let out = one_pass(&mut p, &loss, &rows);
+            let what = &case.env_id;
+            for (name, got, want) in [
+                ("policy loss", out.policy, case.logged("policy_loss")),
+                ("value loss", out.value, case.logged("value_loss")),
+                ("entropy", out.entropy, -case.logged("entropy_loss")),
+            ] {
+                assert!(
+                    (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                    "{what} {name}: rlforge {got} vs SB3 {want}"
+                );
+            }
+            let (params, g) = p.net_mut().params_and_grads_mut();
+            let norm = clip_grad_norm(g, case.hyper("max_grad_norm") as f32) as f64;
+            let want = case.grad_norm();
+            assert!(
+                (norm - want).abs() <= 1e-5 * want,
+                "{what} norm {norm} vs {want}"
+            );
+            let rms = RmsPropConfig {
+                lr: case.hyper("learning_rate"),
+                alpha: 0.99,
+                eps: case.hyper("rms_prop_eps"),
+                style: RmsPropStyle::Torch,
+                ..RmsPropConfig::default()
+            };
+            RmsProp::new(rms, params.len())
+                .unwrap()
+                .step(params, g)
+                .unwrap();
+            let grads = p.net().grads().to_vec();
+            let eg = case.assert_close(&p, &grads, "grad_after_clip", false, 1e-4);
+            let after = p.net().params().to_vec();
+            let ep = case.assert_close(&p, &after, "params_after", true, 2e-4);
+            eprintln!("a2c {what}: worst relative error gradient {eg:.1e}, step {ep:.1e}");
+        }
+    }
 }

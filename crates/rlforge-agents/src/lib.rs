@@ -51,6 +51,8 @@ pub mod policy;
 pub mod ppo;
 pub mod reinforce;
 pub mod rollout;
+#[cfg(test)]
+mod sb3_reference;
 pub mod tabular;
 pub mod train;
 

@@ -1085,4 +1085,73 @@ mod tests {
         .unwrap();
         assert_ne!(full.params_hash(), hashes[0]);
     }
+
+    /// One PPO update equals Stable-Baselines3's own (`PPO.train()` with one epoch of one
+    /// minibatch, recorded by `scripts/record_sb3_updates.py`): the logged losses, the
+    /// gradient norm, the clipped gradient and the Adam step, discrete and Gaussian.
+    /// SB3's value loss is `mse` with `vf_coef = 0.5`; rlforge's is CleanRL's `½ mse`, so
+    /// the same loss is `vf_coef = 1.0` here and the logged value loss is half SB3's.
+    #[test]
+    fn one_update_equals_stable_baselines3s() {
+        use rlforge_nn::optim::clip_grad_norm;
+        let cases = crate::sb3_reference::cases("ppo");
+        assert_eq!(cases.len(), 2);
+        for case in cases {
+            let mut p = case.policy();
+            let buf = case.buffer(&p);
+            let config = PpoConfig {
+                ent_coef: case.hyper("ent_coef"),
+                vf_coef: 2.0 * case.hyper("vf_coef"),
+                clip_vloss: false,
+                normalize_advantage: true,
+                ..PpoConfig::default()
+            };
+            let loss = PpoLoss::new(&config, &buf, case.hyper("clip_range") as f32);
+            let rows: Vec<usize> = (0..case.rows()).collect();
+            let out = one_pass(&mut p, &loss, &rows);
+            let what = &case.env_id;
+            for (name, got, want) in [
+                (
+                    "policy loss",
+                    out.policy_loss,
+                    case.logged("policy_gradient_loss"),
+                ),
+                (
+                    "value loss",
+                    2.0 * out.value_loss,
+                    case.logged("value_loss"),
+                ),
+                ("entropy", out.entropy, -case.logged("entropy_loss")),
+                ("approx kl", out.approx_kl, case.logged("approx_kl")),
+                (
+                    "clip fraction",
+                    out.clip_fraction,
+                    case.logged("clip_fraction"),
+                ),
+            ] {
+                assert!(
+                    (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                    "{what} {name}: rlforge {got} vs SB3 {want}"
+                );
+            }
+            let (params, g) = p.net_mut().params_and_grads_mut();
+            let norm = clip_grad_norm(g, case.hyper("max_grad_norm") as f32) as f64;
+            let want = case.grad_norm();
+            assert!(
+                (norm - want).abs() <= 1e-5 * want,
+                "{what} norm {norm} vs {want}"
+            );
+            let mut adam = Adam::new(
+                AdamConfig::cleanrl(case.hyper("learning_rate")),
+                params.len(),
+            )
+            .unwrap();
+            adam.step(params, g).unwrap();
+            let grads = p.net().grads().to_vec();
+            let eg = case.assert_close(&p, &grads, "grad_after_clip", false, 1e-4);
+            let after = p.net().params().to_vec();
+            let ep = case.assert_close(&p, &after, "params_after", true, 2e-4);
+            eprintln!("ppo {what}: worst relative error gradient {eg:.1e}, step {ep:.1e}");
+        }
+    }
 }
