@@ -285,7 +285,7 @@ fn ppo_acrobot_preset_learns_in_82k_steps() {
     )
     .unwrap();
     eprintln!("ppo Acrobot-v1 preset 82k seed 0: eval mean {:.1}", e.mean);
-    assert!(e.mean >= -120.0, "eval mean {} < -120", e.mean);
+    assert!(e.mean >= -100.0, "eval mean {} < -100", e.mean);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -239,6 +239,16 @@ pub fn resume(args: ResumeArgs) -> anyhow::Result<ExitCode> {
             config.total_timesteps()
         );
     }
+    if let AlgoConfig::A3c(c) = &config {
+        if c.workers > 1 {
+            // Printed even with --quiet: it qualifies what the resumed run is.
+            eprintln!(
+                "note: A3C with {} workers is not bit-identical to an uninterrupted run \
+                 (its workers' updates apply in the order they finish); with workers = 1 it is",
+                c.workers
+            );
+        }
+    }
     info.command_line.push(std::env::args().collect());
     info.status = RunStatus::Running;
     info.error = None;

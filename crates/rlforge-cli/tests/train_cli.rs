@@ -622,3 +622,69 @@ fn an_old_run_folder_resumes_to_the_old_binarys_weights() {
     assert_eq!(got.policy.net().params(), want.policy.net().params());
     assert_eq!(got.global_step, 4096);
 }
+
+/// README's main job, `rlforge train ppo CartPole-v1` (rl-zoo's preset, 100k steps), leaves
+/// a solved agent: for seeds 0, 1 and 2 the run folder's policy evaluates at >= 475 (the
+/// registry's threshold) over 20 deterministic episodes, and at 500 for seed 0, the seed
+/// of README's command.
+#[test]
+fn readme_main_job_solves_cartpole_for_several_seeds() {
+    let d = scratch("main-job");
+    for seed in ["0", "1", "2"] {
+        let run = d.join(format!("s{seed}"));
+        let o = rlforge(&[
+            "train",
+            "ppo",
+            "CartPole-v1",
+            "--seed",
+            seed,
+            "--out",
+            &s(&run),
+            "--quiet",
+        ]);
+        assert_ok(&o);
+        let o = rlforge(&["eval", &s(&run), "--episodes", "20", "--json"]);
+        assert_ok(&o);
+        let j: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        let mean = j["mean"].as_f64().unwrap();
+        eprintln!("seed {seed}: eval mean {mean} over 20 episodes");
+        assert!(mean >= 475.0, "seed {seed}: eval mean {mean} < 475");
+        if seed == "0" {
+            assert_eq!(mean, 500.0, "README's command (seed 0)");
+        }
+    }
+}
+
+/// `resume` of a multi-worker A3C run says that it is not bit-identical to an uninterrupted
+/// run (even with --quiet); a one-worker run, which is, gets no such note.
+#[test]
+fn resume_of_multi_worker_a3c_says_it_is_not_bit_identical() {
+    let d = scratch("a3c-resume");
+    for workers in ["2", "1"] {
+        let run = d.join(format!("w{workers}"));
+        let set = format!("workers={workers}");
+        let o = rlforge(&[
+            "train",
+            "a3c",
+            "CartPole-v1",
+            "--steps",
+            "2000",
+            "--set",
+            &set,
+            "--checkpoint-every",
+            "1",
+            "--stop-after-steps",
+            "1000",
+            "--eval-every",
+            "0",
+            "--out",
+            &s(&run),
+            "--quiet",
+        ]);
+        assert_ok(&o);
+        let o = rlforge(&["resume", &s(&run), "--quiet"]);
+        assert_ok(&o);
+        let note = stderr(&o).contains("not bit-identical");
+        assert_eq!(note, workers == "2", "workers {workers}: {}", stderr(&o));
+    }
+}
