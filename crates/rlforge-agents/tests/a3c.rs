@@ -723,6 +723,14 @@ fn five_seeds_to_the_cartpole_threshold() {
             None => ("not reached".into(), "-".into()),
         };
         println!("| {seed} | {steps} | {secs} | {total:.2} | {:.1} |", e.mean);
+        // README's claim, per seed: the threshold is reached and the final policy is
+        // solved (500 on the recorded run; asserted >= 475, as two workers interleave
+        // differently run to run).
+        assert!(
+            threshold_crossing(&r.history).is_some(),
+            "seed {seed}: 475 not reached"
+        );
+        assert!(e.mean >= 475.0, "seed {seed}: final eval {}", e.mean);
     }
 }
 

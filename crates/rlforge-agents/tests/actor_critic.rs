@@ -63,6 +63,13 @@ fn measure(name: &str, config: &ActorCriticConfig, seeds: &[u64]) {
         );
     }
     println!("reached in {solved} of {} seeds\n", seeds.len());
+    // README's claim: every seed reaches the threshold within the budget.
+    assert_eq!(
+        solved,
+        seeds.len(),
+        "{name}: {solved} of {} seeds reached 475",
+        seeds.len()
+    );
 }
 
 #[test]

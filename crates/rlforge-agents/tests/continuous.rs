@@ -218,10 +218,11 @@ fn run_a2c(config: &A2cConfig, seed: u64, cb: &mut PeriodicEval) -> TrainResult 
     .expect("a2c training")
 }
 
-fn median_final(runs: &[Run]) -> f64 {
-    let mut f: Vec<f64> = runs.iter().map(|r| r.final_mean).collect();
-    f.sort_by(f64::total_cmp);
-    f[f.len() / 2]
+/// The lowest final evaluation mean of the runs.
+fn min_final(runs: &[Run]) -> f64 {
+    runs.iter()
+        .map(|r| r.final_mean)
+        .fold(f64::INFINITY, f64::min)
 }
 
 // ---------------------------------------------------------------------------------------
@@ -300,9 +301,14 @@ fn measure_ppo_pendulum() {
     let runs = measure("PPO Pendulum-v1", "Pendulum-v1", -250.0, |seed, cb| {
         run_ppo(&config, seed, cb)
     });
+    // README: 5/5 seeds reach -250, and every final evaluation is above it.
     let reached = runs.iter().filter(|r| r.first_hit.is_some()).count();
-    assert!(reached >= 4, "{reached}/5 seeds reached -250");
-    assert!(median_final(&runs) >= -250.0);
+    assert_eq!(reached, 5, "{reached}/5 seeds reached -250");
+    assert!(
+        min_final(&runs) >= -250.0,
+        "lowest final {}",
+        min_final(&runs)
+    );
 }
 
 #[test]
@@ -312,8 +318,15 @@ fn measure_a2c_pendulum() {
     let runs = measure("A2C Pendulum-v1", "Pendulum-v1", -250.0, |seed, cb| {
         run_a2c(&config, seed, cb)
     });
-    // No target in the issue: report. A random policy scores about -1200.
-    assert!(median_final(&runs) > -1000.0);
+    // README: every seed reaches -250 within 1 M steps (a random policy scores about
+    // -1200), and every final evaluation is above it.
+    let reached = runs.iter().filter(|r| r.first_hit.is_some()).count();
+    assert_eq!(reached, 5, "{reached}/5 seeds reached -250");
+    assert!(
+        min_final(&runs) >= -250.0,
+        "lowest final {}",
+        min_final(&runs)
+    );
 }
 
 #[test]
@@ -324,7 +337,12 @@ fn measure_ppo_acrobot() {
     let runs = measure("PPO Acrobot-v1", "Acrobot-v1", -100.0, |seed, cb| {
         run_ppo(&config, seed, cb)
     });
+    // README: 5/5 seeds reach -100, and every final evaluation is above it.
     let reached = runs.iter().filter(|r| r.first_hit.is_some()).count();
-    assert!(reached >= 4, "{reached}/5 seeds reached -100");
-    assert!(median_final(&runs) >= -100.0);
+    assert_eq!(reached, 5, "{reached}/5 seeds reached -100");
+    assert!(
+        min_final(&runs) >= -100.0,
+        "lowest final {}",
+        min_final(&runs)
+    );
 }

@@ -77,7 +77,8 @@ fn measure_reinforce_cartpole_5_seeds() {
         );
     }
     println!("solved {solved} / 5");
-    assert!(solved >= 4, "only {solved} of 5 seeds reached 475");
+    // README's claim: 5/5 within the budget.
+    assert_eq!(solved, 5, "only {solved} of 5 seeds reached 475");
 }
 
 /// The CI learning test: 150k steps, seed 0 (a random policy scores ~22, the threshold is
