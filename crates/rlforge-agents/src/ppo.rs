@@ -1154,4 +1154,83 @@ mod tests {
             eprintln!("ppo {what}: worst relative error gradient {eg:.1e}, step {ep:.1e}");
         }
     }
+
+    /// The minibatch losses equal an independent f64 implementation of CleanRL's formulas
+    /// (from the network's log-probs, entropies and values), discrete and Gaussian, with
+    /// the value clip on and off: the finite-difference test checks the gradient of the
+    /// loss this code reports, this checks that loss itself.
+    #[test]
+    fn minibatch_losses_equal_an_independent_f64_implementation() {
+        let obs_space = rlforge_core::Space::box_f32(&[-1.0; 4], &[1.0; 4]).unwrap();
+        for act in [
+            rlforge_core::Space::discrete(3).unwrap(),
+            rlforge_core::Space::box_f32(&[-1.0; 2], &[1.0; 2]).unwrap(),
+        ] {
+            let mut rng = rlforge_core::Rng::seed_from_u64(8);
+            let mut p = Policy::new(&obs_space, &act, &PolicyConfig::default(), &mut rng).unwrap();
+            let m = 40;
+            let mut buf = test_buffer(m, 4, p.action_dim());
+            let (mut lp, mut h, mut v) = (vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+            p.evaluate_actions(&buf.obs, &buf.actions, m, &mut lp, &mut h, &mut v)
+                .unwrap();
+            // Old log-probs and values around the current ones, so that both clips bind
+            // on some rows and not on others.
+            for i in 0..m {
+                buf.log_probs[i] = lp[i] + 0.4 * (i as f32 * 1.3).sin();
+                buf.values[i] = v[i] + 0.5 * (i as f32 * 0.9).cos();
+            }
+            for clip_vloss in [false, true] {
+                let config = PpoConfig {
+                    clip_vloss,
+                    ..PpoConfig::default()
+                };
+                let eps = 0.2f64;
+                let loss = PpoLoss::new(&config, &buf, eps as f32);
+                let rows: Vec<usize> = (0..m).collect();
+                let got = one_pass(&mut p, &loss, &rows);
+                // The reference, in f64 from the same network outputs.
+                let adv: Vec<f64> = buf.advantages.iter().map(|&a| a as f64).collect();
+                let mean = adv.iter().sum::<f64>() / m as f64;
+                let sd =
+                    (adv.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / (m - 1) as f64).sqrt();
+                let (mut pg, mut vl, mut ent, mut kl, mut cf) = (0.0, 0.0, 0.0, 0.0, 0.0);
+                let mut value_clip_binds = 0;
+                for i in 0..m {
+                    let a = (adv[i] - mean) / (sd + 1e-8);
+                    let logr = lp[i] as f64 - buf.log_probs[i] as f64;
+                    let r = logr.exp();
+                    pg += (-a * r).max(-a * r.clamp(1.0 - eps, 1.0 + eps));
+                    kl += (r - 1.0) - logr;
+                    cf += f64::from(u8::from((r - 1.0).abs() > eps));
+                    ent += h[i] as f64;
+                    let (vi, old, ret) = (v[i] as f64, buf.values[i] as f64, buf.returns[i] as f64);
+                    let unclipped = (vi - ret).powi(2);
+                    vl += if clip_vloss {
+                        let vc = old + (vi - old).clamp(-eps, eps);
+                        value_clip_binds += usize::from((vc - ret).powi(2) > unclipped);
+                        0.5 * unclipped.max((vc - ret).powi(2))
+                    } else {
+                        0.5 * unclipped
+                    };
+                }
+                let n = m as f64;
+                for (name, g, w) in [
+                    ("policy loss", got.policy_loss, pg / n),
+                    ("value loss", got.value_loss, vl / n),
+                    ("entropy", got.entropy, ent / n),
+                    ("approx kl", got.approx_kl, kl / n),
+                    ("clip fraction", got.clip_fraction, cf / n),
+                ] {
+                    assert!(
+                        (g - w).abs() <= 1e-5 * (1.0 + w.abs()),
+                        "{act:?} clip_vloss {clip_vloss} {name}: {g} vs f64 {w}"
+                    );
+                }
+                assert!(
+                    cf > 0.0 && cf < n,
+                    "{act:?}: the ratio clip binds on some rows"
+                );
+            }
+        }
+    }
 }
