@@ -1230,6 +1230,12 @@ mod tests {
                     cf > 0.0 && cf < n,
                     "{act:?}: the ratio clip binds on some rows"
                 );
+                if clip_vloss {
+                    assert!(
+                        value_clip_binds > 0 && value_clip_binds < m,
+                        "{act:?}: the value clip binds on some rows ({value_clip_binds})"
+                    );
+                }
             }
         }
     }
