@@ -76,6 +76,9 @@ class NativeAgent:
         seed: int = 0,
         spaces: Optional[Tuple[SpaceTuple, SpaceTuple]] = None,
     ) -> None: ...
+    def set_hyperparameters(self, hyperparameters: Dict[str, Any]) -> None:
+        """Changes hyperparameters for the next ``learn`` calls."""
+        ...
     def learn(
         self,
         total_timesteps: int,

@@ -471,12 +471,16 @@ class BaseAlgorithm:
         self._native.save(_with_suffix(path))
 
     @classmethod
-    def load(cls, path: PathLike, env: Any = None, **_ignored: Any) -> "BaseAlgorithm":
+    def load(cls, path: PathLike, env: Any = None, **hyperparameters: Any) -> "BaseAlgorithm":
         """Loads a model saved by :meth:`save`, a CLI checkpoint or policy file, or a run
         folder of ``rlforge train`` (its ``final.safetensors``).
 
         ``env`` is needed for a model trained on a Python env (its spaces are checked
         against the file's), and is the env further ``learn`` calls train on.
+        ``hyperparameters`` (as SB3's ``load(..., **kwargs)``) change the loaded model's
+        settings for its next ``learn`` calls, e.g. ``PPO.load(path, learning_rate=1e-4)``
+        (what Ray Tune's PBT does); the env, the network, the number of envs and the step
+        budget are fixed by the trained state and raise ``ValueError`` if given.
 
         Raises:
             FileNotFoundError: no such file.
@@ -491,6 +495,8 @@ class BaseAlgorithm:
             spaces=plan.spaces if plan is not None else None,
             algo=cls.algorithm or None,
         )
+        if hyperparameters:
+            native.set_hyperparameters(hyperparameters)
         return cls._wrap(native, plan)
 
     # -- what SB3 users look up ----------------------------------------------------------

@@ -565,3 +565,14 @@ def test_learn_releases_the_gil_while_training() -> None:
     # A held GIL would leave the spinner only the update boundaries; released, it spins
     # for the whole run (a Python loop does millions of increments a second).
     assert ticks[0] > 200_000 * elapsed, (ticks[0], elapsed)
+
+
+def test_learn_of_fewer_steps_than_an_update_runs_one_update() -> None:
+    """As SB3's ``learn`` collects at least one rollout: the zoo preset's updates are 256
+    steps, so ``learn(32)`` after 9,984 steps (39 updates) runs the 40th."""
+    model = rlforge.PPO("MlpPolicy", "CartPole-v1", seed=1).learn(10_000)
+    assert model.num_timesteps == 9_984
+    model.learn(32)
+    assert model.num_timesteps == 10_240
+    model.learn(1)
+    assert model.num_timesteps == 10_496

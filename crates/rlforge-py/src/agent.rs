@@ -619,6 +619,19 @@ fn action_to_py<'py>(
     }
 }
 
+/// The TOML overrides of a hyperparameter dict (the config's vocabulary).
+fn overrides_from_py(hyperparameters: Option<&Bound<'_, PyDict>>) -> PyResult<String> {
+    let mut table = toml::Table::new();
+    if let Some(h) = hyperparameters {
+        for (k, v) in h.iter() {
+            let k: String = k.extract()?;
+            let value = toml_from_py(&k, &v)?;
+            table.insert(k, value);
+        }
+    }
+    toml::to_string(&table).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
 #[pymethods]
 impl NativeAgent {
     #[new]
@@ -634,16 +647,7 @@ impl NativeAgent {
     ) -> PyResult<Self> {
         let algo = algo_from_py(algo)?;
         let spaces = spaces_from_py(spaces)?;
-        let mut table = toml::Table::new();
-        if let Some(h) = hyperparameters {
-            for (k, v) in h.iter() {
-                let k: String = k.extract()?;
-                let value = toml_from_py(&k, &v)?;
-                table.insert(k, value);
-            }
-        }
-        let overrides =
-            toml::to_string(&table).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let overrides = overrides_from_py(hyperparameters)?;
         let start = if preset {
             Start::Preset
         } else {
@@ -662,6 +666,15 @@ impl NativeAgent {
             })
             .map_err(agents_err)?;
         Ok(Self { agent })
+    }
+
+    /// Changes hyperparameters for the next `learn` calls (see
+    /// `rlforge_run::agent::Agent::set_hyperparameters`).
+    fn set_hyperparameters(&mut self, hyperparameters: &Bound<'_, PyDict>) -> PyResult<()> {
+        let overrides = overrides_from_py(Some(hyperparameters))?;
+        self.agent
+            .set_hyperparameters(&overrides)
+            .map_err(agents_err)
     }
 
     /// Trains `total_timesteps` more env steps. `env_factory(i)`, if given, returns the

@@ -133,6 +133,36 @@ impl Agent {
         })
     }
 
+    /// Changes hyperparameters of the agent (TOML `overrides` in the config's vocabulary)
+    /// for its next `learn` calls, as a loaded checkpoint continued with new rates (Ray
+    /// Tune's PBT). What the trained state fixes cannot change: the env, the network
+    /// (`policy`), the number of envs, the time (`total_timesteps`, which `learn` sets);
+    /// unknown keys and bad values are errors naming them, and leave the agent unchanged.
+    pub fn set_hyperparameters(&mut self, overrides: &str) -> Result<()> {
+        let table: toml::Table = toml::from_str(overrides)
+            .map_err(|e| invalid("hyperparameters", overrides.trim(), &e.to_string()))?;
+        for key in [
+            "env_id",
+            "policy",
+            "total_timesteps",
+            "num_envs",
+            "envs_per_worker",
+        ] {
+            if table.contains_key(key) {
+                return Err(invalid(
+                    key,
+                    table[key].to_string(),
+                    "unchanged: the trained state fixes it (train a new model to change it)",
+                ));
+            }
+        }
+        let mut config = self.config.clone();
+        config.merge_toml(overrides)?;
+        config.validate()?;
+        self.config = config;
+        Ok(())
+    }
+
     /// Trains `steps` more env steps (see the module docs), calling `callback` after each
     /// update (`Control::Stop` ends the run early and keeps what it learned). `factory`
     /// builds the envs when they are not the registry's, or `vector_env` is the vector env
@@ -162,7 +192,18 @@ impl Agent {
             }
             None => None,
         };
-        config.set_total_timesteps(self.global_step.saturating_add(steps));
+        let mut total = self.global_step.saturating_add(steps);
+        // At least one update per call, as SB3's `learn` collects at least one rollout: an
+        // algorithm of fixed-size updates runs `total / steps_per_update` of them in all, so
+        // a call of fewer steps than the rest of an update would otherwise run none.
+        let spu = config.steps_per_update();
+        if spu > 0
+            && self.global_step == self.updates.saturating_mul(spu)
+            && total / spu <= self.updates
+        {
+            total = (self.updates + 1).saturating_mul(spu);
+        }
+        config.set_total_timesteps(total);
         config.validate()?;
         let opts = RunOptions {
             callback,
@@ -183,7 +224,10 @@ impl Agent {
         self.normalizer = r.normalizer;
         self.global_step = r.global_step;
         self.updates = r.updates;
-        self.state = r.final_checkpoint;
+        // A run that made no update (stopped before its first) keeps the previous state.
+        if r.final_checkpoint.is_some() {
+            self.state = r.final_checkpoint;
+        }
         self.history = r.history;
     }
 
