@@ -203,3 +203,20 @@ def test_pbt_restores_checkpoints_with_mutated_learning_rates(cluster: str, tmp_
         # The model's own config carries the trial's last rate.
         assert tomllib.loads(model.config())["learning_rate"] == r.config["learning_rate"]
     assert any(changed), "PBT changed some trial's learning rate"
+
+
+def test_readmes_tune_snippet_runs_as_written(
+    cluster: str, tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import re
+
+    readme = pathlib.Path(__file__).resolve().parents[2] / "README.md"
+    blocks = [b for b in re.findall(r"```python\n(.*?)```", readme.read_text(), flags=re.S)
+              if "rlforge.ray" in b]
+    assert len(blocks) == 1
+    monkeypatch.setenv("HOME", str(tmp_path))  # Tune's default storage, ~/ray_results
+    scope: Dict[str, Any] = {}
+    exec(compile(blocks[0], "README.md Ray block", "exec"), scope)
+    assert isinstance(scope["model"], rlforge.PPO)
+    assert scope["model"].num_timesteps >= 50_000
+    assert scope["best"].metrics["eval_mean"] >= 400.0
