@@ -214,7 +214,10 @@ def test_readmes_tune_snippet_runs_as_written(
     blocks = [b for b in re.findall(r"```python\n(.*?)```", readme.read_text(), flags=re.S)
               if "rlforge.ray" in b]
     assert len(blocks) == 1
-    monkeypatch.setenv("HOME", str(tmp_path))  # Tune's default storage, ~/ray_results
+    # Tune's default storage (~/ray_results, read when Ray is imported) into tmp_path.
+    import ray.tune.experiment.experiment as experiment
+
+    monkeypatch.setattr(experiment, "DEFAULT_STORAGE_PATH", str(tmp_path))
     scope: Dict[str, Any] = {}
     exec(compile(blocks[0], "README.md Ray block", "exec"), scope)
     assert isinstance(scope["model"], rlforge.PPO)
