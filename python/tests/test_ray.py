@@ -215,9 +215,11 @@ def test_readmes_tune_snippet_runs_as_written(
               if "rlforge.ray" in b]
     assert len(blocks) == 1
     # Tune's default storage (~/ray_results, read when Ray is imported) into tmp_path.
+    import ray.train.constants as constants
     import ray.tune.experiment.experiment as experiment
 
-    monkeypatch.setattr(experiment, "DEFAULT_STORAGE_PATH", str(tmp_path))
+    for module in (constants, experiment):
+        monkeypatch.setattr(module, "DEFAULT_STORAGE_PATH", str(tmp_path))
     scope: Dict[str, Any] = {}
     exec(compile(blocks[0], "README.md Ray block", "exec"), scope)
     assert isinstance(scope["model"], rlforge.PPO)
