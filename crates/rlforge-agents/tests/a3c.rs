@@ -25,9 +25,9 @@ use rlforge_agents::train::{AgentView, Callback};
 use rlforge_envs::registry::{MakeOptions, make};
 
 use common::{
-    Recorder, assert_bit_identical, assert_infinite_horizon, assert_matches_exact,
-    assert_resume_is_bit_identical, assert_statistics_of, infinite, infinite_horizon_value,
-    lecture_grid, lecture_grid_factory, mean_100_reached, stop_at, strip, temp_dir,
+    Recorder, assert_bit_identical, assert_matches_exact, assert_resume_is_bit_identical,
+    assert_statistics_of, infinite, lecture_grid, lecture_grid_factory, mean_100_reached, stop_at,
+    strip, temp_dir,
 };
 
 /// A3C's per-worker computation is A2C's: one worker of 8 envs reproduces A2C's run with
@@ -468,14 +468,16 @@ fn resume_is_bit_identical_with_one_worker() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn infinite_value(handle_timeout: bool) -> f64 {
+/// A3C's critic on the phase env with two workers: n-step returns (λ = 1) over rollouts of
+/// 7 steps, one whole episode per env.
+fn phase_values(handle_timeout: bool) -> [f64; common::PHASES] {
     let mut config = A3cConfig {
-        env_id: "InfiniteEnv".into(),
-        total_timesteps: 30_000,
+        env_id: "PhaseEnv".into(),
+        total_timesteps: 60_000,
         workers: 2,
         envs_per_worker: 4,
-        n_steps: 8,
-        gamma: 0.98,
+        n_steps: common::PHASE_LIMIT as usize,
+        gamma: common::PHASE_GAMMA,
         learning_rate: 3e-3,
         // Annealed, so that a last gradient made stale by a preempted worker cannot move
         // the final value far (two workers are not deterministic).
@@ -484,15 +486,14 @@ fn infinite_value(handle_timeout: bool) -> f64 {
         ..A3cConfig::default()
     };
     config.policy.hidden = vec![64];
-    infinite_horizon_value(|opts| a3c::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| a3c::train_with(&config, 0, opts).unwrap())
 }
 
-/// SB3's `test_infinite_horizon` with two workers: bootstrapping truncations from
-/// V(final obs) learns V(s0) = 1 / (1 - 0.98) = 50; treating them as terminations (SB3
-/// issue #633) learns the mean truncated sum, far from 50.
+/// Truncations bootstrap from V(final observation) with two workers (see
+/// `common::assert_truncation_bootstrap`).
 #[test]
-fn truncation_bootstrap_recovers_infinite_horizon_value() {
-    assert_infinite_horizon("a3c", infinite_value);
+fn truncation_bootstraps_from_the_final_observation() {
+    common::assert_truncation_bootstrap("a3c", 1.0, 0.03, phase_values);
 }
 
 /// A worker failing (here: worker 1's env emits a NaN reward, so its gradient diverges)

@@ -11,9 +11,8 @@ use rlforge_agents::eval::evaluate;
 use rlforge_agents::train::{Control, RunOptions, TrainResult, UpdateMetrics};
 
 use common::{
-    assert_bit_identical, assert_infinite_horizon, assert_matches_exact,
-    assert_resume_is_bit_identical, infinite_horizon_value, lecture_grid, lecture_grid_factory,
-    mean_100_reached, temp_dir,
+    assert_bit_identical, assert_matches_exact, assert_resume_is_bit_identical, lecture_grid,
+    lecture_grid_factory, mean_100_reached, temp_dir,
 };
 
 /// Steps until the mean of the last 100 finished training episodes first reaches 475
@@ -148,22 +147,23 @@ fn shared_trunk_and_online_learn_cartpole() {
     assert!(e >= 100.0, "online eval mean {e}");
 }
 
-fn infinite_value(mut config: ActorCriticConfig, handle_timeout: bool) -> f64 {
-    config.env_id = "InfiniteEnv".into();
-    config.gamma = 0.98;
+fn phase_values(mut config: ActorCriticConfig, handle_timeout: bool) -> [f64; common::PHASES] {
+    config.env_id = "PhaseEnv".into();
+    config.gamma = common::PHASE_GAMMA;
     config.handle_timeout_termination = handle_timeout;
     config.policy.hidden = vec![64];
-    infinite_horizon_value(|opts| actor_critic::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| actor_critic::train_with(&config, 0, opts).unwrap())
 }
 
-/// SB3's `test_infinite_horizon`: reward 1 forever under an 8-step time limit, γ = 0.98.
-/// Bootstrapping truncations from V(final obs) gives V = 1 / (1 - γ) = 50; treating them
-/// as terminations (SB3 issue #633) gives the truncated sums, about 4.4 on average.
+/// Truncations bootstrap from V(final observation) in the batch form (TD(0) and Monte
+/// Carlo targets, rollouts of 28 steps = 4 whole episodes) and the online form (TD(0));
+/// see `common::assert_truncation_bootstrap`.
 #[test]
-fn truncation_bootstrap_recovers_infinite_horizon_value() {
+fn truncation_bootstraps_from_the_final_observation() {
     let batch = ActorCriticConfig {
         total_timesteps: 40_000,
         num_envs: 4,
+        n_steps: 4 * common::PHASE_LIMIT as usize,
         critic_learning_rate: 3e-3,
         ..ActorCriticConfig::default()
     };
@@ -176,8 +176,14 @@ fn truncation_bootstrap_recovers_infinite_horizon_value() {
         critic_learning_rate: 3e-3,
         ..ActorCriticConfig::online()
     };
-    for (name, c) in [("batch", batch), ("monte_carlo", mc), ("online", online)] {
-        assert_infinite_horizon(name, |handle| infinite_value(c.clone(), handle));
+    for (name, lambda, c) in [
+        ("batch", 0.0, batch),
+        ("monte_carlo", 1.0, mc),
+        ("online", 0.0, online),
+    ] {
+        common::assert_truncation_bootstrap(name, lambda, 0.03, |handle| {
+            phase_values(c.clone(), handle)
+        });
     }
 }
 

@@ -1,13 +1,12 @@
 //! Learning, truncation, determinism and resume tests with fixed seeds and small budgets.
 
+mod common;
+
+use rlforge_agents::AgentsError;
 use rlforge_agents::a2c::{self, A2cConfig};
 use rlforge_agents::eval::evaluate;
 use rlforge_agents::ppo::{self, PpoConfig};
 use rlforge_agents::train::{Control, RunOptions, UpdateMetrics};
-use rlforge_agents::{AgentsError, Result};
-use rlforge_core::Env;
-use rlforge_core::testing::InfiniteEnv;
-use rlforge_core::wrappers::TimeLimit;
 
 /// CartPole-v1 is solved at 475; a random policy scores ~22.
 #[test]
@@ -35,56 +34,57 @@ fn a2c_learns_cartpole() {
     assert!(e.mean >= 400.0, "A2C eval mean {}", e.mean);
 }
 
-fn infinite(_: usize) -> Result<Box<dyn Env>> {
-    Ok(Box::new(
-        TimeLimit::new(InfiniteEnv::new(), 8).map_err(AgentsError::from)?,
-    ))
-}
-
-/// V(s0) learned on InfiniteEnv (reward 1 forever, constant observation) under an 8-step
-/// time limit, via PPO's value head.
-fn infinite_value_ppo(handle_timeout: bool) -> f64 {
+/// PPO's critic on the phase env (see `common::assert_truncation_bootstrap`): GAE with
+/// λ = 0.95, rollouts of 28 steps = 4 whole episodes per env.
+fn phase_values_ppo(handle_timeout: bool) -> [f64; common::PHASES] {
     let mut config = PpoConfig {
-        env_id: "InfiniteEnv".into(),
-        total_timesteps: 20_000,
+        env_id: "PhaseEnv".into(),
+        total_timesteps: 40_000,
         num_envs: 4,
-        n_steps: 32,
-        gamma: 0.98,
+        n_steps: 4 * common::PHASE_LIMIT as usize,
+        num_minibatches: 4,
+        gamma: common::PHASE_GAMMA,
+        gae_lambda: 0.95,
         learning_rate: 3e-3,
-        anneal_lr: false,
+        anneal_lr: true,
         ent_coef: 0.0,
         clip_vloss: false,
         handle_timeout_termination: handle_timeout,
         ..PpoConfig::default()
     };
     config.policy.hidden = vec![64];
-    let opts = RunOptions {
-        env_factory: Some(&infinite),
-        ..RunOptions::default()
-    };
-    let mut r = ppo::train_with(&config, 0, opts).unwrap();
-    let mut v = [0.0f32];
-    r.policy.values(&[0.0], 1, &mut v).unwrap();
-    v[0] as f64
+    common::phase_values(|opts| ppo::train_with(&config, 0, opts).unwrap())
 }
 
-/// SB3's `test_infinite_horizon`: with truncation bootstrapped from V(final obs) the value
-/// of every state is 1 / (1 - γ) = 50; treating truncation as termination (the bug of SB3
-/// issue #633) gives the mean of the truncated sums, about 4.4, far from 50.
+/// Truncations bootstrap from V(final observation), not from the reset or the pre-step
+/// observation, and treating them as terminations (SB3 issue #633) converges where that
+/// rule's fixed point says.
 #[test]
-fn truncation_bootstrap_recovers_infinite_horizon_value() {
-    let expected = InfiniteEnv::value(0.98);
-    let good = infinite_value_ppo(true);
-    let bad = infinite_value_ppo(false);
-    eprintln!("V(s0) with bootstrap {good}, without {bad}, expected {expected}");
-    assert!(
-        (good - expected).abs() < 1.0,
-        "V(s0) = {good}, expected {expected}"
-    );
-    assert!(
-        (bad - expected).abs() > 10.0,
-        "negative control V(s0) = {bad}"
-    );
+fn truncation_bootstraps_from_the_final_observation() {
+    common::assert_truncation_bootstrap("ppo", 0.95, 0.03, phase_values_ppo);
+}
+
+/// A2C's critic on the phase env: n-step returns (λ = 1) over rollouts of 7 steps, one
+/// whole episode per env.
+fn phase_values_a2c(handle_timeout: bool) -> [f64; common::PHASES] {
+    let mut config = A2cConfig {
+        env_id: "PhaseEnv".into(),
+        total_timesteps: 60_000,
+        num_envs: 4,
+        n_steps: common::PHASE_LIMIT as usize,
+        gamma: common::PHASE_GAMMA,
+        learning_rate: 3e-3,
+        anneal_lr: true,
+        handle_timeout_termination: handle_timeout,
+        ..A2cConfig::default()
+    };
+    config.policy.hidden = vec![64];
+    common::phase_values(|opts| a2c::train_with(&config, 0, opts).unwrap())
+}
+
+#[test]
+fn a2c_truncation_bootstraps_from_the_final_observation() {
+    common::assert_truncation_bootstrap("a2c", 1.0, 0.03, phase_values_a2c);
 }
 
 fn small_ppo() -> PpoConfig {

@@ -20,10 +20,7 @@ use rlforge_core::wrappers::TimeLimit;
 use rlforge_envs::toy_text::{MdpEnv, ObsEncoding};
 use rlforge_nn::Parameters;
 
-use common::{
-    assert_bit_identical, assert_infinite_horizon, assert_resume_is_bit_identical,
-    infinite_horizon_value, mean_100_reached, temp_dir,
-};
+use common::{assert_bit_identical, assert_resume_is_bit_identical, mean_100_reached, temp_dir};
 
 /// Steps until the mean of the last 100 training episodes first reaches 475 (the
 /// CartPole-v1 registry threshold), if it does.
@@ -222,29 +219,28 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// V(s0) learned by the REINFORCE critic on InfiniteEnv (reward 1 forever) under an 8-step
-/// time limit, γ = 0.98.
-fn infinite_value(handle_timeout: bool) -> f64 {
+/// The REINFORCE critic on the phase env: Monte Carlo reward-to-go (λ = 1) of whole
+/// episodes, bootstrapped at truncation from V(final obs) when handling time-outs.
+fn phase_values(handle_timeout: bool) -> [f64; common::PHASES] {
     let mut config = ReinforceConfig {
-        env_id: "InfiniteEnv".into(),
-        total_timesteps: 20_000,
+        env_id: "PhaseEnv".into(),
+        total_timesteps: 30_000,
         num_envs: 2,
         episodes_per_update: 4,
-        gamma: 0.98,
+        gamma: common::PHASE_GAMMA,
         learning_rate: 3e-3,
         handle_timeout_termination: handle_timeout,
         ..ReinforceConfig::default()
     };
     config.policy.hidden = vec![64];
-    infinite_horizon_value(|opts| reinforce::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| reinforce::train_with(&config, 0, opts).unwrap())
 }
 
-/// SB3's `test_infinite_horizon`: bootstrapping the truncated Monte Carlo return from
-/// V(final obs) gives V = 1 / (1 − γ) = 50; treating truncation as termination gives the
-/// mean truncated sum (about 4.4).
+/// Truncations bootstrap from V(final observation) (see
+/// `common::assert_truncation_bootstrap`).
 #[test]
-fn truncation_bootstrap_recovers_infinite_horizon_value() {
-    assert_infinite_horizon("reinforce", infinite_value);
+fn truncation_bootstraps_from_the_final_observation() {
+    common::assert_truncation_bootstrap("reinforce", 1.0, 0.03, phase_values);
 }
 
 fn identity_box(_: usize) -> rlforge_agents::Result<Box<dyn Env>> {

@@ -1,5 +1,5 @@
-//! Scaffolding shared by the algorithm test files (`mod common;` in each): SB3's
-//! infinite-horizon truncation test, the determinism and resume checks, the CartPole
+//! Scaffolding shared by the algorithm test files (`mod common;` in each): the truncation
+//! test on an env whose observation moves ([`PhaseEnv`]), the determinism and resume checks, the CartPole
 //! threshold window, the lecture's grid world with exploring starts, and an env wrapper
 //! recording the observations an agent sees (for the normalisation statistics). Each check
 //! takes a closure that trains, so that every algorithm runs it with its own config.
@@ -45,44 +45,220 @@ pub fn stop_at(k: u64) -> impl FnMut(&UpdateMetrics) -> Control {
 }
 
 // ---------------------------------------------------------------------------------------
-// SB3's infinite-horizon test
+// An env that runs forever
 // ---------------------------------------------------------------------------------------
 
-/// SB3's `InfiniteEnv` (reward 1 forever, constant observation) under an 8-step time limit.
+/// SB3's `InfiniteEnv` (reward 1 forever, constant observation) under an 8-step time limit
+/// (for tests that need an env that runs forever).
 pub fn infinite(_: usize) -> Result<Box<dyn Env>> {
     Ok(Box::new(
         TimeLimit::new(InfiniteEnv::new(), 8).map_err(AgentsError::from)?,
     ))
 }
 
-/// `V(s0)` learned by `train` (given the run options with the [`infinite`] env factory).
-pub fn infinite_horizon_value(train: impl FnOnce(RunOptions<'_>) -> TrainResult) -> f64 {
+// ---------------------------------------------------------------------------------------
+// Truncation with an observation that moves: what is bootstrapped from is visible
+// ---------------------------------------------------------------------------------------
+
+/// Phases of [`PhaseEnv`].
+pub const PHASES: usize = 4;
+/// [`PhaseEnv`]'s reward in each phase.
+pub const PHASE_REWARDS: [f64; PHASES] = [1.0, 0.0, 0.5, 0.0];
+/// The time limit over [`PhaseEnv`]: 7 steps see phases 0, 1, 2, 3, 0, 1, 2; the reset
+/// observation is phase 0, the last step's observation before stepping phase 2, and the
+/// final observation (after the 7th step) phase 3: three different bootstraps.
+pub const PHASE_LIMIT: u64 = 7;
+/// The discount of the phase tests.
+pub const PHASE_GAMMA: f64 = 0.9;
+
+/// A cycle of [`PHASES`] phases that never terminates: the observation is the phase one-hot,
+/// the reward [`PHASE_REWARDS`] of the phase stepped from, actions are ignored, reset goes
+/// to phase 0.
+pub struct PhaseEnv {
+    obs_space: Space,
+    act_space: Space,
+    phase: usize,
+}
+
+impl PhaseEnv {
+    pub fn new() -> Self {
+        Self {
+            obs_space: Space::box_f32(&[0.0; PHASES], &[1.0; PHASES]).unwrap(),
+            act_space: Space::discrete(2).unwrap(),
+            phase: 0,
+        }
+    }
+    fn write(&self, obs: &mut [f32]) {
+        obs.fill(0.0);
+        obs[self.phase] = 1.0;
+    }
+}
+
+impl Env for PhaseEnv {
+    fn observation_space(&self) -> &Space {
+        &self.obs_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.act_space
+    }
+    fn reset_into(
+        &mut self,
+        _seed: Option<u64>,
+        obs: &mut [f32],
+        _info: &mut Info,
+    ) -> rlforge_core::error::Result<()> {
+        self.phase = 0;
+        self.write(obs);
+        Ok(())
+    }
+    fn step_into(
+        &mut self,
+        action: ActionRef<'_>,
+        obs: &mut [f32],
+        _info: &mut Info,
+    ) -> rlforge_core::error::Result<StepInfo> {
+        self.act_space.check_action(action)?;
+        let reward = PHASE_REWARDS[self.phase];
+        self.phase = (self.phase + 1) % PHASES;
+        self.write(obs);
+        Ok(StepInfo::new(reward, rlforge_core::Status::Running))
+    }
+}
+
+/// [`PhaseEnv`] under the [`PHASE_LIMIT`]-step time limit.
+pub fn phase_env(_: usize) -> Result<Box<dyn Env>> {
+    Ok(Box::new(
+        TimeLimit::new(PhaseEnv::new(), PHASE_LIMIT).map_err(AgentsError::from)?,
+    ))
+}
+
+/// What the value target of the truncated last step bootstraps from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bootstrap {
+    /// V(final observation): right.
+    Final,
+    /// V(the autoreset's observation): a collector bug.
+    Reset,
+    /// V(the observation before the last step): another.
+    PreStep,
+    /// Nothing (truncation treated as termination, SB3 issue #633): the negative control.
+    None,
+}
+
+/// The values the critic converges to on the phase env (episodes whole in every rollout)
+/// when its targets are λ-returns (λ = 0: TD(0); 1: Monte Carlo) whose truncated last step
+/// bootstraps as `rule` says: the fixed point V(p) = mean over the visits of phase p of
+/// the λ-return, found by damped iteration. For [`Bootstrap::Final`] it is the exact
+/// infinite-horizon value of the cycle for every λ.
+pub fn phase_fixed_point(lambda: f64, rule: Bootstrap) -> [f64; PHASES] {
+    let g = PHASE_GAMMA;
+    let t_max = PHASE_LIMIT as usize;
+    let phase = |t: usize| t % PHASES;
+    let mut v = [0.0f64; PHASES];
+    for _ in 0..20_000 {
+        let mut ret = vec![0.0f64; t_max];
+        for t in (0..t_max).rev() {
+            let r = PHASE_REWARDS[phase(t)];
+            ret[t] = if t == t_max - 1 {
+                r + g * match rule {
+                    Bootstrap::Final => v[phase(t_max)],
+                    Bootstrap::Reset => v[0],
+                    Bootstrap::PreStep => v[phase(t)],
+                    Bootstrap::None => 0.0,
+                }
+            } else {
+                r + g * ((1.0 - lambda) * v[phase(t + 1)] + lambda * ret[t + 1])
+            };
+        }
+        for (p, vp) in v.iter_mut().enumerate() {
+            let visits: Vec<f64> = (0..t_max)
+                .filter(|&t| phase(t) == p)
+                .map(|t| ret[t])
+                .collect();
+            let mean = visits.iter().sum::<f64>() / visits.len() as f64;
+            *vp = 0.5 * *vp + 0.5 * mean;
+        }
+    }
+    v
+}
+
+/// The infinite-horizon value of each phase: Σ_j γ^j r(p + j) / (1 − γ^P).
+pub fn phase_values_exact() -> [f64; PHASES] {
+    let g = PHASE_GAMMA;
+    let mut v = [0.0; PHASES];
+    for (p, vp) in v.iter_mut().enumerate() {
+        let cycle: f64 = (0..PHASES)
+            .map(|j| g.powi(j as i32) * PHASE_REWARDS[(p + j) % PHASES])
+            .sum();
+        *vp = cycle / (1.0 - g.powi(PHASES as i32));
+    }
+    v
+}
+
+/// The critic's V of every phase after `train` (given the run options with the
+/// [`phase_env`] factory).
+pub fn phase_values(train: impl FnOnce(RunOptions<'_>) -> TrainResult) -> [f64; PHASES] {
     let opts = RunOptions {
-        env_factory: Some(&infinite),
+        env_factory: Some(&phase_env),
         ..RunOptions::default()
     };
     let mut r = train(opts);
-    let mut v = [0.0f32];
-    r.policy.values(&[0.0], 1, &mut v).unwrap();
-    v[0] as f64
+    let mut out = [0.0; PHASES];
+    for (p, o) in out.iter_mut().enumerate() {
+        let mut obs = [0.0f32; PHASES];
+        obs[p] = 1.0;
+        let mut v = [0.0f32];
+        r.policy.values(&obs, 1, &mut v).unwrap();
+        *o = v[0] as f64;
+    }
+    out
 }
 
-/// SB3's `test_infinite_horizon` at γ = 0.98: `value(handle_timeout)` is the learned
-/// `V(s0)`. Bootstrapping truncations from V(final obs) must give `1 / (1 − γ) = 50`
-/// within 1; treating them as terminations (SB3 issue #633, the negative control) gives
-/// the mean truncated sum, about 4.4, which must miss 50 by more than 10.
-pub fn assert_infinite_horizon(name: &str, value: impl Fn(bool) -> f64) {
-    let expected = InfiniteEnv::value(0.98);
-    let good = value(true);
-    let bad = value(false);
-    eprintln!("{name}: V(s0) with bootstrap {good}, without {bad}, expected {expected}");
-    assert!(
-        (good - expected).abs() < 1.0,
-        "{name}: V(s0) = {good}, expected {expected}"
+fn max_diff(a: &[f64; PHASES], b: &[f64; PHASES]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The truncation test on [`PhaseEnv`], whose observation differs at the three places a
+/// collector could bootstrap from: `values(handle_timeout)` is the critic's V per phase
+/// trained with λ-returns of `lambda` (γ = [`PHASE_GAMMA`], every rollout of whole
+/// episodes). With truncations bootstrapped, V must be the exact infinite-horizon value of
+/// every phase within `tol`; bootstrapping from the reset or the pre-step observation would
+/// converge more than `3 tol` away from it (checked here on the fixed points), so either
+/// bug fails. The negative control (truncation as termination) must converge to its own
+/// fixed point within `tol`.
+pub fn assert_truncation_bootstrap(
+    name: &str,
+    lambda: f64,
+    tol: f64,
+    values: impl Fn(bool) -> [f64; PHASES],
+) {
+    let exact = phase_values_exact();
+    let right = phase_fixed_point(lambda, Bootstrap::Final);
+    assert!(max_diff(&right, &exact) < 1e-9, "{right:?} vs {exact:?}");
+    for bug in [Bootstrap::Reset, Bootstrap::PreStep] {
+        let d = max_diff(&phase_fixed_point(lambda, bug), &exact);
+        assert!(
+            d > 3.0 * tol,
+            "{name}: {bug:?} is only {d} from the right values"
+        );
+    }
+    let control = phase_fixed_point(lambda, Bootstrap::None);
+    let good = values(true);
+    let bad = values(false);
+    eprintln!(
+        "{name}: V with bootstrap {good:.3?} (exact {exact:.3?}), without {bad:.3?} \
+         (its fixed point {control:.3?})"
     );
     assert!(
-        (bad - expected).abs() > 10.0,
-        "{name}: negative control V(s0) = {bad}"
+        max_diff(&good, &exact) < tol,
+        "{name}: V = {good:?}, expected {exact:?} within {tol}"
+    );
+    assert!(
+        max_diff(&bad, &control) < tol,
+        "{name}: negative control V = {bad:?}, expected its fixed point {control:?} within {tol}"
     );
 }
 
