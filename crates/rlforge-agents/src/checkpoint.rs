@@ -18,7 +18,7 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use rlforge_core::Rng;
-use rlforge_nn::io::{load_safetensors_bytes, to_safetensors_bytes, write_atomic};
+use rlforge_nn::io::{load_safetensors_bytes, to_safetensors_bytes, verify, write_atomic};
 use rlforge_nn::optim::AnyOptimizer;
 
 use crate::error::{AgentsError, Result};
@@ -108,6 +108,10 @@ pub fn load<C: DeserializeOwned>(path: &Path) -> Result<Checkpoint<C>> {
     let bytes = std::fs::read(path).map_err(|source| AgentsError::Io {
         path: path.to_path_buf(),
         source,
+    })?;
+    verify(&bytes, path, &[&[STATE_KEY]]).map_err(|e| match e {
+        rlforge_nn::NnError::Format { message, .. } => format_err(path, message),
+        other => other.into(),
     })?;
     let (_, meta) =
         safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| format_err(path, e))?;

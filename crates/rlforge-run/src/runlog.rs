@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Space};
 use rlforge_envs::registry::{MakeOptions, make};
-use rlforge_nn::io::{load_safetensors_bytes, to_safetensors_bytes};
+use rlforge_nn::io::{load_safetensors_bytes, to_safetensors_bytes, verify};
 
 use crate::plot::{LineChart, PALETTE, Series};
 use crate::tensorboard::EventWriter;
@@ -490,6 +490,12 @@ pub fn load_policy_with(path: &Path, spaces: Option<(&Space, &Space)>) -> Result
         path: path.to_path_buf(),
         message,
     };
+    // A policy file or a training checkpoint (their metadata keys before checksums).
+    let legacy: &[&[&str]] = &[&[POLICY_KEY], &[rlforge_agents::checkpoint::STATE_KEY]];
+    verify(&bytes, path, legacy).map_err(|e| match e {
+        rlforge_nn::NnError::Format { message, .. } => fmt(message),
+        other => other.into(),
+    })?;
     let (_, meta) =
         safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| fmt(e.to_string()))?;
     let map = meta.metadata().clone().unwrap_or_default();
