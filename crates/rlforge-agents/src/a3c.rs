@@ -123,7 +123,7 @@ use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer};
 use crate::train::{
     Boundary, Control, EnvFactory, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
-    make_vector_env, notify, train_state,
+    make_vector_env, notify, state_bytes,
 };
 use rlforge_nn::engine::Loss;
 
@@ -797,27 +797,19 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
     // at that update writes); none if this run applied no update.
     let final_checkpoint = match last {
         Some(l) if l.update == sh.applied => {
-            let at = UpdateMetrics {
-                update: l.update,
-                global_step: l.global_step,
-                ..UpdateMetrics::default()
-            };
             let learner = Learner {
                 policy: &policy,
                 rng: &l.rng,
                 optimizer: &sh.optimizer,
                 normalizer: &l.normalizer,
             };
-            let state = train_state(
-                "a3c",
-                &config.env_id,
-                config.envs_per_worker,
-                seed,
+            let run = ("a3c", config.env_id.as_str(), config.envs_per_worker, seed);
+            Some(state_bytes(
+                run,
                 config.clone(),
-                &at,
+                (l.update, l.global_step),
                 learner,
-            );
-            Some(checkpoint::to_bytes(&policy, &state)?)
+            )?)
         }
         _ => None,
     };

@@ -323,27 +323,24 @@ impl Run<'_> {
                     path: PathBuf::new(),
                     message: e.to_string(),
                 })?;
-                let at = UpdateMetrics {
-                    update: k.update,
-                    global_step: k.global_step,
-                    ..UpdateMetrics::default()
-                };
                 let learner = Learner {
                     policy: &policy,
                     rng: &k.rng,
                     optimizer: &k.optimizer,
                     normalizer: &k.normalizer,
                 };
-                let state = train_state(
+                let run = (
                     self.algorithm,
-                    &self.env_id,
+                    self.env_id.as_str(),
                     self.num_envs,
                     self.seed,
-                    config,
-                    &at,
-                    learner,
                 );
-                Some(checkpoint::to_bytes(&policy, &state)?)
+                Some(state_bytes(
+                    run,
+                    config,
+                    (k.update, k.global_step),
+                    learner,
+                )?)
             }
             None => None,
         };
@@ -523,8 +520,26 @@ impl<C: Serialize + Clone> Boundary<'_, C> {
     }
 }
 
+/// The checkpoint bytes of a run `(algorithm, env id, number of envs, seed)` after the
+/// update `(update, global step)`, with `config` and the learner's state (what
+/// [`RunOptions::keep_final_state`] returns).
+pub(crate) fn state_bytes<C: Serialize>(
+    (algorithm, env_id, num_envs, seed): (&str, &str, usize, u64),
+    config: C,
+    (update, global_step): (u64, u64),
+    learner: Learner<'_>,
+) -> Result<Vec<u8>> {
+    let at = UpdateMetrics {
+        update,
+        global_step,
+        ..UpdateMetrics::default()
+    };
+    let state = train_state(algorithm, env_id, num_envs, seed, config, &at, learner);
+    checkpoint::to_bytes(learner.policy, &state)
+}
+
 /// The checkpoint state of a run after the update of `metrics`.
-pub(crate) fn train_state<C>(
+fn train_state<C>(
     algorithm: &str,
     env_id: &str,
     num_envs: usize,
