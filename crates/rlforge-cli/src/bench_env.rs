@@ -13,8 +13,9 @@ use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use clap::ValueEnum;
+use rlforge_core::numpy_random::Generator;
 use rlforge_core::{
-    ActionsRef, AutoresetMode, Env, Rng, Space, SyncVectorEnv, ThreadedVectorEnv, VectorEnv,
+    ActionsRef, AutoresetMode, Env, Space, SyncVectorEnv, ThreadedVectorEnv, VectorEnv,
 };
 use rlforge_envs::cartpole_vec::CartPoleVecOptions;
 use rlforge_envs::registry::{self, EnvKind, MakeOptions};
@@ -100,7 +101,7 @@ fn fill_binary(bits: u64, start: i64, out: &mut [i64]) {
 
 /// Random actions for every env, drawn from one generator.
 struct Actions {
-    rng: Rng,
+    rng: Generator,
     discrete: Vec<i64>,
     continuous: Vec<f32>,
     space: Space,
@@ -117,7 +118,7 @@ impl Actions {
             ),
         }
         Ok(Self {
-            rng: Rng::seed_from_u64(seed),
+            rng: Generator::new(u128::from(seed)),
             discrete: vec![0; n],
             continuous: vec![0.0; n * dim],
             space: space.clone(),
@@ -131,7 +132,7 @@ impl Actions {
                 // vector env, between steps, so it delays every thread's next step).
                 let start = d.start();
                 for chunk in self.discrete.chunks_mut(64) {
-                    fill_binary(self.rng.next_u64(), start, chunk);
+                    fill_binary(self.rng.bit_generator().next_u64(), start, chunk);
                 }
                 ActionsRef::Discrete(&self.discrete)
             }

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
-use rlforge_core::{Env, Render, RenderMode, Rng};
+use rlforge_core::numpy_random::Generator;
+use rlforge_core::{Env, Render, RenderMode};
 use rlforge_envs::RgbFrame;
 use rlforge_envs::registry::{self, MakeOptions};
 
@@ -80,7 +81,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         Actor::Run(Box::new(p))
     };
-    let mut rng = Rng::seed_from_u64(args.seed);
+    // Gymnasium's `action_space.seed(seed)`.
+    let mut rng = Generator::new(u128::from(args.seed));
     let action_space = env.action_space().clone();
     let (mut obs, _) = env.reset(Some(args.seed))?;
     let mut frames = Vec::new();

@@ -21,7 +21,7 @@
 use std::fmt;
 
 use crate::env::{Action, Env, Info, Render, RenderMode, Status};
-use crate::rng::Rng;
+use crate::numpy_random::Generator;
 use crate::space::Space;
 
 /// Which call produced an observation.
@@ -347,7 +347,7 @@ fn rollout<E: Env + ?Sized>(
     let findings_ref = findings.unwrap_or(&mut scratch);
     let mut seen = Seen::default();
     let mut events = Vec::with_capacity(steps + 8);
-    let mut arng = Rng::seed_from_u64(action_seed);
+    let mut arng = Generator::new(u128::from(action_seed));
     let (obs, info) = match do_reset(env, seed, api) {
         Ok(x) => x,
         Err(e) => {

@@ -1,17 +1,22 @@
 //! NumPy's random streams, bit for bit: [`SeedSequence`] (NumPy's entropy pool and hash
 //! mixing), [`Pcg64`] seeded from it the way `numpy.random.PCG64(seed)` is, and the
-//! [`Generator`] draws Gymnasium's envs make (`random`, `uniform`, `integers`). This is the
+//! [`Generator`] draws Gymnasium's envs and spaces make (`random`, `uniform`, `integers`,
+//! `standard_normal`, `standard_exponential`). This is the
 //! generator behind `gymnasium.utils.seeding.np_random(seed)`, so a stream drawn here equals
 //! the one a Gymnasium env draws from the same seed (tested against values recorded from
 //! NumPy by `scripts/record_numpy_random.py`).
 //!
-//! rlforge's own streams (envs today, agents) use [`crate::Rng`]; this module is the first
-//! part of the Gymnasium-exact seeding issue and is not wired into the envs yet.
+//! Every env's randomness (reset states, transitions) and [`Space::sample`](crate::Space::sample)
+//! draw from this generator, seeded as Gymnasium seeds (`Generator::new(seed)` is
+//! `np_random(seed)`). rlforge's agents keep their own streams on [`crate::Rng`] (PCG64 from
+//! `rand_pcg`, with rlforge's derived draws): only the env side must match Gymnasium.
 //!
 //! The algorithms are NumPy's (`numpy/random/bit_generator.pyx`, `_pcg64.pyx`,
 //! `src/pcg64/pcg64.h`, `src/distributions/distributions.c`), written from their
 //! descriptions: SeedSequence's pool of four 32-bit words with its `hashmix`/`mix`
-//! functions; PCG64 as a 128-bit LCG (NumPy's multiplier) with the XSL-RR output.
+//! functions; PCG64 as a 128-bit LCG (NumPy's multiplier) with the XSL-RR output; the
+//! ziggurats of Marsaglia & Tsang (2000) with NumPy's tables (`ziggurat.rs`, read from NumPy
+//! by `scripts/record_numpy_ziggurat.py`).
 
 // NumPy's SeedSequence constants (bit_generator.pyx).
 const INIT_A: u32 = 0x43b0_d7e5;
@@ -108,6 +113,19 @@ impl SeedSequence {
     }
 }
 
+mod ziggurat;
+
+/// The start of the normal ziggurat's tail (NumPy's `ziggurat_nor_r`, Marsaglia & Tsang's
+/// `r` for 256 layers).
+const ZIGGURAT_NOR_R: f64 = 3.654_152_885_361_008_796_351_947_251_8;
+/// `1 / ZIGGURAT_NOR_R` (NumPy's `ziggurat_nor_inv_r`).
+const ZIGGURAT_NOR_INV_R: f64 = 0.273_661_237_329_758_272_033_382_475_96;
+/// The start of the exponential ziggurat's tail (NumPy's `ziggurat_exp_r`).
+const ZIGGURAT_EXP_R: f64 = 7.697_117_470_131_049_714_044_628_048_1;
+
+/// The seed of [`Generator::unseeded`].
+pub const UNSEEDED: u128 = 0;
+
 /// NumPy's PCG64 multiplier (`PCG_DEFAULT_MULTIPLIER_128`).
 const PCG_MULT: u128 = 0x2360_ed05_1fc6_5da4_4385_df64_9fcc_f645;
 
@@ -182,6 +200,15 @@ impl Generator {
         }
     }
 
+    /// The stream of an env or space that has never been seeded: `np_random(0)`.
+    ///
+    /// Gymnasium seeds such a generator from OS entropy (`np_random(None)`); rlforge has no
+    /// entropy source, so `reset()` before any seeded reset equals `reset(seed=0)`, and a
+    /// space sampled without `seed` draws as `space.seed(0)` would.
+    pub fn unseeded() -> Self {
+        Self::new(UNSEEDED)
+    }
+
     /// The bit generator.
     pub fn bit_generator(&mut self) -> &mut Pcg64 {
         &mut self.bits
@@ -190,6 +217,12 @@ impl Generator {
     /// `random()`: a double in [0, 1) from the top 53 bits of one output.
     pub fn random(&mut self) -> f64 {
         (self.bits.next_u64() >> 11) as f64 * (1.0 / 9_007_199_254_740_992.0)
+    }
+
+    /// `random(dtype=np.float32)`: a float in [0, 1) from the top 24 bits of one 32-bit
+    /// output (`next_float`).
+    pub fn random_f32(&mut self) -> f32 {
+        (self.bits.next_u32() >> 8) as f32 * (1.0 / 16_777_216.0)
     }
 
     /// `uniform(low, high)`: `low + (high - low) * random()`.
@@ -206,8 +239,18 @@ impl Generator {
         }
         // The inclusive range `high - 1 - low`, as NumPy's `rng`.
         let rng = (high as i128 - 1 - low as i128) as u64;
-        let off = low as i128;
-        let draw = if rng == 0 {
+        Some((low as i128 + i128::from(self.bounded(rng))) as i64)
+    }
+
+    /// `integers(n)` for `n >= 1` on the unsigned range (Gymnasium's `Discrete.sample`; `n`
+    /// may exceed `i64::MAX`); `0` when `n == 0`.
+    pub fn integers_below(&mut self, n: u64) -> u64 {
+        self.bounded(n.saturating_sub(1))
+    }
+
+    /// A uniform integer in `[0, rng]` as NumPy's `random_bounded_uint64_fill` draws it.
+    fn bounded(&mut self, rng: u64) -> u64 {
+        if rng == 0 {
             0
         } else if rng <= u64::from(u32::MAX) {
             let rng = rng as u32;
@@ -236,8 +279,119 @@ impl Generator {
                 }
             }
             (m >> 64) as u64
+        }
+    }
+
+    /// `integers(low, high, size=n, dtype=np.int8)` (MultiBinary's draw): NumPy's 8-bit
+    /// Lemire on bytes of 32-bit outputs, four bytes to an output, least significant first,
+    /// the byte buffer local to the call (`random_bounded_uint8_fill`). `None` when
+    /// `low >= high`.
+    pub fn integers_i8(&mut self, low: i8, high: i8, n: usize) -> Option<Vec<i8>> {
+        if low >= high {
+            return None;
+        }
+        let rng = (i16::from(high) - 1 - i16::from(low)) as u8;
+        let mut buf = 0u32;
+        let mut left = 0u32;
+        let mut byte = |bits: &mut Pcg64| {
+            if left == 0 {
+                buf = bits.next_u32();
+                left = 3;
+            } else {
+                buf >>= 8;
+                left -= 1;
+            }
+            buf as u8
         };
-        Some((off + i128::from(draw)) as i64)
+        let out = (0..n)
+            .map(|_| {
+                let draw = if rng == 0 {
+                    0
+                } else if rng == u8::MAX {
+                    byte(&mut self.bits)
+                } else {
+                    let excl = u16::from(rng) + 1;
+                    let mut m = u16::from(byte(&mut self.bits)) * excl;
+                    if (m & 0xff) < excl {
+                        let threshold = (u8::MAX - rng) % (rng + 1);
+                        while ((m & 0xff) as u8) < threshold {
+                            m = u16::from(byte(&mut self.bits)) * excl;
+                        }
+                    }
+                    (m >> 8) as u8
+                };
+                (i16::from(low) + i16::from(draw)) as i8
+            })
+            .collect();
+        Some(out)
+    }
+
+    /// `standard_normal()` (and `normal(0, 1)`): NumPy's 256-layer ziggurat
+    /// (`random_standard_normal`): one 64-bit output gives the layer (low 8 bits), the sign
+    /// (next bit) and a 52-bit magnitude; outside a layer's core it rejects against the
+    /// density, and in the base layer samples the tail beyond `r` (Marsaglia 1964).
+    pub fn standard_normal(&mut self) -> f64 {
+        use ziggurat::{FI_DOUBLE, KI_DOUBLE, WI_DOUBLE};
+        loop {
+            let r = self.bits.next_u64();
+            let idx = (r & 0xff) as usize;
+            let r = r >> 8;
+            let rabs = (r >> 1) & 0x000f_ffff_ffff_ffff;
+            // NumPy multiplies by +-1.0, which keeps the sign of a zero.
+            let sign = if r & 1 == 1 { -1.0 } else { 1.0 };
+            let x = rabs as f64 * WI_DOUBLE[idx] * sign;
+            if rabs < KI_DOUBLE[idx] {
+                return x;
+            }
+            if idx == 0 {
+                loop {
+                    // 1 - U avoids log(0) (NumPy GH 13361).
+                    let xx = -ZIGGURAT_NOR_INV_R * (-self.random()).ln_1p();
+                    let yy = -(-self.random()).ln_1p();
+                    if yy + yy > xx * xx {
+                        return if (rabs >> 8) & 1 == 1 {
+                            -(ZIGGURAT_NOR_R + xx)
+                        } else {
+                            ZIGGURAT_NOR_R + xx
+                        };
+                    }
+                }
+            }
+            if (FI_DOUBLE[idx - 1] - FI_DOUBLE[idx]) * self.random() + FI_DOUBLE[idx]
+                < (-0.5 * x * x).exp()
+            {
+                return x;
+            }
+        }
+    }
+
+    /// `normal(loc, scale)`: `loc + scale * standard_normal()`.
+    pub fn normal(&mut self, loc: f64, scale: f64) -> f64 {
+        loc + scale * self.standard_normal()
+    }
+
+    /// `standard_exponential()` (and `exponential(1)`): NumPy's 256-layer ziggurat
+    /// (`random_standard_exponential`): bits 3..11 of one output give the layer, the top 53
+    /// bits the magnitude; the base layer's tail is `r + Exp(1)` by memorylessness.
+    pub fn standard_exponential(&mut self) -> f64 {
+        use ziggurat::{FE_DOUBLE, KE_DOUBLE, WE_DOUBLE};
+        loop {
+            let ri = self.bits.next_u64() >> 3;
+            let idx = (ri & 0xff) as usize;
+            let ri = ri >> 8;
+            let x = ri as f64 * WE_DOUBLE[idx];
+            if ri < KE_DOUBLE[idx] {
+                return x;
+            }
+            if idx == 0 {
+                return ZIGGURAT_EXP_R - (-self.random()).ln_1p();
+            }
+            if (FE_DOUBLE[idx - 1] - FE_DOUBLE[idx]) * self.random() + FE_DOUBLE[idx] < (-x).exp()
+            {
+                return x;
+            }
+            // NumPy recurses; the loop draws the same values.
+        }
     }
 
     /// `uniform(low, high, size=out.len())`, in order.

@@ -1,5 +1,18 @@
 //! Spaces as values (Gymnasium `spaces/`): [`Space`] with `Discrete`, `Box`, `MultiDiscrete`
-//! and `MultiBinary`, validating constructors, `contains`, `sample(&mut Rng)` and flattening.
+//! and `MultiBinary`, validating constructors, `contains`, `sample(&mut Generator)` and
+//! flattening.
+//!
+//! # Sampling is Gymnasium's
+//! A Gymnasium space owns its generator (`space.seed(s)` is `np_random(s)`); an rlforge
+//! space is a value and takes the generator as an argument, so `space.seed(s); space.sample()`
+//! is `space.sample(&mut Generator::new(s))` with a [`Generator`] kept between calls. Every
+//! kind draws exactly what Gymnasium 1.4's `sample()` draws from it, in the same order:
+//! `Discrete` one `integers(n)`, `MultiDiscrete` one `random()` per component (floored
+//! `random() * n`), `MultiBinary` `integers(0, 2, size=n, dtype=int8)`, and `Box` its
+//! unbounded elements (`normal`), then those bounded below only (`low + exponential`), then
+//! those bounded above only (`high - exponential`), then the bounded ones
+//! (`uniform(low, high)`), each group in row-major order, the float64 result rounded to the
+//! box's dtype.
 //!
 //! # Two encodings of a value
 //! * As an **action**, a value is an [`ActionRef`]/[`Action`]: `Discrete` takes
@@ -18,7 +31,7 @@ use std::fmt;
 
 use crate::env::{Action, ActionRef};
 use crate::error::{Bound, CoreError, Result};
-use crate::rng::Rng;
+use crate::numpy_random::Generator;
 
 /// Element type of a [`BoxSpace`]. Values always travel as `f32` buffers; a `F64` box keeps
 /// its bounds and membership test in `f64` precision.
@@ -93,10 +106,11 @@ impl Discrete {
         }
     }
 
-    /// A uniform value.
+    /// A uniform value: Gymnasium's `start + np_random.integers(n)`.
     #[inline]
-    pub fn sample(&self, rng: &mut Rng) -> i64 {
-        self.start.wrapping_add(rng.below(self.n) as i64)
+    pub fn sample(&self, rng: &mut Generator) -> i64 {
+        // `n <= i64::MAX` is not guaranteed (n is u64), so draw on the unsigned range.
+        self.start.wrapping_add(rng.integers_below(self.n) as i64)
     }
 }
 
@@ -247,30 +261,51 @@ impl BoxSpace {
             .position(|(&v, (&l, &h))| !(v as f64 >= l && v as f64 <= h))
     }
 
-    /// Writes a sample into `out` (length [`len`](Self::len)), with Gymnasium's distributions:
-    /// uniform on `[a, b]`, `a + Exp(1)` on `[a, inf)`, `b - Exp(1)` on `(-inf, b]` and
-    /// `N(0, 1)` on `(-inf, inf)`, drawn element by element in row-major order.
-    pub fn sample_into(&self, rng: &mut Rng, out: &mut [f32]) {
-        for ((o, &l), &h) in out.iter_mut().zip(&self.low).zip(&self.high) {
-            let x = match (l.is_finite(), h.is_finite()) {
-                (true, true) => {
-                    // l(1-u) + hu cannot overflow even when h - l would.
-                    let u = rng.uniform();
-                    (l * (1.0 - u) + h * u).clamp(l, h)
-                }
-                (true, false) => l + exponential(rng),
-                (false, true) => h - exponential(rng),
-                (false, false) => rng.normal(),
-            };
+    /// Writes a sample into `out` (length [`len`](Self::len)) as Gymnasium's `Box.sample()`
+    /// draws it: `N(0, 1)` for the unbounded elements, then `low + Exp(1)` for those bounded
+    /// below only, then `high - Exp(1)` for those bounded above only, then `U(low, high)` for
+    /// the bounded ones, each group in row-major order; the float64 draws are rounded to the
+    /// dtype (`astype`). Where `high - low` overflows f64, NumPy raises; rlforge draws
+    /// `low (1 - u) + high u` from the same `random()` instead.
+    pub fn sample_into(&self, rng: &mut Generator, out: &mut [f32]) {
+        let bounds = || out_bounds(&self.low, &self.high);
+        let write = |o: &mut f32, x: f64, l: f64, h: f64| {
             *o = match self.dtype {
-                Dtype::F32 => (x as f32).clamp(l as f32, h as f32),
-                Dtype::F64 => x as f32,
+                Dtype::F32 => x as f32,
+                // The buffer is f32: keep an f64 box's sample inside its bounds.
+                Dtype::F64 => (x as f32).clamp(l as f32, h as f32),
             };
+        };
+        for (o, (l, h)) in out.iter_mut().zip(bounds()) {
+            if !l.is_finite() && !h.is_finite() {
+                write(o, rng.standard_normal(), l, h);
+            }
+        }
+        for (o, (l, h)) in out.iter_mut().zip(bounds()) {
+            if l.is_finite() && !h.is_finite() {
+                write(o, rng.standard_exponential() + l, l, h);
+            }
+        }
+        for (o, (l, h)) in out.iter_mut().zip(bounds()) {
+            if !l.is_finite() && h.is_finite() {
+                write(o, -rng.standard_exponential() + h, l, h);
+            }
+        }
+        for (o, (l, h)) in out.iter_mut().zip(bounds()) {
+            if l.is_finite() && h.is_finite() {
+                let x = if (h - l).is_finite() {
+                    rng.uniform(l, h)
+                } else {
+                    let u = rng.random();
+                    (l * (1.0 - u) + h * u).clamp(l, h)
+                };
+                write(o, x, l, h);
+            }
         }
     }
 
     /// A sample as a new vector.
-    pub fn sample(&self, rng: &mut Rng) -> Vec<f32> {
+    pub fn sample(&self, rng: &mut Generator) -> Vec<f32> {
         let mut out = vec![0.0; self.len()];
         self.sample_into(rng, &mut out);
         out
@@ -292,10 +327,9 @@ impl BoxSpace {
     }
 }
 
-/// Exp(1) by inversion; `1 - u` is in (0, 1], so the log is finite.
-#[inline]
-fn exponential(rng: &mut Rng) -> f64 {
-    -(1.0 - rng.uniform()).ln()
+/// The `(low, high)` pairs of a box, row-major.
+fn out_bounds<'a>(low: &'a [f64], high: &'a [f64]) -> impl Iterator<Item = (f64, f64)> + 'a {
+    low.iter().copied().zip(high.iter().copied())
 }
 
 fn shape_len(shape: &[usize]) -> Result<usize> {
@@ -562,21 +596,30 @@ impl Space {
         })
     }
 
-    /// A uniform (Gymnasium-distributed for boxes) member, as an action.
-    pub fn sample(&self, rng: &mut Rng) -> Action {
+    /// A member drawn as Gymnasium's `sample()` draws it (see the module docs), as an action.
+    pub fn sample(&self, rng: &mut Generator) -> Action {
         match self {
             Space::Discrete(d) => Action::Discrete(d.sample(rng)),
             Space::Box(b) => Action::Continuous(b.sample(rng)),
+            // multi_discrete.py: `(np_random.random(nvec.shape) * nvec).astype(int64) + start`.
             Space::MultiDiscrete(m) => Action::MultiDiscrete(
                 m.nvec()
                     .iter()
                     .zip(m.start())
-                    .map(|(&n, &s)| s.wrapping_add(rng.below(n) as i64))
+                    .map(|(&n, &s)| {
+                        // `min` only matters past 2^53, where the product can round up to n.
+                        s.wrapping_add(((rng.random() * n as f64) as u64).min(n - 1) as i64)
+                    })
                     .collect(),
             ),
-            Space::MultiBinary(m) => {
-                Action::MultiDiscrete((0..m.n()).map(|_| (rng.next_u64() >> 63) as i64).collect())
-            }
+            // multi_binary.py: `np_random.integers(0, 2, size=n, dtype=int8)`.
+            Space::MultiBinary(m) => Action::MultiDiscrete(
+                rng.integers_i8(0, 2, m.n())
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(i64::from)
+                    .collect(),
+            ),
         }
     }
 
@@ -606,7 +649,7 @@ impl Space {
     }
 
     /// Writes a random member in observation encoding into `out` (length `buffer_len()`).
-    pub fn sample_buffer_into(&self, rng: &mut Rng, out: &mut [f32]) {
+    pub fn sample_buffer_into(&self, rng: &mut Generator, out: &mut [f32]) {
         match self {
             Space::Box(b) => b.sample_into(rng, out),
             _ => match self.sample(rng) {
@@ -730,7 +773,7 @@ impl fmt::Display for Space {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Rng;
+    use crate::numpy_random::Generator;
     use proptest::prelude::{
         Just, ProptestConfig, Strategy, any, prop_assert, prop_assert_eq, prop_oneof, proptest,
     };
@@ -914,7 +957,7 @@ mod tests {
             Dtype::F64,
         )
         .unwrap();
-        let mut rng = Rng::seed_from_u64(17);
+        let mut rng = Generator::new(17);
         let n = 100_000;
         let mut s1 = [0.0f64; 4];
         let mut s2 = [0.0f64; 4];
@@ -972,7 +1015,7 @@ mod tests {
 
         #[test]
         fn samples_are_contained(space in arb_space(), seed in any::<u64>()) {
-            let mut rng = Rng::seed_from_u64(seed);
+            let mut rng = Generator::new(u128::from(seed));
             let mut buf = vec![0.0f32; space.buffer_len()];
             for _ in 0..16 {
                 let a = space.sample(&mut rng);

@@ -4,11 +4,12 @@
 use rlforge_core::testing::broken::{BrokenEnv, Bug};
 use rlforge_core::testing::{IdentityEnv, IdentityEnvBox, InfiniteEnv, TwoStateMdp};
 use rlforge_core::wrappers::{RecordEpisodeStatistics, TimeLimit};
-use rlforge_core::{Action, CheckOptions, Env, Rng, Space, check_env};
+use rlforge_core::numpy_random::Generator;
+use rlforge_core::{Action, CheckOptions, Env, Space, check_env};
 
 /// The action `check_env` samples at step `k` of its reference rollout (seed 123).
 fn sampled_action(space: &Space, k: usize) -> Action {
-    let mut rng = Rng::seed_from_u64(123);
+    let mut rng = Generator::new(123);
     let mut a = space.sample(&mut rng);
     for _ in 1..k {
         a = space.sample(&mut rng);

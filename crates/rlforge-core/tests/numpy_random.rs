@@ -100,3 +100,81 @@ fn integers_on_both_paths_and_interleaved_with_random_equal_numpys() {
     assert_eq!(Generator::new(0).integers(5, 5), None);
     assert_eq!(Generator::new(0).integers(5, 6), Some(5));
 }
+
+fn fnv1a(values: &[f64]) -> u64 {
+    let mut h: u64 = 0xCBF2_9CE4_8422_2325;
+    for v in values {
+        for b in v.to_bits().to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01B3);
+        }
+    }
+    h
+}
+
+#[test]
+fn int8_integers_and_float32_randoms_equal_numpys() {
+    for c in &cases() {
+        let mut g = Generator::new(seed(c));
+        let mut got: Vec<i64> = g
+            .integers_i8(0, 2, 11)
+            .unwrap()
+            .into_iter()
+            .map(i64::from)
+            .collect();
+        got.extend(g.integers_i8(0, 2, 3).unwrap().into_iter().map(i64::from));
+        let want: Vec<i64> = c["integers_int8_0_2"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_i64().unwrap())
+            .collect();
+        assert_eq!(got, want, "seed {}", c["seed"]);
+        assert_eq!(
+            g.random().to_bits().to_string(),
+            c["random_after_int8_bits"].as_str().unwrap(),
+            "seed {}",
+            c["seed"]
+        );
+        let mut g = Generator::new(seed(c));
+        let got: Vec<u64> = (0..5).map(|_| u64::from(g.random_f32().to_bits())).collect();
+        let want: Vec<u64> = c["random_f32_bits"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect();
+        assert_eq!(got, want, "seed {}", c["seed"]);
+    }
+    assert_eq!(Generator::new(0).integers_i8(1, 1, 3), None);
+}
+
+#[test]
+fn normal_and_exponential_ziggurats_equal_numpys_bits() {
+    for c in &cases() {
+        let mut g = Generator::new(seed(c));
+        let got: Vec<u64> = (0..8).map(|_| g.standard_normal().to_bits()).collect();
+        assert_eq!(got, u64s(c, "standard_normal_bits"), "seed {}", c["seed"]);
+        let mut g = Generator::new(seed(c));
+        let got: Vec<u64> = (0..8).map(|_| g.standard_exponential().to_bits()).collect();
+        assert_eq!(got, u64s(c, "standard_exponential_bits"), "seed {}", c["seed"]);
+    }
+    let text = include_str!("data/numpy_random.json");
+    let v: Value = serde_json::from_str(text).unwrap();
+    for z in v["ziggurat"].as_array().unwrap() {
+        let mut g = Generator::new(seed(z));
+        let n = z["draws"].as_u64().unwrap() as usize;
+        let normal: Vec<f64> = (0..n).map(|_| g.standard_normal()).collect();
+        let mut all = normal.clone();
+        all.extend((0..n).map(|_| g.standard_exponential()));
+        let max = normal.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+        // Beyond the tail start r = 3.654: the base layer's tail branch was taken.
+        assert!(max > 3.7, "{max}");
+        assert_eq!(max.to_bits().to_string(), z["normal_max_bits"].as_str().unwrap());
+        assert_eq!(
+            fnv1a(&all).to_string(),
+            z["normal_then_exponential_fnv1a"].as_str().unwrap(),
+            "seed {}",
+            z["seed"]
+        );
+    }
+}

@@ -3,7 +3,8 @@
 
 use std::path::PathBuf;
 
-use rlforge_core::{Env, RenderMode, Rng};
+use rlforge_core::numpy_random::Generator;
+use rlforge_core::{Env, RenderMode};
 use rlforge_envs::render::{RgbFrame, write_gif};
 use rlforge_envs::{EnvsError, MakeOptions, make};
 
@@ -19,7 +20,7 @@ fn main() -> Result<(), EnvsError> {
     };
 
     let mut env = make(&id, &MakeOptions::default())?;
-    let mut rng = Rng::seed_from_u64(seed);
+    let mut rng = Generator::new(u128::from(seed));
     env.reset(Some(seed))?;
     let mut frames = vec![RgbFrame::try_from(env.render(RenderMode::RgbArray)?)?];
     loop {

@@ -5,7 +5,8 @@
 
 use std::f64::consts::PI;
 
-use rlforge_core::{Rng, Space};
+use rlforge_core::Space;
+use rlforge_core::numpy_random::Generator;
 
 use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
@@ -276,19 +277,19 @@ impl Dynamics for AcrobotDynamics {
         Ok((Self::new(params), spaces))
     }
 
-    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
+    fn reset(&mut self, rng: &mut Generator, (low, high): (f64, f64)) {
         // self.np_random.uniform(low, high, size=(4,)).astype(np.float32)
         for v in self.state.iter_mut() {
-            *v = rng.uniform_range(low, high) as f32 as f64;
+            *v = rng.uniform(low, high) as f32 as f64;
         }
     }
 
     #[inline]
-    fn step(&mut self, action: i64, rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+    fn step(&mut self, action: i64, rng: &mut Generator, _terminated_before: bool) -> (f64, bool) {
         let p = &self.params;
         let mut torque = p.avail_torque[action as usize];
         if p.torque_noise_max > 0.0 {
-            torque += rng.uniform_range(-p.torque_noise_max, p.torque_noise_max);
+            torque += rng.uniform(-p.torque_noise_max, p.torque_noise_max);
         }
         let terminated = self.step_dynamics(torque);
         (if terminated { 0.0 } else { -1.0 }, terminated)

@@ -5,7 +5,8 @@
 //! Python (`np.square(x)` is `x * x`; NumPy float64 scalar math is IEEE), so one step from the
 //! same state gives the same bits as Gymnasium.
 
-use rlforge_core::{Rng, Space};
+use rlforge_core::Space;
+use rlforge_core::numpy_random::Generator;
 
 use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
@@ -212,15 +213,15 @@ impl Dynamics for CartPoleDynamics {
         Ok((Self::new(params), spaces))
     }
 
-    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
+    fn reset(&mut self, rng: &mut Generator, (low, high): (f64, f64)) {
         // self.np_random.uniform(low=low, high=high, size=(4,))
         for v in self.state.iter_mut() {
-            *v = rng.uniform_range(low, high);
+            *v = rng.uniform(low, high);
         }
     }
 
     #[inline]
-    fn step(&mut self, action: i64, _rng: &mut Rng, terminated_before: bool) -> (f64, bool) {
+    fn step(&mut self, action: i64, _rng: &mut Generator, terminated_before: bool) -> (f64, bool) {
         let terminated = self.step_dynamics(action == 1);
         let sutton_barto = self.params.sutton_barto_reward;
         let reward = if !terminated {

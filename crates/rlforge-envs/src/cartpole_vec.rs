@@ -47,7 +47,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use rlforge_core::error::check_len;
-use rlforge_core::{ActionsRef, AutoresetMode, CoreError, Info, Rng, Space, Status, VectorEnv};
+use rlforge_core::numpy_random::Generator;
+use rlforge_core::{ActionsRef, AutoresetMode, CoreError, Info, Space, Status, VectorEnv};
 
 use crate::cartpole::{CartPole, CartPoleParams, KinematicsIntegrator};
 
@@ -258,7 +259,7 @@ struct Lanes {
     theta: Vec<f64>,
     theta_dot: Vec<f64>,
     elapsed: Vec<u64>,
-    rngs: Vec<Rng>,
+    rngs: Vec<Generator>,
     obs: Vec<f32>,
     rewards: Vec<f64>,
     statuses: Vec<Status>,
@@ -278,7 +279,7 @@ struct LanesMut<'a> {
     theta: &'a mut [f64],
     theta_dot: &'a mut [f64],
     elapsed: &'a mut [u64],
-    rngs: &'a mut [Rng],
+    rngs: &'a mut [Generator],
     obs: &'a mut [f32],
     rewards: &'a mut [f64],
     statuses: &'a mut [Status],
@@ -304,7 +305,7 @@ impl Lanes {
             theta_dot: vec![0.0; m],
             elapsed: vec![0; m],
             // The scalar env's stream before its first seeded reset.
-            rngs: vec![Rng::seed_from_u64(0); m],
+            rngs: vec![Generator::unseeded(); m],
             obs: vec![0.0; n * 4 + PAD],
             rewards: vec![0.0; m],
             statuses: vec![Status::Running; m],
@@ -329,7 +330,7 @@ impl Lanes {
         fn line<T>(v: &mut Vec<T>) -> *mut T {
             let p = v.as_mut_ptr();
             // `PAD` elements of at least one byte cover any offset to the next line; when no
-            // offset reaches one (usize::MAX, e.g. the 32-byte Rng at 16 mod 64) stay put.
+            // offset reaches one (usize::MAX, e.g. a 16-byte-aligned generator at 16 mod 64) stay put.
             let off = match p.align_offset(64) {
                 o if o <= PAD => o,
                 _ => 0,
@@ -392,10 +393,10 @@ impl<'a> LanesMut<'a> {
     #[inline(always)]
     fn reset_env(&mut self, j: usize) {
         let r = &mut self.rngs[j];
-        self.x[j] = r.uniform_range(RESET_LOW, RESET_HIGH);
-        self.x_dot[j] = r.uniform_range(RESET_LOW, RESET_HIGH);
-        self.theta[j] = r.uniform_range(RESET_LOW, RESET_HIGH);
-        self.theta_dot[j] = r.uniform_range(RESET_LOW, RESET_HIGH);
+        self.x[j] = r.uniform(RESET_LOW, RESET_HIGH);
+        self.x_dot[j] = r.uniform(RESET_LOW, RESET_HIGH);
+        self.theta[j] = r.uniform(RESET_LOW, RESET_HIGH);
+        self.theta_dot[j] = r.uniform(RESET_LOW, RESET_HIGH);
         self.elapsed[j] = 0;
         let o = &mut self.obs[j * 4..j * 4 + 4];
         o[0] = self.x[j] as f32;
@@ -432,7 +433,7 @@ struct RawLanes {
     theta: *mut f64,
     theta_dot: *mut f64,
     elapsed: *mut u64,
-    rngs: *mut Rng,
+    rngs: *mut Generator,
     obs: *mut f32,
     rewards: *mut f64,
     statuses: *mut Status,
@@ -764,7 +765,7 @@ impl CartPoleVec {
         let mut l = self.lanes_mut();
         for i in 0..l.len() {
             if let Some(s) = seed(i) {
-                l.rngs[i] = Rng::seed_from_u64(s);
+                l.rngs[i] = Generator::new(u128::from(s));
             }
             l.reset_env(i);
         }
@@ -1253,6 +1254,7 @@ impl VectorEnv for CartPoleVec {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rlforge_core::Rng;
     use crate::registry::{MakeOptions, make_typed};
     use rlforge_core::SyncVectorEnv;
 

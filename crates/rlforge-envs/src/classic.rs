@@ -5,15 +5,13 @@
 use std::fmt::Debug;
 
 use rlforge_core::error::check_len;
+use rlforge_core::numpy_random::Generator;
 use rlforge_core::{
-    ActionRef, CoreError, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo, ValueSource,
+    ActionRef, CoreError, Env, Info, Render, RenderMode, Space, Status, StepInfo, ValueSource,
 };
 
 use crate::error::EnvsError;
 use crate::render::RgbFrame;
-
-/// Seed of the stream an env uses before its first seeded reset.
-const DEFAULT_SEED: u64 = 0;
 
 /// The render modes of every classic-control env.
 const RGB_ONLY: &[RenderMode] = &[RenderMode::RgbArray];
@@ -47,13 +45,13 @@ pub trait Dynamics: Clone + Debug + Send {
     }
 
     /// Draws the start state from `rng` (the body of Gymnasium's `reset` after seeding).
-    fn reset(&mut self, rng: &mut Rng, bounds: (f64, f64));
+    fn reset(&mut self, rng: &mut Generator, bounds: (f64, f64));
 
     /// Advances one step and returns `(reward, terminated)`. `rng` is the env's stream (for
     /// Acrobot's torque noise); `terminated_before` says whether an earlier step of this
     /// episode already terminated (Gymnasium's `steps_beyond_terminated`, which CartPole's
     /// reward reads).
-    fn step(&mut self, action: Self::Action, rng: &mut Rng, terminated_before: bool)
+    fn step(&mut self, action: Self::Action, rng: &mut Generator, terminated_before: bool)
     -> (f64, bool);
 
     /// The observation of the current state.
@@ -73,7 +71,8 @@ pub struct Spaces {
 }
 
 /// A [`Dynamics`] as an [`Env`] with Gymnasium's semantics: `reset(seed)` reseeds the env's
-/// own [`Rng`] (a fixed default stream until then) and draws the start state from it,
+/// own NumPy [`Generator`] exactly as Gymnasium's `np_random(seed)` does
+/// ([`Generator::unseeded`] until then) and draws the start state from it,
 /// `step` checks the observation buffer and the action before touching the state, and the
 /// only render mode is `rgb_array`. No time limit: use [`make`](crate::make) or wrap it in a
 /// `TimeLimit`. [`CartPole`](crate::CartPole) and the other classic-control types are
@@ -83,7 +82,7 @@ pub struct ClassicControl<D: Dynamics> {
     /// The physics; set `dynamics.state` to start from a chosen state.
     pub dynamics: D,
     reset_bounds: (f64, f64),
-    rng: Rng,
+    rng: Generator,
     /// Whether a step of the current episode has terminated.
     terminated: bool,
     observation_space: Space,
@@ -110,7 +109,7 @@ impl<D: Dynamics> ClassicControl<D> {
         Ok(Self {
             dynamics,
             reset_bounds: D::RESET_BOUNDS,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            rng: Generator::unseeded(),
             terminated: false,
             observation_space: spaces.observation,
             action_space: spaces.action,
@@ -161,7 +160,7 @@ impl<D: Dynamics> Env for ClassicControl<D> {
     ) -> rlforge_core::error::Result<()> {
         check_len("observation", obs.len(), D::Observation::LEN)?;
         if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
+            self.rng = Generator::new(u128::from(seed));
         }
         self.dynamics.reset(&mut self.rng, self.reset_bounds);
         self.terminated = false;

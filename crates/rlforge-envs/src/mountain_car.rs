@@ -1,7 +1,8 @@
 //! MountainCar-v0 (Moore 1990), numerically identical to Gymnasium 1.x
 //! `gymnasium/envs/classic_control/mountain_car.py`.
 
-use rlforge_core::{Rng, Space};
+use rlforge_core::Space;
+use rlforge_core::numpy_random::Generator;
 
 use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
@@ -156,12 +157,12 @@ impl Dynamics for MountainCarDynamics {
         Ok((Self::new(params), spaces))
     }
 
-    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
-        self.state = [rng.uniform_range(low, high), 0.0];
+    fn reset(&mut self, rng: &mut Generator, (low, high): (f64, f64)) {
+        self.state = [rng.uniform(low, high), 0.0];
     }
 
     #[inline]
-    fn step(&mut self, action: i64, _rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+    fn step(&mut self, action: i64, _rng: &mut Generator, _terminated_before: bool) -> (f64, bool) {
         (-1.0, self.step_dynamics(action))
     }
 

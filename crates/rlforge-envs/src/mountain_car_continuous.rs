@@ -14,7 +14,8 @@
 //! implementation already drifts by 1e-10 on the third step of a trace episode. The reward
 //! uses the *unclipped* action, like Gymnasium.
 
-use rlforge_core::{Rng, Space};
+use rlforge_core::Space;
+use rlforge_core::numpy_random::Generator;
 
 use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
@@ -267,14 +268,14 @@ impl Dynamics for MountainCarContinuousDynamics {
         Ok((Self::new(params), spaces))
     }
 
-    fn reset(&mut self, rng: &mut Rng, (low, high): (f64, f64)) {
+    fn reset(&mut self, rng: &mut Generator, (low, high): (f64, f64)) {
         // np.array([self.np_random.uniform(low=low, high=high), 0]): a float64 state.
-        self.state = [rng.uniform_range(low, high), 0.0];
+        self.state = [rng.uniform(low, high), 0.0];
         self.state_is_f32 = false;
     }
 
     #[inline]
-    fn step(&mut self, action: f32, _rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+    fn step(&mut self, action: f32, _rng: &mut Generator, _terminated_before: bool) -> (f64, bool) {
         self.step_dynamics(action)
     }
 

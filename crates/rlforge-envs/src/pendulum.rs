@@ -7,7 +7,8 @@
 
 use std::f64::consts::PI;
 
-use rlforge_core::{Rng, Space};
+use rlforge_core::Space;
+use rlforge_core::numpy_random::Generator;
 
 use crate::classic::{self, ClassicControl, Dynamics, Spaces};
 use crate::error::EnvsError;
@@ -170,16 +171,16 @@ impl Dynamics for PendulumDynamics {
         classic::check_reset_bounds(Self::NAME, -y_init.abs(), y_init.abs())
     }
 
-    fn reset(&mut self, rng: &mut Rng, (x_init, y_init): (f64, f64)) {
+    fn reset(&mut self, rng: &mut Generator, (x_init, y_init): (f64, f64)) {
         // high = [x_init, y_init]; low = -high; self.np_random.uniform(low=low, high=high)
-        let th = rng.uniform_range(-x_init, x_init);
-        let thdot = rng.uniform_range(-y_init, y_init);
+        let th = rng.uniform(-x_init, x_init);
+        let thdot = rng.uniform(-y_init, y_init);
         self.state = [th, thdot];
         self.last_u = None;
     }
 
     #[inline]
-    fn step(&mut self, u: f32, _rng: &mut Rng, _terminated_before: bool) -> (f64, bool) {
+    fn step(&mut self, u: f32, _rng: &mut Generator, _terminated_before: bool) -> (f64, bool) {
         (self.step_dynamics(u), false)
     }
 

@@ -3,10 +3,13 @@
 //!
 //! # Semantics
 //! * The state is an index into an [`Mdp`]. `reset` draws it from the model's start
-//!   distribution with the env's [`Rng`]; `step` looks up the (state, action) row and samples
-//!   a successor with [`Mdp::sample`] (one uniform draw and a scan of the row, as Gymnasium's
-//!   `categorical_sample` does). Entering a terminal state ends the episode with
-//!   [`Status::Terminated`].
+//!   distribution and `step` draws a successor of the (state, action) row, both as
+//!   Gymnasium's `categorical_sample` does: one `random()` from the env's NumPy
+//!   [`Generator`] and the first index whose running sum (`np.cumsum`) exceeds it, index 0
+//!   if none does. The successors are scanned in the order of Gymnasium's `P[s][a]` lists
+//!   for FrozenLake, CliffWalking and rainy Taxi (duplicates and zero-probability entries
+//!   included), in the model's order (by next state) for other models. Entering a terminal
+//!   state ends the episode with [`Status::Terminated`].
 //! * Observations ([`ObsEncoding`]): the state index (`Discrete(S)`, Gymnasium's encoding),
 //!   a one-hot `Box(0, 1, (S,))`, or the grid cell `(row, col)` of a grid world as a `Box` or
 //!   a `MultiDiscrete([rows, cols])`.
@@ -20,24 +23,25 @@
 //! The dynamics equal Gymnasium 1.4's `env.unwrapped.P` tables: FrozenLake and CliffWalking
 //! come from the grid presets of `rlforge_mdp::grid`, Taxi is rebuilt here from the rules of
 //! `gymnasium/envs/toy_text/taxi.py` (`_build_dry_transitions`); the integration test
-//! `tests/toy_text.rs` compares every row with the committed Gymnasium dumps. Random streams
-//! are rlforge's PCG64, not NumPy's, so sampled episodes differ from Gymnasium's.
+//! `tests/toy_text.rs` compares every row with the committed Gymnasium dumps. The random
+//! streams are Gymnasium's too: the env's generator is `np_random(seed)`
+//! ([`Generator::unseeded`] before the first seeded reset), and every reset and step draws
+//! what Gymnasium's does, so seeded episodes equal Gymnasium's
+//! (`tests/gymnasium_episodes.rs`).
 
 use std::fmt::Write as _;
 use std::sync::Arc;
 
 use rlforge_core::error::check_len;
 use rlforge_core::{
-    ActionRef, CoreError, Env, Info, Render, RenderMode, Rng, Space, Status, StepInfo,
+    ActionRef, CoreError, Env, Info, Render, RenderMode, Space, Status, StepInfo,
 };
-use rlforge_mdp::grid::{CellKind, GridWorld};
+use rlforge_core::numpy_random::Generator;
+use rlforge_mdp::grid::{CellKind, Direction, GridWorld, Slip};
 use rlforge_mdp::{Mdp, MdpBuilder, MdpError};
 
 use crate::error::EnvsError;
 use crate::render::{GridPalette, RgbFrame, render_grid, render_taxi_frame};
-
-/// Seed of the stream an env uses before its first seeded reset.
-const DEFAULT_SEED: u64 = 0;
 
 const ANSI_ONLY: &[RenderMode] = &[RenderMode::Ansi];
 const ANSI_AND_RGB: &[RenderMode] = &[RenderMode::Ansi, RenderMode::RgbArray];
@@ -82,7 +86,9 @@ pub struct MdpEnv {
     name: String,
     state: usize,
     last_action: Option<usize>,
-    rng: Rng,
+    rng: Generator,
+    /// The successor lists `categorical_sample` scans.
+    sampler: Arc<Categorical>,
     /// Taxi's `fickle_passenger` option, if on.
     fickle: Option<Fickle>,
     observation_space: Space,
@@ -124,6 +130,130 @@ impl Default for TaxiOptions {
     }
 }
 
+/// Gymnasium's `categorical_sample(probs, np_random)`: `argmax(cumsum(probs) > random())`,
+/// over running sums already taken; index 0 when no sum exceeds the draw (NumPy's `argmax`
+/// of all-false), as round-off below 1 can make happen.
+#[inline]
+fn categorical_index(cumsum: impl Iterator<Item = f64>, rng: &mut Generator) -> usize {
+    let u = rng.random();
+    cumsum.enumerate().find(|&(_, c)| c > u).map_or(0, |(i, _)| i)
+}
+
+/// One entry of a Gymnasium `P[s][a]` list: the running sum of the probabilities up to and
+/// including it, the next state and the reward.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Outcome {
+    cumsum: f64,
+    next: usize,
+    reward: f64,
+}
+
+/// The successor lists that [`MdpEnv`] samples from, indexed by model row, in Gymnasium's
+/// order where the env is one of Gymnasium's; and the running sums of the start
+/// distribution (`initial_state_distrib`, all states in index order).
+#[derive(Debug, PartialEq)]
+struct Categorical {
+    rows: Vec<Box<[Outcome]>>,
+    start: Box<[f64]>,
+}
+
+impl Categorical {
+    /// Lists from `order(s, a)`, the `(probability, next)` entries of Gymnasium's list, or
+    /// the model's own successors where it gives `None`; rewards come from the model's
+    /// `r(s, a, s')`.
+    fn build(
+        mdp: &Mdp,
+        order: impl Fn(usize, usize) -> Option<Vec<(f64, usize)>>,
+    ) -> Categorical {
+        let mut rows = vec![Box::default(); mdp.n_rows()];
+        for s in 0..mdp.n_states() {
+            for a in mdp.actions(s).collect::<Vec<_>>() {
+                let Some(row) = mdp.row(s, a) else { continue };
+                let succ = mdp.successors(row);
+                let entries =
+                    order(s, a).unwrap_or_else(|| succ.iter().map(|&(n, p, _)| (p, n)).collect());
+                let mut acc = 0.0;
+                rows[row] = entries
+                    .into_iter()
+                    .map(|(p, next)| {
+                        acc += p;
+                        let reward = succ
+                            .iter()
+                            .find(|e| e.0 == next)
+                            .map_or(0.0, |e| e.2);
+                        Outcome {
+                            cumsum: acc,
+                            next,
+                            reward,
+                        }
+                    })
+                    .collect();
+            }
+        }
+        let mut acc = 0.0;
+        let start = mdp
+            .start()
+            .iter()
+            .map(|&p| {
+                acc += p;
+                acc
+            })
+            .collect();
+        Categorical { rows, start }
+    }
+
+    /// The start state.
+    fn sample_start(&self, rng: &mut Generator) -> usize {
+        categorical_index(self.start.iter().copied(), rng)
+    }
+
+    /// `(next, reward)` of `row`.
+    fn sample(&self, row: usize, rng: &mut Generator) -> (usize, f64) {
+        let list = &self.rows[row];
+        let i = categorical_index(list.iter().map(|o| o.cumsum), rng);
+        list.get(i).map_or((0, 0.0), |o| (o.next, o.reward))
+    }
+}
+
+/// Gymnasium's `P[s][a]` list of a slippery FrozenLake or CliffWalking grid: the three
+/// directions `(a - 1) % 4, a, (a + 1) % 4` in the env's own action numbering (FrozenLake:
+/// left, down, right, up, so clockwise first; CliffWalking: up, right, down, left, so
+/// counter-clockwise first), each landing where a slip-free move would.
+fn slippery_grid_order(
+    grid: &GridWorld,
+    still: &GridWorld,
+    style: &TextStyle,
+    s: usize,
+    a: usize,
+) -> Option<Vec<(f64, usize)>> {
+    let Slip::Perpendicular { .. } = grid.slip() else {
+        return None;
+    };
+    let dir = grid.action_direction(a)?;
+    let probs = grid.slip().probabilities(dir);
+    let (first, last) = match style {
+        TextStyle::FrozenLake => (dir.clockwise(), dir.counter_clockwise()),
+        TextStyle::CliffWalking => (dir.counter_clockwise(), dir.clockwise()),
+        _ => return None,
+    };
+    let land = |d: Direction| -> Option<usize> {
+        let t = still.transitions(s, still.action_of(d)).ok()?;
+        (t.len() == 1).then(|| t[0].0)
+    };
+    [first, dir, last]
+        .into_iter()
+        .map(|d| {
+            // cliffwalking.py: `1 / len(deltas)` for all three; frozen_lake.py:
+            // `success_rate` for the intended move, `(1 - success_rate) / 2` for the others.
+            let p = match style {
+                TextStyle::CliffWalking => 1.0 / 3.0,
+                _ => probs[d.index()],
+            };
+            Some((p, land(d)?))
+        })
+        .collect()
+}
+
 fn mdp_error(name: &str, e: MdpError) -> EnvsError {
     EnvsError::InvalidParam {
         id: name.to_owned(),
@@ -143,6 +273,7 @@ impl MdpEnv {
     pub fn from_arc(mdp: Arc<Mdp>) -> Result<Self, EnvsError> {
         let observation_space = Space::discrete(mdp.n_states() as u64)?;
         let action_space = Space::discrete(mdp.n_actions() as u64)?;
+        let sampler = Arc::new(Categorical::build(&mdp, |_, _| None));
         Ok(Self {
             mdp,
             grid: None,
@@ -151,7 +282,8 @@ impl MdpEnv {
             name: "MdpEnv".to_owned(),
             state: 0,
             last_action: None,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            rng: Generator::unseeded(),
+            sampler,
             fickle: None,
             observation_space,
             action_space,
@@ -206,6 +338,13 @@ impl MdpEnv {
         let mut env = Self::from_grid(&grid)?;
         env.style = style;
         env.name = name.to_owned();
+        if grid.slip() != Slip::None {
+            let still = grid.clone().with_slip(Slip::None)?;
+            let style = env.style.clone();
+            env.sampler = Arc::new(Categorical::build(&env.mdp, |s, a| {
+                slippery_grid_order(&grid, &still, &style, s, a)
+            }));
+        }
         Ok(env)
     }
 
@@ -239,6 +378,17 @@ impl MdpEnv {
         }
         let rainy = opts.is_rainy.then_some(opts.rainy_probability);
         let mut env = Self::new(taxi_mdp_with(rainy).map_err(|e| mdp_error("Taxi-v4", e))?)?;
+        if let Some(p) = rainy {
+            env.sampler = Arc::new(Categorical::build(&env.mdp, |s, a| {
+                let (row, col, pass, dest) = taxi_decode(s);
+                Some(
+                    taxi_rainy_transitions(row, col, pass, dest, a, p)
+                        .into_iter()
+                        .map(|(q, next, _, _)| (q, next))
+                        .collect(),
+                )
+            }));
+        }
         env.style = TextStyle::Taxi;
         env.name = "Taxi-v4".to_owned();
         env.fickle = opts.fickle_passenger.then_some(Fickle {
@@ -526,13 +676,13 @@ impl Env for MdpEnv {
             self.observation_space.buffer_len(),
         )?;
         if let Some(seed) = seed {
-            self.rng = Rng::seed_from_u64(seed);
+            self.rng = Generator::new(u128::from(seed));
         }
-        self.state = self.mdp.sample_start(&mut self.rng);
+        self.state = self.sampler.sample_start(&mut self.rng);
         self.last_action = None;
         if let Some(f) = &mut self.fickle {
             // taxi.py: `self.np_random.random() < self.fickle_probability`, after the start.
-            f.armed = self.rng.uniform() < f.probability;
+            f.armed = self.rng.random() < f.probability;
         }
         self.write_obs(obs)
     }
@@ -558,7 +708,9 @@ impl Env for MdpEnv {
         }
         let a = a as usize;
         if self.mdp.is_terminal(self.state) {
-            // Gymnasium's toy-text terminal states loop on themselves with reward 0.
+            // Gymnasium's toy-text terminal states loop on themselves with reward 0; their
+            // one-entry `P[s][a]` list still costs `categorical_sample` its draw.
+            self.rng.random();
             self.last_action = Some(a);
             self.write_obs(obs)?;
             return Ok(StepInfo::new(0.0, Status::Terminated));
@@ -573,7 +725,7 @@ impl Env for MdpEnv {
                 ),
             });
         };
-        let (mut next, reward) = self.mdp.sample(row, &mut self.rng);
+        let (mut next, reward) = self.sampler.sample(row, &mut self.rng);
         if let Some(f) = &mut self.fickle {
             // taxi.py `step`: the first move with the passenger aboard may change the
             // destination, uniformly among the other three.
@@ -582,7 +734,8 @@ impl Env for MdpEnv {
             if f.armed && p0 == 4 && (r1, c1) != (r0, c0) {
                 f.armed = false;
                 let others: Vec<usize> = (0..4).filter(|&d| d != d0).collect();
-                next = taxi_encode(r1, c1, p1, others[self.rng.below(3) as usize]);
+                // `np_random.choice(others)` draws `integers(0, 3)`.
+                next = taxi_encode(r1, c1, p1, others[self.rng.integers_below(3) as usize]);
             }
         }
         self.state = next;

@@ -15,7 +15,7 @@ pub mod broken;
 
 use crate::env::{ActionRef, Env, Info, Render, RenderMode, Status, StepInfo};
 use crate::error::{CoreError, Result, check_len};
-use crate::rng::Rng;
+use crate::numpy_random::Generator;
 use crate::space::{BoxSpace, Dtype, Space};
 
 /// Seed of the stream an env uses before its first `reset(Some(seed))`.
@@ -31,9 +31,9 @@ fn config_error(field: &'static str, value: impl ToString, expected: &'static st
 
 /// Reseeds `rng` if `seed` is given (the Gymnasium `reset(seed=...)` contract).
 #[inline]
-pub fn reseed(rng: &mut Rng, seed: Option<u64>) {
+pub fn reseed(rng: &mut Generator, seed: Option<u64>) {
     if let Some(s) = seed {
-        *rng = Rng::seed_from_u64(s);
+        *rng = Generator::new(u128::from(s));
     }
 }
 
@@ -48,7 +48,7 @@ pub struct IdentityEnv {
     ep_length: u64,
     state: i64,
     t: u64,
-    rng: Rng,
+    rng: Generator,
 }
 
 impl IdentityEnv {
@@ -63,7 +63,7 @@ impl IdentityEnv {
             ep_length,
             state: 0,
             t: 0,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            rng: Generator::new(u128::from(DEFAULT_SEED)),
         })
     }
 
@@ -84,7 +84,7 @@ impl Env for IdentityEnv {
         check_len("observation", obs.len(), 1)?;
         reseed(&mut self.rng, seed);
         self.t = 0;
-        self.state = self.rng.below(self.n) as i64;
+        self.state = self.rng.integers_below(self.n) as i64;
         obs[0] = self.state as f32;
         Ok(())
     }
@@ -102,7 +102,7 @@ impl Env for IdentityEnv {
             0.0
         };
         self.t += 1;
-        self.state = self.rng.below(self.n) as i64;
+        self.state = self.rng.integers_below(self.n) as i64;
         obs[0] = self.state as f32;
         Ok(StepInfo::new(
             reward,
@@ -134,7 +134,7 @@ pub struct IdentityEnvBox {
     ep_length: u64,
     state: Vec<f32>,
     t: u64,
-    rng: Rng,
+    rng: Generator,
 }
 
 impl IdentityEnvBox {
@@ -160,7 +160,7 @@ impl IdentityEnvBox {
             ep_length,
             state: vec![0.0; dim],
             t: 0,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            rng: Generator::new(u128::from(DEFAULT_SEED)),
         })
     }
 
@@ -294,7 +294,7 @@ pub struct NanEnv {
     k: u64,
     target: NanTarget,
     t: u64,
-    rng: Rng,
+    rng: Generator,
 }
 
 impl NanEnv {
@@ -309,7 +309,7 @@ impl NanEnv {
             k,
             target,
             t: 0,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            rng: Generator::new(u128::from(DEFAULT_SEED)),
         })
     }
 }
@@ -325,7 +325,7 @@ impl Env for NanEnv {
         check_len("observation", obs.len(), 1)?;
         reseed(&mut self.rng, seed);
         self.t = 0;
-        obs[0] = self.rng.uniform_f32();
+        obs[0] = self.rng.random_f32();
         Ok(())
     }
     fn step_into(
@@ -337,7 +337,7 @@ impl Env for NanEnv {
         check_len("observation", obs.len(), 1)?;
         self.act_space.check_action(action)?;
         self.t += 1;
-        obs[0] = self.rng.uniform_f32();
+        obs[0] = self.rng.random_f32();
         let mut reward = 1.0;
         if self.t >= self.k {
             match self.target {
@@ -370,7 +370,7 @@ pub struct TwoStateMdp {
     space: Space,
     p: f64,
     state: usize,
-    rng: Rng,
+    rng: Generator,
 }
 
 impl TwoStateMdp {
@@ -383,7 +383,7 @@ impl TwoStateMdp {
             space: Space::discrete(2)?,
             p,
             state: 0,
-            rng: Rng::seed_from_u64(DEFAULT_SEED),
+            rng: Generator::new(u128::from(DEFAULT_SEED)),
         })
     }
 
@@ -441,7 +441,7 @@ impl Env for TwoStateMdp {
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32], _info: &mut Info) -> Result<()> {
         check_len("observation", obs.len(), 1)?;
         reseed(&mut self.rng, seed);
-        self.state = self.rng.index(2);
+        self.state = self.rng.integers_below(2) as usize;
         obs[0] = self.state as f32;
         Ok(())
     }
@@ -455,7 +455,7 @@ impl Env for TwoStateMdp {
         self.space.check_action(action)?;
         let a = action.discrete()? as usize;
         let reward = Self::reward(self.state);
-        let to_intended = self.rng.bernoulli(self.p);
+        let to_intended = self.rng.random() < self.p;
         self.state = if to_intended { a } else { 1 - a };
         obs[0] = self.state as f32;
         Ok(StepInfo::new(reward, Status::Running))

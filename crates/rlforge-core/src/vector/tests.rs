@@ -1,5 +1,6 @@
 use super::*;
 use crate::env::{ActionRef, Info, StepInfo};
+use crate::numpy_random::Generator;
 use crate::rng::Rng;
 use crate::testing::{IdentityEnv, reseed};
 use crate::wrappers::TimeLimit;
@@ -59,7 +60,7 @@ struct WalkEnv {
     obs_space: Space,
     act_space: Space,
     x: [f32; 2],
-    rng: Rng,
+    rng: Generator,
 }
 
 impl WalkEnv {
@@ -68,7 +69,7 @@ impl WalkEnv {
             obs_space: Space::box_uniform(-2.0, 2.0, &[2]).unwrap(),
             act_space: Space::box_uniform(-1.0, 1.0, &[2]).unwrap(),
             x: [0.0; 2],
-            rng: Rng::seed_from_u64(0),
+            rng: Generator::unseeded(),
         }
     }
 }
@@ -83,8 +84,8 @@ impl Env for WalkEnv {
     fn reset_into(&mut self, seed: Option<u64>, obs: &mut [f32], info: &mut Info) -> Result<()> {
         reseed(&mut self.rng, seed);
         self.x = [
-            self.rng.uniform_range(-0.5, 0.5) as f32,
-            self.rng.uniform_range(-0.5, 0.5) as f32,
+            self.rng.uniform(-0.5, 0.5) as f32,
+            self.rng.uniform(-0.5, 0.5) as f32,
         ];
         obs.copy_from_slice(&self.x);
         info.insert("reset", true);
@@ -99,7 +100,7 @@ impl Env for WalkEnv {
         self.act_space.check_action(a)?;
         let a = a.continuous()?;
         for i in 0..2 {
-            self.x[i] += 0.2 * a[i] + 0.1 * self.rng.normal() as f32;
+            self.x[i] += 0.2 * a[i] + 0.1 * self.rng.standard_normal() as f32;
         }
         obs.copy_from_slice(&self.x);
         let out = self.x.iter().any(|v| v.abs() > 1.0);
