@@ -158,29 +158,25 @@ struct Categorical {
 }
 
 impl Categorical {
-    /// Lists from `order(s, a)`, the `(probability, next)` entries of Gymnasium's list, or
-    /// the model's own successors where it gives `None`; rewards come from the model's
-    /// `r(s, a, s')`.
+    /// Lists from `order(s, a)`, the `(probability, next, reward)` entries of Gymnasium's
+    /// list, or the model's own successors where it gives `None`.
     fn build(
         mdp: &Mdp,
-        order: impl Fn(usize, usize) -> Option<Vec<(f64, usize)>>,
+        order: impl Fn(usize, usize) -> Option<Vec<(f64, usize, f64)>>,
     ) -> Categorical {
         let mut rows = vec![Box::default(); mdp.n_rows()];
         for s in 0..mdp.n_states() {
             for a in mdp.actions(s).collect::<Vec<_>>() {
                 let Some(row) = mdp.row(s, a) else { continue };
-                let succ = mdp.successors(row);
-                let entries =
-                    order(s, a).unwrap_or_else(|| succ.iter().map(|&(n, p, _)| (p, n)).collect());
+                let entries = order(s, a).unwrap_or_else(|| {
+                    let succ = mdp.successors(row);
+                    succ.into_iter().map(|(n, p, r)| (p, n, r)).collect()
+                });
                 let mut acc = 0.0;
                 rows[row] = entries
                     .into_iter()
-                    .map(|(p, next)| {
+                    .map(|(p, next, reward)| {
                         acc += p;
-                        let reward = succ
-                            .iter()
-                            .find(|e| e.0 == next)
-                            .map_or(0.0, |e| e.2);
                         Outcome {
                             cumsum: acc,
                             next,
@@ -225,7 +221,7 @@ fn slippery_grid_order(
     style: &TextStyle,
     s: usize,
     a: usize,
-) -> Option<Vec<(f64, usize)>> {
+) -> Option<Vec<(f64, usize, f64)>> {
     let Slip::Perpendicular { .. } = grid.slip() else {
         return None;
     };
@@ -236,9 +232,11 @@ fn slippery_grid_order(
         TextStyle::CliffWalking => (dir.counter_clockwise(), dir.clockwise()),
         _ => return None,
     };
-    let land = |d: Direction| -> Option<usize> {
+    // The slip-free move's one outcome `(next, reward)`: the same next state can come with
+    // different rewards (CliffWalking's start: staying, -1, or the cliff, -100).
+    let land = |d: Direction| -> Option<(usize, f64)> {
         let t = still.transitions(s, still.action_of(d)).ok()?;
-        (t.len() == 1).then(|| t[0].0)
+        (t.len() == 1).then(|| (t[0].0, t[0].2))
     };
     [first, dir, last]
         .into_iter()
@@ -249,7 +247,8 @@ fn slippery_grid_order(
                 TextStyle::CliffWalking => 1.0 / 3.0,
                 _ => probs[d.index()],
             };
-            Some((p, land(d)?))
+            let (next, reward) = land(d)?;
+            Some((p, next, reward))
         })
         .collect()
 }
@@ -384,7 +383,7 @@ impl MdpEnv {
                 Some(
                     taxi_rainy_transitions(row, col, pass, dest, a, p)
                         .into_iter()
-                        .map(|(q, next, _, _)| (q, next))
+                        .map(|(q, next, r, _)| (q, next, r))
                         .collect(),
                 )
             }));

@@ -1,7 +1,7 @@
 //! Pins the whole `Env` stream of each classic-control env — seeded and unseeded resets
 //! (the RNG draw order), random actions, rewards, statuses, stepping past termination and
-//! Acrobot's torque noise — to a hash recorded before the envs shared one `Env` shell, so a
-//! refactor of the plumbing cannot change a bit of it.
+//! Acrobot's torque noise — to a hash, so a refactor of the plumbing cannot change a bit
+//! of it. Whether the streams are Gymnasium's is `gymnasium_episodes.rs`'s question.
 
 use rlforge_core::{ActionRef, Env, Rng};
 use rlforge_envs::acrobot::AcrobotParams;
@@ -106,19 +106,21 @@ fn env_streams_are_unchanged() {
             3000,
         ),
     ];
-    // Recorded at 3103060, where each env had its own `Env` implementation.
+    // Re-recorded when the envs switched to Gymnasium's NumPy streams (the stream each env
+    // draws from changed; the physics did not). Earlier values, recorded at 3103060 where
+    // each env had its own `Env` implementation, pinned rlforge's PCG64 streams.
     let want: [u64; 11] = [
-        0xc857bca9b0889256,
-        0xd9ef7afd8eb5460f,
-        0xe058d80e20cae29b,
-        0x07a6d34acc97a957,
-        0x2ee87213d4ce9bb3,
-        0x3a3571804bfaacd7,
-        0x6ce482600831d59c,
-        0xd2236e073bcf3573,
-        0x707e98b96c345b88,
-        0x666faae0c69267d3,
-        0xf9dbbd731b132c71,
+        0x131583ea92aada2c,
+        0x04eed6c96fcc8b25,
+        0xe10a0fa26c094fba,
+        0x5194b04c74b02ae0,
+        0x02aac6ba56e9b374,
+        0x24745cb378ef073d,
+        0x6005f922822fe669,
+        0xeeedd1613708b38c,
+        0x6d57ae3ce8182689,
+        0x147913cdc93dd978,
+        0x524b56b4181e2e44,
     ];
     assert_eq!(got, want, "{got:#018x?}");
 }
