@@ -90,7 +90,24 @@ def cycle(actions):
     return policy
 
 
+def taxi_greedy():
+    """Greedy on Q* of plain Taxi (value iteration on Taxi-v4's own `P`): picks up and
+    delivers the passenger, so fickle destinations change and episodes terminate."""
+    P = gym.make("Taxi-v4").unwrapped.P
+    q = np.zeros((500, 6))
+    for _ in range(200):
+        v = q.max(axis=1)
+        q = np.array([[sum(p * (r + (0.0 if t else 0.99 * v[s2])) for p, s2, r, t in P[s][a])
+                       for a in range(6)] for s in range(500)])
+
+    def policy(obs):
+        return int(np.argmax(q[int(obs)]))
+
+    return policy
+
+
 SCRIPTS = {
+    "taxi_greedy": taxi_greedy(),
     "cartpole_push": cartpole_push,
     "mountain_car_pump": mountain_car_pump,
     "mountain_car_continuous_pump": mountain_car_continuous_pump,
@@ -163,7 +180,14 @@ ENVS = [
         (SPACE, 13, [(0, 120), (None, 60), (7, 60)], None),
         (SCRIPT, None, [(19, 80), (None, 80), (None, 80)], "taxi_tour"),
     ]),
+    ("Taxi-v4", {}, [
+        (SCRIPT, None, [(22, None), (None, None), (None, None)], "taxi_greedy"),
+    ]),
+    ("Taxi-v4", {"is_rainy": True, "fickle_passenger": True}, [
+        (SCRIPT, None, [(23, None), (None, None), (None, None), (None, None)], "taxi_greedy"),
+    ]),
     ("Taxi-v4", {"fickle_passenger": True, "fickle_probability": 1.0}, [
+        (SCRIPT, None, [(24, None), (None, None), (None, None)], "taxi_greedy"),
         (SCRIPT, None, [(20, 60), (None, 60), (None, 60), (None, 60)], "taxi_tour"),
         (SPACE, 14, [(21, 200)], None),
     ]),

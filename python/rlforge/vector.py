@@ -173,8 +173,8 @@ class RlforgeVectorEnv(gymnasium.vector.VectorEnv):  # type: ignore[type-arg]
 
         ``seed``: ``None`` (each env continues its generator's stream), an int (env ``i``
         gets ``seed + i``, as in Gymnasium) or a list of ``num_envs`` ints or ``None``\\ s.
-        rlforge's generator is not NumPy's, so a seed gives other start states than
-        Gymnasium's envs with that seed. ``options`` must be ``None`` or empty: rlforge's
+        The streams are Gymnasium's: a seed gives the start states Gymnasium's envs give
+        for it. ``options`` must be ``None`` or empty: rlforge's
         envs take no reset options (nor Gymnasium's ``reset_mask``, which only the
         ``DISABLED`` autoreset mode needs).
         """

@@ -1,9 +1,9 @@
 """rlforge's CartPole steps equal Gymnasium's CartPole-v1 step for step from the same state.
 
-The two seed their generators differently (rlforge's PCG64 stream is not NumPy's), so the
-test puts both envs in one state: rlforge's reset state (read through `env.state`, the
+Both envs are put in one state: rlforge's reset state (read through `env.state`, the
 float64 physics state) or a chosen one (written through it), copied into Gymnasium's
-`env.unwrapped.state`."""
+`env.unwrapped.state`. (The seeded streams are equal too, so `reset(seed=s)` alone gives both
+the same state: see test_envs.py's `test_seeded_resets_and_episodes_equal_gymnasiums`.)"""
 
 from typing import Callable, List
 

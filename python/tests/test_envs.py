@@ -231,3 +231,34 @@ def test_returned_observations_are_fresh_arrays() -> None:
     a, _ = env.reset(seed=0)
     b, *_ = env.step(1)
     assert not np.shares_memory(a, b)
+
+
+def gymnasium_id(env_id: str) -> str:
+    """The Gymnasium 1.4 id of an rlforge id (Gymnasium 1.4 has only Taxi-v4)."""
+    return "Taxi-v4" if env_id == "Taxi-v3" else env_id
+
+
+def test_seeded_resets_and_episodes_equal_gymnasiums(env_id: str) -> None:
+    """reset(seed=s), reset() and episodes with seeded `action_space` samples give
+    Gymnasium's bits, for every registered id that Gymnasium also has."""
+    gid = gymnasium_id(env_id)
+    if gid not in gymnasium.registry:
+        pytest.skip(f"{env_id} is rlforge's own")
+    for seed in (0, 1, 42, 2**32 + 3):
+        ours, theirs = rlforge.make(env_id), gymnasium.make(gid)
+        for episode in range(3):
+            s = seed if episode != 1 else None  # reset() continues the stream
+            o1, _ = ours.reset(seed=s)
+            o2, _ = theirs.reset(seed=s)
+            assert np.asarray(o1).tobytes() == np.asarray(o2, o1.dtype).tobytes(), (seed, episode)
+            ours.action_space.seed(seed + episode)
+            theirs.action_space.seed(seed + episode)
+            for t in range(60):
+                a1, a2 = ours.action_space.sample(), theirs.action_space.sample()
+                assert np.asarray(a1).tobytes() == np.asarray(a2).tobytes()
+                o1, r1, te1, tr1, _ = ours.step(a1)
+                o2, r2, te2, tr2, _ = theirs.step(a2)
+                assert np.asarray(o1).tobytes() == np.asarray(o2, o1.dtype).tobytes(), (seed, t)
+                assert (float(r1), te1, tr1) == (float(r2), te2, tr2), (seed, t)
+                if te1 or tr1:
+                    break

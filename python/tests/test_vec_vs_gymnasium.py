@@ -2,11 +2,11 @@
 step: observations (bit for bit), rewards, terminated, truncated, and autoreset in both
 modes, including truncation at the time limit.
 
-rlforge's generator (PCG64 streams) is not NumPy's, so CartPole's random start states
-differ between the two for one seed. The Gymnasium envs are therefore wrapped in
-`StartFrom`, which sets `env.unwrapped.state` after each of Gymnasium's resets to the state
-rlforge's env reset to (read through `RlforgeVectorEnv.states`), exactly as
-test_cartpole_vs_gymnasium.py does for one env. The toy-text envs compared below start
+The Gymnasium envs are wrapped in `StartFrom`, which sets `env.unwrapped.state` after each
+of Gymnasium's resets to the state rlforge's env reset to (read through
+`RlforgeVectorEnv.states`), as test_cartpole_vs_gymnasium.py does for one env. Since the
+streams became Gymnasium's that is a no-op check (`test_seeded_vector_resets_equal_gymnasiums`
+compares them without it). The toy-text envs compared below start
 from a fixed state, so they need no help."""
 
 from typing import Any, Callable, Dict, List
@@ -191,3 +191,40 @@ def test_cliff_walking_equals_gymnasium(mode: AutoresetMode) -> None:
     actions[:, 0] = np.tile([0] + [1] * 11 + [2], 10)[:120]  # up, right x 11, down: the goal
     counts = run_toy_text("CliffWalking-v1", mode, actions)
     assert counts["terminated"] >= 4, counts  # the walk reaches the goal again and again
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize(
+    "env_id,kwargs",
+    [
+        ("CartPole-v1", {}),
+        ("MountainCar-v0", {}),
+        ("Acrobot-v1", {}),
+        ("Pendulum-v1", {}),
+        ("MountainCarContinuous-v0", {}),
+        ("FrozenLake-v1", {}),
+        ("CliffWalkingSlippery-v1", {}),
+        ("Taxi-v4", {"is_rainy": True, "fickle_passenger": True}),
+    ],
+)
+def test_seeded_vector_resets_equal_gymnasiums(mode: AutoresetMode, env_id: str, kwargs: Dict[str, Any]) -> None:
+    """With the streams Gymnasium's, env i seeded with seed + i and autoresets continuing
+    its stream give Gymnasium's vector env's bits with no state copied across."""
+    n, steps = 4, 240
+    ours = rlforge.make_vec(env_id, n, autoreset_mode=mode, **kwargs)
+    theirs = gymnasium.make_vec(env_id, n, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, **kwargs)
+    o1, _ = ours.reset(seed=11)
+    o2, _ = theirs.reset(seed=11)
+    assert o1.tobytes() == o2.astype(o1.dtype).tobytes()
+    theirs.action_space.seed(3)
+    ends = 0
+    for t in range(steps):
+        a = theirs.action_space.sample()
+        o1, r1, te1, tr1, _ = ours.step(a)
+        o2, r2, te2, tr2, _ = theirs.step(a)
+        assert o1.tobytes() == o2.astype(o1.dtype).tobytes(), (t, o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(te1, te2)
+        np.testing.assert_array_equal(tr1, tr2)
+        ends += int((te1 | tr1).sum())
+    assert ends > 0 or env_id.startswith(("MountainCar", "Acrobot", "CliffWalking", "Taxi"))

@@ -411,9 +411,10 @@ pub fn unsupported_render_mode(mode: RenderMode, supported: &[RenderMode]) -> Co
 /// * Observations are flat `f32` buffers in the observation space's buffer encoding
 ///   ([`Space::buffer_len`] elements; a `Discrete` observation is its value as one `f32`).
 /// * [`reset_into`](Env::reset_into) with `Some(seed)` reseeds the env's own
-///   [`Rng`](crate::Rng) (`Rng::seed_from_u64(seed)`) so the whole episode stream is a
-///   function of the seed; `None` continues the current stream. An env that has never been
-///   seeded uses a fixed default stream chosen by its constructor (no entropy source).
+///   [`Generator`](crate::numpy_random::Generator) (`Generator::new(seed)`, Gymnasium's
+///   `np_random(seed)`) so the whole episode stream is a function of the seed; `None`
+///   continues the current stream. An env that has never been seeded uses
+///   [`Generator::unseeded`](crate::numpy_random::Generator::unseeded) (no entropy source).
 /// * [`step_into`](Env::step_into) must reject actions outside the action space with
 ///   [`CoreError::ActionOutOfSpace`]/[`CoreError::ActionKind`] (see
 ///   [`Space::check_action`]) and a wrongly sized `obs` with [`CoreError::BufferLength`],

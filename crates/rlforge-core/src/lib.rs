@@ -12,9 +12,14 @@
 //! * **Status.** `step` returns one [`Status`]: `Running`, `Terminated` (a terminal state:
 //!   do not bootstrap) or `Truncated` (cut off, e.g. by [`TimeLimit`](wrappers::TimeLimit):
 //!   bootstrap from the final observation). When both apply, termination wins.
-//! * **Seeding.** Every env owns an [`Rng`]. `reset(Some(seed))` reseeds it, so an episode
-//!   stream is a function of the seed; `reset(None)` continues the stream. A vector env's
-//!   `reset(Some(seed))` seeds env `i` with `seed + i`; its autoresets pass `None`.
+//! * **Seeding.** Every env owns a NumPy-compatible
+//!   [`Generator`](numpy_random::Generator). `reset(Some(seed))` reseeds it as Gymnasium's
+//!   `np_random(seed)` does, so an episode stream is a function of the seed and equals
+//!   Gymnasium's; `reset(None)` continues the stream (before any seeded reset it is
+//!   [`Generator::unseeded`](numpy_random::Generator::unseeded), `np_random(0)`, where
+//!   Gymnasium uses OS entropy). [`Space::sample`] takes the generator that Gymnasium's
+//!   `space.seed(s)` would own. A vector env's `reset(Some(seed))` seeds env `i` with
+//!   `seed + i`; its autoresets pass `None`. Agents draw from rlforge's own [`Rng`].
 //! * **Hot path.** [`Env::step_into`]/[`Env::reset_into`] write into caller buffers and
 //!   return [`StepInfo`] `{ reward, status }`; `step`/`reset` are allocating conveniences.
 //!   [`SyncVectorEnv<E>`](SyncVectorEnv) and [`ThreadedVectorEnv<E>`](ThreadedVectorEnv) are

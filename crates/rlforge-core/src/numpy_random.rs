@@ -386,8 +386,7 @@ impl Generator {
             if idx == 0 {
                 return ZIGGURAT_EXP_R - (-self.random()).ln_1p();
             }
-            if (FE_DOUBLE[idx - 1] - FE_DOUBLE[idx]) * self.random() + FE_DOUBLE[idx] < (-x).exp()
-            {
+            if (FE_DOUBLE[idx - 1] - FE_DOUBLE[idx]) * self.random() + FE_DOUBLE[idx] < (-x).exp() {
                 return x;
             }
             // NumPy recurses; the loop draws the same values.

@@ -1,7 +1,9 @@
-//! The one random-number generator of rlforge: PCG64 (XSL-RR 128/64), seeded explicitly.
+//! rlforge's own random-number generator: PCG64 (XSL-RR 128/64), seeded explicitly.
 //!
-//! Every random draw in the workspace goes through [`Rng`], so a run is a function of its
-//! seed. The generator is named after its algorithm (`rand_pcg::Pcg64`), and every derived
+//! Every random draw of the agents, solvers and tools goes through [`Rng`], so a run is a
+//! function of its seed. The env side (env resets and transitions, `Space::sample`) draws
+//! from [`crate::numpy_random::Generator`] instead, because it must reproduce Gymnasium's
+//! NumPy streams; agents need no such match and keep this stream. The generator is named after its algorithm (`rand_pcg::Pcg64`), and every derived
 //! draw (uniform floats, bounded integers, normals) is computed here from raw `u64`s, so the
 //! streams cannot change when an upstream crate changes a sampling algorithm.
 

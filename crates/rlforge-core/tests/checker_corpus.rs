@@ -1,10 +1,10 @@
 //! The checker against a corpus of deliberately broken envs: each bug is caught with its
 //! own exact message, and the correct envs pass with zero findings.
 
+use rlforge_core::numpy_random::Generator;
 use rlforge_core::testing::broken::{BrokenEnv, Bug};
 use rlforge_core::testing::{IdentityEnv, IdentityEnvBox, InfiniteEnv, TwoStateMdp};
 use rlforge_core::wrappers::{RecordEpisodeStatistics, TimeLimit};
-use rlforge_core::numpy_random::Generator;
 use rlforge_core::{Action, CheckOptions, Env, Space, check_env};
 
 /// The action `check_env` samples at step `k` of its reference rollout (seed 123).

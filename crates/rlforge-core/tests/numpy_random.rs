@@ -136,7 +136,9 @@ fn int8_integers_and_float32_randoms_equal_numpys() {
             c["seed"]
         );
         let mut g = Generator::new(seed(c));
-        let got: Vec<u64> = (0..5).map(|_| u64::from(g.random_f32().to_bits())).collect();
+        let got: Vec<u64> = (0..5)
+            .map(|_| u64::from(g.random_f32().to_bits()))
+            .collect();
         let want: Vec<u64> = c["random_f32_bits"]
             .as_array()
             .unwrap()
@@ -156,7 +158,12 @@ fn normal_and_exponential_ziggurats_equal_numpys_bits() {
         assert_eq!(got, u64s(c, "standard_normal_bits"), "seed {}", c["seed"]);
         let mut g = Generator::new(seed(c));
         let got: Vec<u64> = (0..8).map(|_| g.standard_exponential().to_bits()).collect();
-        assert_eq!(got, u64s(c, "standard_exponential_bits"), "seed {}", c["seed"]);
+        assert_eq!(
+            got,
+            u64s(c, "standard_exponential_bits"),
+            "seed {}",
+            c["seed"]
+        );
     }
     let text = include_str!("data/numpy_random.json");
     let v: Value = serde_json::from_str(text).unwrap();
@@ -169,7 +176,10 @@ fn normal_and_exponential_ziggurats_equal_numpys_bits() {
         let max = normal.iter().fold(0.0f64, |m, x| m.max(x.abs()));
         // Beyond the tail start r = 3.654: the base layer's tail branch was taken.
         assert!(max > 3.7, "{max}");
-        assert_eq!(max.to_bits().to_string(), z["normal_max_bits"].as_str().unwrap());
+        assert_eq!(
+            max.to_bits().to_string(),
+            z["normal_max_bits"].as_str().unwrap()
+        );
         assert_eq!(
             fnv1a(&all).to_string(),
             z["normal_then_exponential_fnv1a"].as_str().unwrap(),

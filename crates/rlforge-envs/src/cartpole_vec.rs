@@ -1254,8 +1254,8 @@ impl VectorEnv for CartPoleVec {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rlforge_core::Rng;
     use crate::registry::{MakeOptions, make_typed};
+    use rlforge_core::Rng;
     use rlforge_core::SyncVectorEnv;
 
     fn bits(v: &[f32]) -> Vec<u32> {

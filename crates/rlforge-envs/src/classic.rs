@@ -51,8 +51,12 @@ pub trait Dynamics: Clone + Debug + Send {
     /// Acrobot's torque noise); `terminated_before` says whether an earlier step of this
     /// episode already terminated (Gymnasium's `steps_beyond_terminated`, which CartPole's
     /// reward reads).
-    fn step(&mut self, action: Self::Action, rng: &mut Generator, terminated_before: bool)
-    -> (f64, bool);
+    fn step(
+        &mut self,
+        action: Self::Action,
+        rng: &mut Generator,
+        terminated_before: bool,
+    ) -> (f64, bool);
 
     /// The observation of the current state.
     fn observe(&self) -> Self::Observation;

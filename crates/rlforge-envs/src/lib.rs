@@ -23,8 +23,10 @@
 //! Gymnasium casts them. Against the committed Gymnasium 1.4 / NumPy 2.4 traces
 //! (tests/data/gymnasium, scripts/gen_gymnasium_traces.py) every step of all five envs is
 //! bit-exact, so whole trajectories (500 chaotic Acrobot steps included) are bit-exact too.
-//! Reset states are drawn from [`rlforge_core::Rng`] in Gymnasium's ranges, so they do not
-//! reproduce NumPy's random stream.
+//! Reset states (and Acrobot's torque noise, the toy-text transitions) are drawn from the
+//! env's [`rlforge_core::numpy_random::Generator`] exactly as Gymnasium draws them from
+//! `np_random(seed)`, so seeded episodes through [`make`] equal Gymnasium's bit for bit
+//! (tests/gymnasium_episodes.rs, recorded by scripts/record_gymnasium_episodes.py).
 //!
 //! # Using an env
 //! * [`make`] builds a boxed env by id, wrapped in `OrderEnforcing(TimeLimit(env))`;

@@ -33,10 +33,8 @@ use std::fmt::Write as _;
 use std::sync::Arc;
 
 use rlforge_core::error::check_len;
-use rlforge_core::{
-    ActionRef, CoreError, Env, Info, Render, RenderMode, Space, Status, StepInfo,
-};
 use rlforge_core::numpy_random::Generator;
+use rlforge_core::{ActionRef, CoreError, Env, Info, Render, RenderMode, Space, Status, StepInfo};
 use rlforge_mdp::grid::{CellKind, Direction, GridWorld, Slip};
 use rlforge_mdp::{Mdp, MdpBuilder, MdpError};
 
@@ -136,7 +134,10 @@ impl Default for TaxiOptions {
 #[inline]
 fn categorical_index(cumsum: impl Iterator<Item = f64>, rng: &mut Generator) -> usize {
     let u = rng.random();
-    cumsum.enumerate().find(|&(_, c)| c > u).map_or(0, |(i, _)| i)
+    cumsum
+        .enumerate()
+        .find(|&(_, c)| c > u)
+        .map_or(0, |(i, _)| i)
 }
 
 /// One entry of a Gymnasium `P[s][a]` list: the running sum of the probabilities up to and

@@ -153,7 +153,9 @@ fn space(name: &str) -> Space {
         "Discrete(3, start=-2)" => Space::discrete_from(3, -2),
         "Discrete(2**40)" => Space::discrete(1 << 40),
         "Box(-1, 2, (3,), float32)" => Space::box_uniform(-1.0, 2.0, &[3]),
-        "Box(-1, 2, (2, 2), float64)" => Space::box_shaped(&[-1.0; 4], &[2.0; 4], &[2, 2], Dtype::F64),
+        "Box(-1, 2, (2, 2), float64)" => {
+            Space::box_shaped(&[-1.0; 4], &[2.0; 4], &[2, 2], Dtype::F64)
+        }
         "Box(mixed, float32)" => Space::box_shaped(
             &[-inf, 0.5, -inf, -3.0, 2.0, -inf],
             &[inf, inf, 4.0, 3.0, inf, inf],
@@ -197,7 +199,9 @@ fn seeded_space_samples_equal_gymnasiums() {
                         .as_array()
                         .unwrap()
                         .iter()
-                        .map(|b| (f64::from_bits(b.as_str().unwrap().parse().unwrap()) as f32).to_bits())
+                        .map(|b| {
+                            (f64::from_bits(b.as_str().unwrap().parse().unwrap()) as f32).to_bits()
+                        })
                         .collect();
                     assert_eq!(f32_bits(&x), want, "{at}");
                 }
