@@ -591,9 +591,11 @@ fn actor_critic_preset_is_batch_and_mode_online_switches_to_the_online_settings(
 
 /// A run folder written before the config vocabulary changed (by the binary of commit
 /// 3103060: `num_steps`, `update_epochs`, `norm_adv`, `clip_coef` in `config.toml` and in the
-/// checkpoint) resumes in today's binary to the same final weights the old binary reached
+/// checkpoint) resumes in today's binary to pinned final weights
 /// (`tests/data/old-run-ppo-resumed-final.safetensors`, written by `rlforge resume
-/// <run> --steps 4096` of that binary).
+/// <run> --steps 4096`). Until the envs switched to Gymnasium's NumPy streams those were
+/// the old binary's own weights; the resume resets its envs with boundary seeds, so since
+/// then they are the weights of the binary of that switch (re-recorded there, same command).
 #[test]
 fn an_old_run_folder_resumes_to_the_old_binarys_weights() {
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");

@@ -226,3 +226,38 @@ fn as_i64s(v: &Value) -> Vec<i64> {
         .map(|x| x.as_i64().unwrap())
         .collect()
 }
+
+/// The recorded `reset(seed=s)` observation of CartPole-v1 for each seed in the file.
+fn cartpole_resets() -> BTreeMap<u64, Vec<u32>> {
+    let d = data();
+    let mut out = BTreeMap::new();
+    for case in d["cases"].as_array().unwrap() {
+        if case["id"] != "CartPole-v1" {
+            continue;
+        }
+        for e in case["episodes"].as_array().unwrap() {
+            if let Some(s) = e["seed"].as_str() {
+                out.insert(s.parse().unwrap(), u32s(&e["reset_obs"]));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn vector_envs_seed_env_i_with_seed_plus_i_as_gymnasium() {
+    use rlforge_core::{AutoresetMode, SyncVectorEnv, VectorEnv};
+    use rlforge_envs::{CartPole, CartPoleVec, make_typed};
+    let resets = cartpole_resets();
+    // Seeds 0, 1 and 2 are recorded: `reset(seed=0)` of three envs must give all three.
+    let want: Vec<u32> = (0..3).flat_map(|s| resets[&s].clone()).collect();
+    let mut fast = CartPoleVec::new(3).unwrap();
+    fast.reset(Some(0)).unwrap();
+    assert_eq!(f32_bits(fast.observations()), want, "CartPoleVec");
+    let envs = (0..3)
+        .map(|_| make_typed::<CartPole>("CartPole-v1", &MakeOptions::default()).unwrap())
+        .collect();
+    let mut sync = SyncVectorEnv::new(envs, AutoresetMode::NextStep).unwrap();
+    sync.reset(Some(0)).unwrap();
+    assert_eq!(f32_bits(sync.observations()), want, "SyncVectorEnv");
+}
