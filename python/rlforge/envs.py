@@ -111,9 +111,10 @@ class RlforgeEnv(gymnasium.Env):  # type: ignore[type-arg]
     ) -> Tuple[ObsType, Dict[str, Any]]:
         """Starts an episode and returns ``(obs, info)``.
 
-        ``seed`` (an int in ``[0, 2**64)``) reseeds the env's own generator, so the episode
-        is a function of the seed; ``None`` continues the stream. rlforge's generator is not
-        NumPy's, so a seed gives other start states than Gymnasium's env with that seed.
+        ``seed`` (an int in ``[0, 2**64)``) reseeds the env's own generator as Gymnasium's
+        ``np_random(seed)`` does, so the episode equals Gymnasium's env's with that seed;
+        ``None`` continues the stream (before any seed, the stream of ``seed=0``, where
+        Gymnasium would use fresh entropy).
         ``options`` must be ``None`` or empty: rlforge's envs take no reset options.
         """
         if options is not None and not isinstance(options, dict):
@@ -123,8 +124,8 @@ class RlforgeEnv(gymnasium.Env):  # type: ignore[type-arg]
                 f"`{self.env_id}` takes no reset options: got {sorted(map(str, options))}"
             )
         obs, info = self._native.reset(seed)
-        # Seeds `self.np_random` as Gymnasium expects of every env; rlforge's own generator
-        # (seeded above) is the one the env draws from.
+        # Seeds `self.np_random` as Gymnasium expects of every env; the Rust env's generator
+        # (seeded above, the same stream) is the one the env draws from.
         super().reset(seed=seed)
         if self.render_mode == "human":
             self.render()
