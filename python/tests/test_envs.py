@@ -238,6 +238,12 @@ def gymnasium_id(env_id: str) -> str:
     return "Taxi-v4" if env_id == "Taxi-v3" else env_id
 
 
+def same_bits(ours: object, theirs: object) -> bool:
+    """Whether two observations (arrays or ints) have the same value bits, in ours' dtype."""
+    a = np.asarray(ours)
+    return a.tobytes() == np.asarray(theirs, a.dtype).tobytes()
+
+
 def test_seeded_resets_and_episodes_equal_gymnasiums(env_id: str) -> None:
     """reset(seed=s), reset() and episodes with seeded `action_space` samples give
     Gymnasium's bits, for every registered id that Gymnasium also has."""
@@ -250,15 +256,15 @@ def test_seeded_resets_and_episodes_equal_gymnasiums(env_id: str) -> None:
             s = seed if episode != 1 else None  # reset() continues the stream
             o1, _ = ours.reset(seed=s)
             o2, _ = theirs.reset(seed=s)
-            assert np.asarray(o1).tobytes() == np.asarray(o2, o1.dtype).tobytes(), (seed, episode)
+            assert same_bits(o1, o2), (seed, episode)
             ours.action_space.seed(seed + episode)
             theirs.action_space.seed(seed + episode)
             for t in range(60):
                 a1, a2 = ours.action_space.sample(), theirs.action_space.sample()
-                assert np.asarray(a1).tobytes() == np.asarray(a2).tobytes()
+                assert same_bits(a1, a2)
                 o1, r1, te1, tr1, _ = ours.step(a1)
                 o2, r2, te2, tr2, _ = theirs.step(a2)
-                assert np.asarray(o1).tobytes() == np.asarray(o2, o1.dtype).tobytes(), (seed, t)
+                assert same_bits(o1, o2), (seed, t)
                 assert (float(r1), te1, tr1) == (float(r2), te2, tr2), (seed, t)
                 if te1 or tr1:
                     break
