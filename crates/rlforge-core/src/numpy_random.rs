@@ -115,13 +115,15 @@ impl SeedSequence {
 
 mod ziggurat;
 
-/// The start of the normal ziggurat's tail (NumPy's `ziggurat_nor_r`, Marsaglia & Tsang's
-/// `r` for 256 layers).
-const ZIGGURAT_NOR_R: f64 = 3.654_152_885_361_008_796_351_947_251_8;
-/// `1 / ZIGGURAT_NOR_R` (NumPy's `ziggurat_nor_inv_r`).
-const ZIGGURAT_NOR_INV_R: f64 = 0.273_661_237_329_758_272_033_382_475_96;
-/// The start of the exponential ziggurat's tail (NumPy's `ziggurat_exp_r`).
-const ZIGGURAT_EXP_R: f64 = 7.697_117_470_131_049_714_044_628_048_1;
+/// The start of the normal ziggurat's tail (NumPy's `ziggurat_nor_r`,
+/// 3.6541528853610087963519472518, Marsaglia & Tsang's `r` for 256 layers), as the nearest
+/// f64 (the shortest literal that rounds to it).
+const ZIGGURAT_NOR_R: f64 = 3.654_152_885_361_009;
+/// `1 / ZIGGURAT_NOR_R` (NumPy's `ziggurat_nor_inv_r`, 0.27366123732975827203338247596).
+const ZIGGURAT_NOR_INV_R: f64 = 0.273_661_237_329_758_3;
+/// The start of the exponential ziggurat's tail (NumPy's `ziggurat_exp_r`,
+/// 7.6971174701310497140446280481).
+const ZIGGURAT_EXP_R: f64 = 7.697_117_470_131_05;
 
 /// The seed of [`Generator::unseeded`].
 pub const UNSEEDED: u128 = 0;
