@@ -119,7 +119,9 @@ def main() -> None:
         "//! NumPy's ziggurat tables for `standard_normal` (`KI/WI/FI`) and\n"
         "//! `standard_exponential` (`KE/WE/FE`), 256 layers each (Marsaglia & Tsang 2000),\n"
         f"//! read from NumPy {np.__version__}'s compiled `numpy.random._generator` by\n"
-        "//! `scripts/record_numpy_ziggurat.py`. Generated: do not edit.\n\n"
+        "//! `scripts/record_numpy_ziggurat.py`. Generated: do not edit. The values are NumPy's:\n"
+        "//! `numpy.random` is dual-licensed NCSA (Copyright (c) 2019 Kevin Sheppard) and\n"
+        "//! BSD-3-Clause (numpy/random/LICENSE.md).\n\n"
         + "\n".join(f(name, vals) for name, vals, f in tables)
     )
     OUT.parent.mkdir(parents=True, exist_ok=True)

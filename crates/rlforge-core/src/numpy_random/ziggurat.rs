@@ -1,7 +1,9 @@
 //! NumPy's ziggurat tables for `standard_normal` (`KI/WI/FI`) and
 //! `standard_exponential` (`KE/WE/FE`), 256 layers each (Marsaglia & Tsang 2000),
 //! read from NumPy 2.4.6's compiled `numpy.random._generator` by
-//! `scripts/record_numpy_ziggurat.py`. Generated: do not edit.
+//! `scripts/record_numpy_ziggurat.py`. Generated: do not edit. The values are NumPy's:
+//! `numpy.random` is dual-licensed NCSA (Copyright (c) 2019 Kevin Sheppard) and
+//! BSD-3-Clause (numpy/random/LICENSE.md).
 
 pub(super) const KI_DOUBLE: [u64; 256] = [
     0x000EF33D8025EF6A,
