@@ -1,14 +1,15 @@
 //! The checker against a corpus of deliberately broken envs: each bug is caught with its
 //! own exact message, and the correct envs pass with zero findings.
 
+use rlforge_core::numpy_random::Generator;
 use rlforge_core::testing::broken::{BrokenEnv, Bug};
 use rlforge_core::testing::{IdentityEnv, IdentityEnvBox, InfiniteEnv, TwoStateMdp};
 use rlforge_core::wrappers::{RecordEpisodeStatistics, TimeLimit};
-use rlforge_core::{Action, CheckOptions, Env, Rng, Space, check_env};
+use rlforge_core::{Action, CheckOptions, Env, Space, check_env};
 
 /// The action `check_env` samples at step `k` of its reference rollout (seed 123).
 fn sampled_action(space: &Space, k: usize) -> Action {
-    let mut rng = Rng::seed_from_u64(123);
+    let mut rng = Generator::new(123);
     let mut a = space.sample(&mut rng);
     for _ in 1..k {
         a = space.sample(&mut rng);
