@@ -25,7 +25,7 @@
 
 use crate::error::{MdpError, Result};
 use crate::io::{read_text, write_atomic};
-use crate::model::{CsrModel, CsrRewards, Mdp, MdpBuilder, PROB_TOLERANCE, Storage};
+use crate::model::{EntryRewards, Mdp, MdpBuilder, PROB_TOLERANCE, RowReward, Storage, csr_row};
 use serde_json::Value;
 use std::path::Path;
 
@@ -648,8 +648,8 @@ fn csr_lookup<I: CsrIndex>(
 }
 
 /// The model of pymdptoolbox arrays, without [`MdpBuilder`]: the arrays are checked and
-/// interleaved into [`Mdp::from_csr`]'s state-major rows in one linear pass, then validated
-/// there in another; the direct path for large models (the Python package's
+/// interleaved into [`Mdp::from_csr`]'s state-major rows, each row sorted, validated and
+/// summed as `from_csr` does while it is in cache, in one linear pass; the direct path for large models (the Python package's
 /// `MDP.from_arrays`). The model is the one [`from_pymdptoolbox`] builds from the same
 /// arrays (zero probabilities are not stored, every (state, action) pair is a row, no state
 /// is terminal). Problems name the array: `P[2].indptr[5]: ...`, `P: probabilities of state
@@ -739,23 +739,19 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
             }
         }
     }
+    // γ is not an array; the rest is P's or R's.
+    let in_p_or_r = |e: MdpError| match e {
+        MdpError::Gamma { .. } => e,
+        MdpError::NonFinite {
+            what: "discount gamma",
+            ..
+        } => e,
+        MdpError::NonFinite { what, .. } if what.starts_with("reward") => in_array("R".into(), e),
+        e => in_array("P".into(), e),
+    };
     // Sizes the arrays cannot justify are refused before anything is allocated.
-    let nrows = ns
-        .checked_mul(na)
-        .filter(|&n| n <= crate::model::MAX_STATE_ACTION_PAIRS)
-        .ok_or_else(|| {
-            in_array(
-                "P".into(),
-                MdpError::BadParameter {
-                    name: "n_states * n_actions",
-                    value: format!("{ns} * {na}"),
-                    expected: format!(
-                        "at most {} (state, action) pairs",
-                        crate::model::MAX_STATE_ACTION_PAIRS
-                    ),
-                },
-            )
-        })?;
+    let nrows =
+        crate::model::check_csr_parameters(ns, na, gamma, PROB_TOLERANCE).map_err(in_p_or_r)?;
     let cap = match p {
         PArrays::Dense { .. } => nrows,
         PArrays::Csr(mats) => mats.iter().map(|m| m.data.len()).sum(),
@@ -765,7 +761,13 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     let mut prob = Vec::with_capacity(cap);
     let per_entry = matches!(r, RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_));
     let mut reward = Vec::with_capacity(if per_entry { cap } else { 0 });
+    let mut row_reward = Vec::with_capacity(nrows);
+    let mut entry_row_reward = Vec::with_capacity(if per_entry { 0 } else { nrows });
+    let mut scratch = Vec::new();
     row_ptr.push(0);
+    // One pass: each row is gathered from P[a], then sorted, checked and summed by
+    // `csr_row` while its entries are still in cache (as `Mdp::from_csr` would, without a
+    // second pass over the arrays).
     for s in 0..ns {
         for a in 0..na {
             let start = next.len();
@@ -785,18 +787,28 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
                     // Checked by `check_csr`: pointers and columns are in range.
                     let lo = m.indptr[s].to_index().unwrap_or(0);
                     let hi = m.indptr[s + 1].to_index().unwrap_or(0);
-                    for k in lo..hi {
-                        if m.data[k] != 0.0 {
-                            next.push(m.indices[k].to_index().unwrap_or(0) as u32);
-                            prob.push(m.data[k]);
+                    let (data, cols) = (&m.data[lo..hi], &m.indices[lo..hi]);
+                    if data.iter().fold(true, |all, &x| all & (x != 0.0)) {
+                        // No zero to skip (the usual row): two slice copies, without a
+                        // capacity check and a branch per entry.
+                        next.extend(cols.iter().map(|j| j.to_index().unwrap_or(0) as u32));
+                        prob.extend_from_slice(data);
+                    } else {
+                        for (&x, &j) in data.iter().zip(cols) {
+                            if x != 0.0 {
+                                next.push(j.to_index().unwrap_or(0) as u32);
+                                prob.push(x);
+                            }
                         }
                     }
                 }
             }
-            match r {
+            let end = next.len();
+            let row_r = match r {
                 RArrays::PerTransition(r) => {
                     let base = (a * ns + s) * ns;
                     reward.extend(next[start..].iter().map(|&j| r[base + j as usize]));
+                    RowReward::PerEntry(&mut reward[start..end])
                 }
                 RArrays::PerTransitionCsr(mats) => {
                     let m = &mats[a];
@@ -806,40 +818,46 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
                     for &j in &next[start..] {
                         reward.push(csr_lookup(m, lo, hi, sorted, j as usize));
                     }
+                    RowReward::PerEntry(&mut reward[start..end])
                 }
-                RArrays::PerState(_) | RArrays::PerStateAction(_) => {}
+                RArrays::PerState(r) => RowReward::PerRow(r[s]),
+                RArrays::PerStateAction(r) => RowReward::PerRow(r[s * na + a]),
+            };
+            if let RowReward::PerRow(x) = row_r {
+                // r(s, a, s') = r(s, a), as `Mdp::from_csr` stores `CsrRewards::PerRow`.
+                entry_row_reward.push(0.0 + x);
             }
-            row_ptr.push(next.len());
+            row_reward.push(
+                csr_row(
+                    ns,
+                    (s, a),
+                    &mut next[start..end],
+                    &mut prob[start..end],
+                    row_r,
+                    PROB_TOLERANCE,
+                    &mut scratch,
+                )
+                .map_err(in_p_or_r)?,
+            );
+            row_ptr.push(end);
         }
     }
-    let reward = match r {
-        RArrays::PerState(r) => CsrRewards::PerRow((0..nrows).map(|row| r[row / na]).collect()),
-        RArrays::PerStateAction(r) => CsrRewards::PerRow(r.to_vec()),
-        RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_) => {
-            CsrRewards::PerTransition(reward)
-        }
+    let entry_reward = if per_entry {
+        EntryRewards::PerEntry(reward)
+    } else {
+        EntryRewards::PerRow(entry_row_reward)
     };
-    Mdp::from_csr(CsrModel {
-        n_states: ns,
-        n_actions: na,
+    Ok(Mdp::from_checked_csr(
+        ns,
+        na,
         row_ptr,
         next,
         prob,
-        reward,
+        row_reward,
+        entry_reward,
         gamma,
-        tolerance: PROB_TOLERANCE,
         storage,
-    })
-    .map_err(|e| match e {
-        // γ is not an array; the rest is P's or R's.
-        MdpError::Gamma { .. } => e,
-        MdpError::NonFinite {
-            what: "discount gamma",
-            ..
-        } => e,
-        MdpError::NonFinite { what, .. } if what.starts_with("reward") => in_array("R".into(), e),
-        e => in_array("P".into(), e),
-    })
+    ))
 }
 
 /// A model as pymdptoolbox arrays, all C order.

@@ -47,13 +47,41 @@ pub struct DenseTransitions {
 }
 
 /// Sparse transitions in CSR form: the successors of `row` are entries
-/// `row_ptr[row]..row_ptr[row+1]` of `next`, `prob` and `reward`.
-#[derive(Clone, Debug, PartialEq)]
+/// `row_ptr[row]..row_ptr[row+1]` of `next`, `prob` and (per entry or per row) `reward`.
+/// Two values are equal when they have the same entries and every entry the same reward,
+/// however the rewards are stored.
+#[derive(Clone, Debug)]
 pub struct SparseTransitions {
     row_ptr: Vec<usize>,
     next: Vec<u32>,
     prob: Vec<f64>,
-    reward: Vec<f64>,
+    reward: EntryRewards,
+}
+
+/// The rewards r(s, a, s') of a sparse model's entries.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EntryRewards {
+    /// One reward per entry, aligned with [`SparseTransitions::next`].
+    PerEntry(Vec<f64>),
+    /// One reward per row, the reward of each of the row's entries: models whose rewards are
+    /// r(s, a) (pymdptoolbox's (S, A) `R`, [`CsrRewards::PerRow`]) store S·A values instead
+    /// of one per entry (for 10^5 x 4 x 8, 3.2 MB instead of 25.6 MB to write at build).
+    PerRow(Vec<f64>),
+}
+
+impl PartialEq for SparseTransitions {
+    fn eq(&self, other: &Self) -> bool {
+        self.row_ptr == other.row_ptr
+            && self.next == other.next
+            && self.prob == other.prob
+            && match (&self.reward, &other.reward) {
+                (EntryRewards::PerEntry(a), EntryRewards::PerEntry(b)) => a == b,
+                _ => (0..self.row_ptr.len() - 1).all(|row| {
+                    (self.row_ptr[row]..self.row_ptr[row + 1])
+                        .all(|k| self.entry_reward(row, k) == other.entry_reward(row, k))
+                }),
+            }
+    }
 }
 
 /// Read access to one row's successors, the inner loop of every solver.
@@ -115,9 +143,21 @@ impl Kernel for SparseTransitions {
 
     #[inline]
     fn for_each<F: FnMut(usize, f64, f64)>(&self, row: usize, mut f: F) {
-        for k in self.row_ptr[row]..self.row_ptr[row + 1] {
-            if self.prob[k] != 0.0 {
-                f(self.next[k] as usize, self.prob[k], self.reward[k]);
+        let entries = self.row_ptr[row]..self.row_ptr[row + 1];
+        match &self.reward {
+            EntryRewards::PerEntry(r) => {
+                for k in entries {
+                    if self.prob[k] != 0.0 {
+                        f(self.next[k] as usize, self.prob[k], r[k]);
+                    }
+                }
+            }
+            EntryRewards::PerRow(r) => {
+                for k in entries {
+                    if self.prob[k] != 0.0 {
+                        f(self.next[k] as usize, self.prob[k], r[row]);
+                    }
+                }
             }
         }
     }
@@ -140,9 +180,17 @@ impl SparseTransitions {
     pub fn prob(&self) -> &[f64] {
         &self.prob
     }
-    /// Reward r(s,a,s') of each entry.
-    pub fn reward(&self) -> &[f64] {
+    /// The rewards r(s,a,s'), per entry or per row.
+    pub fn reward(&self) -> &EntryRewards {
         &self.reward
+    }
+    /// The reward r(s,a,s') of entry `k` of `row` (`k` in `row_ptr[row]..row_ptr[row + 1]`).
+    #[inline]
+    pub fn entry_reward(&self, row: usize, k: usize) -> f64 {
+        match &self.reward {
+            EntryRewards::PerEntry(r) => r[k],
+            EntryRewards::PerRow(r) => r[row],
+        }
     }
 }
 
@@ -465,35 +513,7 @@ impl Mdp {
             tolerance,
             storage,
         } = model;
-        if ns == 0 {
-            return Err(MdpError::NoStates);
-        }
-        if na == 0 {
-            return Err(MdpError::NoActions);
-        }
-        if ns > u32::MAX as usize || na > u32::MAX as usize {
-            return Err(MdpError::BadParameter {
-                name: "n_states/n_actions",
-                value: format!("{ns}/{na}"),
-                expected: format!("at most {}", u32::MAX),
-            });
-        }
-        let nrows = ns
-            .checked_mul(na)
-            .filter(|&n| n <= MAX_STATE_ACTION_PAIRS)
-            .ok_or_else(|| MdpError::BadParameter {
-                name: "n_states * n_actions",
-                value: format!("{ns} * {na}"),
-                expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
-            })?;
-        check_gamma(gamma)?;
-        if !(tolerance.is_finite() && tolerance >= 0.0) {
-            return Err(MdpError::BadParameter {
-                name: "tolerance",
-                value: tolerance.to_string(),
-                expected: "a finite number >= 0".into(),
-            });
-        }
+        let nrows = check_csr_parameters(ns, na, gamma, tolerance)?;
         let nnz = next.len();
         if row_ptr.len() != nrows + 1 {
             return Err(MdpError::ShapeMismatch {
@@ -505,7 +525,7 @@ impl Mdp {
         if prob.len() != nnz {
             return Err(shape("CSR prob (one per entry of next)", nnz, prob.len()));
         }
-        let mut reward = match reward {
+        let reward = match reward {
             CsrRewards::PerTransition(r) if r.len() != nnz => {
                 return Err(shape("CSR reward (one per entry of next)", nnz, r.len()));
             }
@@ -534,78 +554,75 @@ impl Mdp {
                 expected: format!("non-decreasing row pointers from 0 to {nnz}"),
             });
         }
-        let mut row_reward = vec![0.0f64; nrows];
-        let mut scratch: Vec<(u32, f64, f64)> = Vec::new();
-        for row in 0..nrows {
-            let (s, a) = (row / na, row % na);
-            let (lo, hi) = (row_ptr[row], row_ptr[row + 1]);
-            // The builder's order: successors sorted by next state, stably; the row is then
-            // checked and summed in that order.
-            if !next[lo..hi].is_sorted() {
-                let r = match &mut reward {
-                    CsrRewards::PerTransition(r) => Some(&mut r[lo..hi]),
-                    CsrRewards::PerRow(_) => None,
-                };
-                sort_row(&mut next[lo..hi], &mut prob[lo..hi], r, &mut scratch);
-            }
-            for k in lo..hi {
-                let (s2, p) = (next[k] as usize, prob[k]);
-                if s2 >= ns {
-                    return Err(state_out_of_range("transition next state", s2, ns));
-                }
-                let loc = || format!("s={s}, a={a}, s'={s2}");
-                if !p.is_finite() {
-                    return Err(non_finite("probability", loc(), p));
-                }
-                if p < 0.0 {
-                    return Err(MdpError::NegativeProbability {
-                        state: s,
-                        action: a,
-                        next: s2,
-                        value: p,
-                    });
-                }
-                if let CsrRewards::PerTransition(r) = &reward {
-                    if !r[k].is_finite() {
-                        return Err(non_finite("reward", loc(), r[k]));
-                    }
-                }
-            }
-            let sum: f64 = prob[lo..hi].iter().fold(0.0, |acc, p| acc + p);
-            if (sum - 1.0).abs() > tolerance {
-                return Err(MdpError::RowSum {
-                    state: s,
-                    action: a,
-                    sum,
-                    tolerance,
-                });
-            }
-            // R(s, a) summed as the builder sums it (its r(s, a) term is added last).
-            row_reward[row] = match &reward {
-                CsrRewards::PerTransition(r) => (lo..hi).map(|k| prob[k] * r[k]).sum::<f64>() + 0.0,
-                CsrRewards::PerRow(r) => {
-                    if !r[row].is_finite() {
-                        return Err(non_finite("reward r(s,a)", format!("s={s}, a={a}"), r[row]));
-                    }
-                    (lo..hi).map(|k| prob[k] * 0.0).sum::<f64>() + r[row]
-                }
-            };
-        }
-        // Per-row rewards become each entry's reward r(s, a, s') = r(s, a).
-        let reward = match reward {
-            CsrRewards::PerTransition(r) => r,
-            CsrRewards::PerRow(r) => {
-                // Written once (no zero-fill first): this is the biggest array built here.
-                let mut out = Vec::with_capacity(nnz);
+        let mut scratch = Vec::new();
+        let (row_reward, entry_reward) = match reward {
+            CsrRewards::PerTransition(mut r) => {
+                let mut row_reward = Vec::with_capacity(nrows);
                 for row in 0..nrows {
-                    let n = row_ptr[row + 1] - row_ptr[row];
-                    out.extend(std::iter::repeat_n(0.0 + r[row], n));
+                    let (lo, hi) = (row_ptr[row], row_ptr[row + 1]);
+                    row_reward.push(csr_row(
+                        ns,
+                        (row / na, row % na),
+                        &mut next[lo..hi],
+                        &mut prob[lo..hi],
+                        RowReward::PerEntry(&mut r[lo..hi]),
+                        tolerance,
+                        &mut scratch,
+                    )?);
                 }
-                out
+                (row_reward, EntryRewards::PerEntry(r))
+            }
+            CsrRewards::PerRow(mut r) => {
+                let mut entry = Vec::with_capacity(nrows);
+                for row in 0..nrows {
+                    let (lo, hi) = (row_ptr[row], row_ptr[row + 1]);
+                    let x = r[row];
+                    // Each entry's reward r(s, a, s') = r(s, a), as the builder's reward_sa on
+                    // zero-reward transitions makes it.
+                    entry.push(0.0 + x);
+                    r[row] = csr_row(
+                        ns,
+                        (row / na, row % na),
+                        &mut next[lo..hi],
+                        &mut prob[lo..hi],
+                        RowReward::PerRow(x),
+                        tolerance,
+                        &mut scratch,
+                    )?;
+                }
+                (r, EntryRewards::PerRow(entry))
             }
         };
-        let trans = choose_storage(storage, ns, row_ptr, next, prob, reward);
-        Ok(Mdp {
+        Ok(Mdp::from_checked_csr(
+            ns,
+            na,
+            row_ptr,
+            next,
+            prob,
+            row_reward,
+            entry_reward,
+            gamma,
+            storage,
+        ))
+    }
+
+    /// The model of CSR arrays whose rows [`csr_row`] has sorted and checked (every state
+    /// offers every action, none is terminal, episodes start uniformly).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_checked_csr(
+        ns: usize,
+        na: usize,
+        row_ptr: Vec<usize>,
+        next: Vec<u32>,
+        prob: Vec<f64>,
+        row_reward: Vec<f64>,
+        entry_reward: EntryRewards,
+        gamma: f64,
+        storage: Storage,
+    ) -> Mdp {
+        let nrows = row_reward.len();
+        let trans = choose_storage(storage, ns, row_ptr, next, prob, entry_reward);
+        Mdp {
             n_states: ns,
             n_actions: na,
             state_ptr: (0..=ns).map(|s| s * na).collect(),
@@ -617,8 +634,160 @@ impl Mdp {
             start: vec![1.0 / ns as f64; ns],
             state_labels: None,
             action_labels: (0..na).map(|a| a.to_string()).collect(),
-        })
+        }
     }
+}
+
+/// The checks of [`Mdp::from_csr`] that need no array: S, A, S·A, γ and the tolerance;
+/// returns S·A.
+pub(crate) fn check_csr_parameters(
+    ns: usize,
+    na: usize,
+    gamma: f64,
+    tolerance: f64,
+) -> Result<usize> {
+    if ns == 0 {
+        return Err(MdpError::NoStates);
+    }
+    if na == 0 {
+        return Err(MdpError::NoActions);
+    }
+    if ns > u32::MAX as usize || na > u32::MAX as usize {
+        return Err(MdpError::BadParameter {
+            name: "n_states/n_actions",
+            value: format!("{ns}/{na}"),
+            expected: format!("at most {}", u32::MAX),
+        });
+    }
+    let nrows = ns
+        .checked_mul(na)
+        .filter(|&n| n <= MAX_STATE_ACTION_PAIRS)
+        .ok_or_else(|| MdpError::BadParameter {
+            name: "n_states * n_actions",
+            value: format!("{ns} * {na}"),
+            expected: format!("at most {MAX_STATE_ACTION_PAIRS} (state, action) pairs"),
+        })?;
+    check_gamma(gamma)?;
+    if !(tolerance.is_finite() && tolerance >= 0.0) {
+        return Err(MdpError::BadParameter {
+            name: "tolerance",
+            value: tolerance.to_string(),
+            expected: "a finite number >= 0".into(),
+        });
+    }
+    Ok(nrows)
+}
+
+/// The rewards of one row for [`csr_row`].
+pub(crate) enum RowReward<'a> {
+    /// r(s, a, s') of each entry (sorted along with the entries).
+    PerEntry(&'a mut [f64]),
+    /// r(s, a).
+    PerRow(f64),
+}
+
+/// One row (s, a) of a CSR model as [`Mdp::from_csr`] reads it: sorts its entries by next
+/// state (stably, rewards along) as the builder sorts them, checks every successor in
+/// range, every probability finite and non-negative, every reward finite and the row
+/// summing to 1 within `tolerance`, and returns R(s, a) summed in that order as the
+/// builder sums it (its r(s, a) term added last). The first problem is the error.
+#[inline]
+pub(crate) fn csr_row(
+    ns: usize,
+    (s, a): (usize, usize),
+    next: &mut [u32],
+    prob: &mut [f64],
+    mut reward: RowReward<'_>,
+    tolerance: f64,
+    scratch: &mut Vec<(u32, f64, f64)>,
+) -> Result<f64> {
+    if !next.is_sorted() {
+        let r = match &mut reward {
+            RowReward::PerEntry(r) => Some(&mut **r),
+            RowReward::PerRow(_) => None,
+        };
+        sort_row(next, prob, r, scratch);
+    }
+    // One branch-free pass says whether the row is fine; the loop below, which names the
+    // first problem, runs only when it is not.
+    let mut bad = false;
+    for (&s2, &p) in next.iter().zip(prob.iter()) {
+        bad |= (s2 as usize >= ns) | !(0.0..f64::INFINITY).contains(&p);
+    }
+    if let RowReward::PerEntry(r) = &reward {
+        bad |= r.iter().fold(false, |b, r| b | !r.is_finite());
+    }
+    if bad {
+        row_problem(ns, (s, a), next, prob, &reward)?;
+    }
+    let sum: f64 = prob.iter().fold(0.0, |acc, p| acc + p);
+    if (sum - 1.0).abs() > tolerance {
+        return Err(MdpError::RowSum {
+            state: s,
+            action: a,
+            sum,
+            tolerance,
+        });
+    }
+    Ok(match reward {
+        RowReward::PerEntry(r) => prob.iter().zip(r.iter()).map(|(p, r)| p * r).sum::<f64>() + 0.0,
+        RowReward::PerRow(r) => {
+            if !r.is_finite() {
+                return Err(non_finite("reward r(s,a)", format!("s={s}, a={a}"), r));
+            }
+            zero_sum(prob) + r
+        }
+    })
+}
+
+/// `Σ_k prob[k] · 0` as `prob.iter().map(|p| p * 0.0).sum::<f64>()` computes it, for
+/// probabilities already checked finite and not negative, without its chain of adds: every
+/// term is +0 (−0 for p = −0), so the sum is +0 unless every term is −0, when it is the
+/// empty sum (whose sign `Sum` fixes).
+#[inline]
+fn zero_sum(prob: &[f64]) -> f64 {
+    if prob.iter().fold(true, |all, p| all & p.is_sign_negative()) {
+        std::iter::empty::<f64>().sum()
+    } else {
+        0.0
+    }
+}
+
+/// The first problem of a row that [`csr_row`]'s quick pass found wrong, in the order the
+/// builder reports them: per entry the successor's range, the probability (finite, then not
+/// negative), the reward.
+#[cold]
+fn row_problem(
+    ns: usize,
+    (s, a): (usize, usize),
+    next: &[u32],
+    prob: &[f64],
+    reward: &RowReward<'_>,
+) -> Result<()> {
+    for (k, (&s2, &p)) in next.iter().zip(prob.iter()).enumerate() {
+        let s2 = s2 as usize;
+        if s2 >= ns {
+            return Err(state_out_of_range("transition next state", s2, ns));
+        }
+        let loc = || format!("s={s}, a={a}, s'={s2}");
+        if !p.is_finite() {
+            return Err(non_finite("probability", loc(), p));
+        }
+        if p < 0.0 {
+            return Err(MdpError::NegativeProbability {
+                state: s,
+                action: a,
+                next: s2,
+                value: p,
+            });
+        }
+        if let RowReward::PerEntry(r) = reward {
+            if !r[k].is_finite() {
+                return Err(non_finite("reward", loc(), r[k]));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Sorts one row's entries by successor, stably, moving probabilities and rewards along:
@@ -630,8 +799,53 @@ fn sort_row(
     mut reward: Option<&mut [f64]>,
     scratch: &mut Vec<(u32, f64, f64)>,
 ) {
+    const NETWORK: usize = 8;
     const INSERTION_MAX: usize = 32;
-    if next.len() <= INSERTION_MAX {
+    let n = next.len();
+    if n <= NETWORK {
+        // A sorting network on keys (successor, position): unique, so sorting them is the
+        // stable sort, and each compare-exchange is a branch-free min/max. With random
+        // successors insertion sort's branches mispredict about half the time: on the
+        // 10^5 x 4 x 8 import of examples/from_arrays_phases, perf put ~41 ms of each import
+        // in insertion sort and ~8 ms in this network (a branch-free rank count took ~47 ms).
+        // Padding keys u64::MAX sort last.
+        let mut key = [u64::MAX; NETWORK];
+        for (i, &j) in next.iter().enumerate() {
+            key[i] = (u64::from(j) << 32) | i as u64;
+        }
+        // Knuth's 19-comparator network for 8 inputs (TAOCP vol. 3, §5.3.4), written out
+        // so that the keys stay in registers (a loop over a table of pairs went through
+        // memory and took twice as long).
+        macro_rules! network {
+            ($($a:literal $b:literal),*) => {$(
+                let (x, y) = (key[$a], key[$b]);
+                key[$a] = x.min(y);
+                key[$b] = x.max(y);
+            )*};
+        }
+        network!(0 2, 1 3, 4 6, 5 7, 0 4, 1 5, 2 6, 3 7, 0 1, 2 3, 4 5, 6 7, 2 4, 3 5, 1 4, 3 6,
+            1 2, 3 4, 5 6);
+        let mut p = [0.0f64; NETWORK];
+        for (d, &x) in p.iter_mut().zip(prob.iter()) {
+            *d = x;
+        }
+        let mut r = [0.0f64; NETWORK];
+        if let Some(rw) = reward.as_deref() {
+            for (d, &x) in r.iter_mut().zip(rw) {
+                *d = x;
+            }
+        }
+        for (k, &key) in key[..n].iter().enumerate() {
+            let i = (key & 0xff) as usize & (NETWORK - 1);
+            next[k] = (key >> 32) as u32;
+            prob[k] = p[i];
+            if let Some(rw) = reward.as_deref_mut() {
+                rw[k] = r[i];
+            }
+        }
+        return;
+    }
+    if n <= INSERTION_MAX {
         for i in 1..next.len() {
             let mut j = i;
             while j > 0 && next[j - 1] > next[j] {
@@ -1139,7 +1353,14 @@ impl MdpBuilder {
         if !report.list.is_empty() {
             return None;
         }
-        let trans = choose_storage(self.storage, ns, row_ptr, next, prob, reward);
+        let trans = choose_storage(
+            self.storage,
+            ns,
+            row_ptr,
+            next,
+            prob,
+            EntryRewards::PerEntry(reward),
+        );
         Some(Mdp {
             n_states: ns,
             n_actions: na,
@@ -1350,7 +1571,7 @@ fn choose_storage(
     row_ptr: Vec<usize>,
     next: Vec<u32>,
     prob: Vec<f64>,
-    reward: Vec<f64>,
+    reward: EntryRewards,
 ) -> Transitions {
     let nrows = row_ptr.len() - 1;
     let nnz = next.len();
@@ -1361,17 +1582,28 @@ fn choose_storage(
         Storage::Auto => {
             dense_bytes <= DENSE_AUTO_LIMIT_BYTES
                 && nnz * 4 >= nrows * ns
-                && !has_conflicting_duplicates(&row_ptr, &next, &reward)
+                && match &reward {
+                    EntryRewards::PerEntry(r) => !has_conflicting_duplicates(&row_ptr, &next, r),
+                    // A row's entries share its reward.
+                    EntryRewards::PerRow(_) => true,
+                }
         }
     };
+    let sparse = SparseTransitions {
+        row_ptr,
+        next,
+        prob,
+        reward,
+    };
     if !dense {
-        return Transitions::Sparse(SparseTransitions {
-            row_ptr,
-            next,
-            prob,
-            reward,
-        });
+        return Transitions::Sparse(sparse);
     }
+    let SparseTransitions {
+        row_ptr,
+        next,
+        prob,
+        ..
+    } = &sparse;
     let mut dp = vec![0.0f64; nrows * ns];
     let mut dr = vec![0.0f64; nrows * ns];
     for row in 0..nrows {
@@ -1379,11 +1611,12 @@ fn choose_storage(
             let i = row * ns + next[k] as usize;
             let p0 = dp[i];
             let p1 = p0 + prob[k];
+            let r = sparse.entry_reward(row, k);
             // p0 == 0: the first entry keeps its reward exactly ((r p) / p may be off by an ulp).
             if p1 > 0.0 && p0 != 0.0 {
-                dr[i] = (dr[i] * p0 + reward[k] * prob[k]) / p1;
+                dr[i] = (dr[i] * p0 + r * prob[k]) / p1;
             } else {
-                dr[i] = reward[k];
+                dr[i] = r;
             }
             dp[i] = p1;
         }
@@ -1514,13 +1747,86 @@ mod tests {
 
     #[test]
     fn from_csr_per_row_rewards_are_the_builders_reward_sa() {
-        let mut input = random_csr(9, 3, 5, 4);
-        input.reward = CsrRewards::PerRow((0..27).map(|i| i as f64 * 0.37 - 4.0).collect());
-        let expected = via_builder(&input).unwrap();
-        let got = Mdp::from_csr(input).unwrap();
-        assert_eq!(got, expected);
-        // R(s, a) is the value given, exactly.
-        assert_eq!(got.expected_reward(5), 5.0 * 0.37 - 4.0);
+        for storage in [Storage::Sparse, Storage::Dense, Storage::Auto] {
+            let mut input = random_csr(9, 3, 5, 4);
+            input.storage = storage;
+            let r: Vec<f64> = (0..27).map(|i| i as f64 * 0.37 - 4.0).collect();
+            input.reward = CsrRewards::PerRow(r.clone());
+            let expected = via_builder(&input).unwrap();
+            let got = Mdp::from_csr(input).unwrap();
+            assert_eq!(got, expected, "{storage:?}");
+            // R(s, a) is the value given, exactly, and so is every sparse transition's
+            // reward (dense storage merges repeated successors into a weighted mean).
+            assert_eq!(got.expected_reward(5), 5.0 * 0.37 - 4.0);
+            for row in (0..27).filter(|_| !got.is_dense()) {
+                for (_, _, rt) in got.successors(row) {
+                    assert_eq!(rt, r[row], "row {row}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn zero_sum_is_the_sum_of_zero_products() {
+        let naive = |p: &[f64]| p.iter().map(|p| p * 0.0).sum::<f64>();
+        for p in [
+            &[][..],
+            &[0.5, 0.5],
+            &[-0.0],
+            &[-0.0, -0.0],
+            &[-0.0, 1.0],
+            &[1.0, -0.0],
+            &[0.0, -0.0],
+            &[0.0],
+        ] {
+            assert_eq!(zero_sum(p).to_bits(), naive(p).to_bits(), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn sparse_equality_compares_each_entrys_reward_however_stored() {
+        let per_row = SparseTransitions {
+            row_ptr: vec![0, 2, 3],
+            next: vec![0, 1, 1],
+            prob: vec![0.5, 0.5, 1.0],
+            reward: EntryRewards::PerRow(vec![2.0, -1.0]),
+        };
+        let mut per_entry = per_row.clone();
+        per_entry.reward = EntryRewards::PerEntry(vec![2.0, 2.0, -1.0]);
+        assert_eq!(per_row, per_entry);
+        assert_eq!(per_entry, per_row);
+        per_entry.reward = EntryRewards::PerEntry(vec![2.0, 2.5, -1.0]);
+        assert_ne!(per_row, per_entry);
+    }
+
+    #[test]
+    fn sort_row_is_a_stable_sort_by_successor_at_every_length() {
+        let mut rng = Rng::seed_from_u64(9);
+        let mut scratch = Vec::new();
+        for n in 0..=40 {
+            for trial in 0..20 {
+                // Few distinct successors, so rows repeat some; u32::MAX is a valid key too.
+                let distinct = 1 + trial % 6;
+                let next: Vec<u32> = (0..n)
+                    .map(|_| match rng.index(distinct + 1) {
+                        0 => u32::MAX,
+                        i => i as u32 * 1000,
+                    })
+                    .collect();
+                let prob: Vec<f64> = (0..n).map(|_| rng.uniform()).collect();
+                let reward: Vec<f64> = (0..n).map(|_| rng.uniform()).collect();
+                let mut expected: Vec<(u32, f64, f64)> =
+                    (0..n).map(|k| (next[k], prob[k], reward[k])).collect();
+                expected.sort_by_key(|t| t.0); // stable
+                let (mut n2, mut p2, mut r2) = (next.clone(), prob.clone(), reward.clone());
+                sort_row(&mut n2, &mut p2, Some(&mut r2), &mut scratch);
+                let got: Vec<(u32, f64, f64)> = (0..n).map(|k| (n2[k], p2[k], r2[k])).collect();
+                assert_eq!(got, expected, "n = {n}, trial {trial}");
+                let (mut n3, mut p3) = (next.clone(), prob.clone());
+                sort_row(&mut n3, &mut p3, None, &mut scratch);
+                assert_eq!((n3, p3), (n2, p2), "n = {n}, no rewards");
+            }
+        }
     }
 
     /// A 2-state, 2-action model whose entry `k` (of 4) has probability `p`, to break.
