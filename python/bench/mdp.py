@@ -11,12 +11,16 @@ normal), generated once with a fixed seed. Both sides start from the same arrays
   then ``run()``), patched as ``scripts/bench_pymdptoolbox.py --patch`` does so that it runs
   at this size at all: its quadratic ``_boundIter`` is skipped and its row-sum check made
   linear;
-* rlforge: ``MDP.from_arrays(P, R, gamma)`` (the direct CSR path: one validation pass in
-  Rust, GIL released) then ``value_iteration(epsilon, stopping="span")`` — pymdptoolbox's
-  stopping rule, so both run the same number of sweeps — and, for reference, rlforge's
-  default sup-norm rule.
+* rlforge: ``MDP.from_arrays(P, R, gamma)`` (the direct CSR path: one pass in Rust that
+  gathers, sorts, validates and sums each row, GIL released) then
+  ``value_iteration(epsilon, stopping="span")`` — pymdptoolbox's stopping rule, so both run
+  the same number of sweeps — both on one thread (``threads=1``) and on all cores
+  (``threads=0``, the default; model and values are bit for bit the same), and, for
+  reference, rlforge's default sup-norm rule.
 
-Each figure is the best of ``--repeat`` runs (wall time, BLAS and rlforge on one thread).
+pymdptoolbox (scipy's sparse products) runs on one thread; BLAS is held to one thread too.
+Each figure is the best of ``--repeat`` runs, wall time and (in brackets) CPU time of the
+process, which counts every thread's work; the load average is printed with the figures.
 Usage::
 
     .venv/bin/python python/bench/mdp.py                  # S = 10^5, A = 4, K = 8
@@ -115,40 +119,48 @@ def main() -> None:
         py_solve.append(vi.time)
         return vi
 
-    def rlforge_build():
-        return MDP.from_arrays(P, reward, gamma)
+    def rlforge_build(threads):
+        return MDP.from_arrays(P, reward, gamma, threads=threads)
 
+    cores = os.cpu_count() or 1
     rows = []
     py_w, py_c, vi = best(pymdptoolbox_vi, args.repeat)
-    rows.append(("pymdptoolbox ValueIteration (patched), constructor + run()", None, None, min(py_solve), None, py_w, py_c, vi.iter))
-    build_w, build_c, m = best(rlforge_build, args.repeat)
-    span_w, span_c, span = best(lambda: m.value_iteration(epsilon=eps, stopping="span"), args.repeat)
-    e2e_w, e2e_c, _ = best(lambda: rlforge_build().value_iteration(epsilon=eps, stopping="span"), args.repeat)
-    rows.append(('rlforge MDP.from_arrays + value_iteration(stopping="span")', build_w, build_c, span_w, span_c, e2e_w, e2e_c, span.iterations))
+    rows.append(("pymdptoolbox ValueIteration (patched), constructor + run()", 1, None, None, min(py_solve), None, py_w, py_c, vi.iter))
+    e2e = {}
+    for threads, label in ((1, 1), (0, cores)):
+        build_w, build_c, m = best(lambda t=threads: rlforge_build(t), args.repeat)
+        span_w, span_c, span = best(lambda t=threads: m.value_iteration(epsilon=eps, stopping="span", threads=t), args.repeat)
+        e2e_w, e2e_c, _ = best(
+            lambda t=threads: rlforge_build(t).value_iteration(epsilon=eps, stopping="span", threads=t), args.repeat
+        )
+        e2e[label] = (e2e_w, e2e_c)
+        rows.append((f'rlforge MDP.from_arrays(threads={threads}) + value_iteration(stopping="span", threads={threads})', label, build_w, build_c, span_w, span_c, e2e_w, e2e_c, span.iterations))
     sup_w, sup_c, sup = best(lambda: m.value_iteration(epsilon=eps), args.repeat)
-    rows.append(("rlforge MDP.from_arrays + value_iteration() (sup-norm rule)", build_w, build_c, sup_w, sup_c, build_w + sup_w, build_c + sup_c, sup.iterations))
+    rows.append(("rlforge MDP.from_arrays() + value_iteration() (defaults: all cores, sup-norm rule)", cores, build_w, build_c, sup_w, sup_c, build_w + sup_w, build_c + sup_c, sup.iterations))
 
     def f(x):
         return "—" if x is None else f"{x:.4f}"
 
-    shift = span.V - np.asarray(vi.V)
+    load = " ".join(f"{x:.2f}" for x in os.getloadavg())
     print(
         f"model: S={S} A={A} K={K} gamma={gamma} epsilon={eps} seed={args.seed}; "
-        f"best of {args.repeat}, seconds wall (CPU), one thread"
+        f"best of {args.repeat}, seconds wall (CPU); {cores} cores, load average {load}"
     )
     print(f"scipy CSR matrices from the arrays (given to both sides, not counted): {csr_w:.4f} ({csr_c:.4f})")
     print()
-    print("| side | build | solve | build + solve | sweeps |")
-    print("|---|---|---|---|---|")
-    for name, bw, bc, sw, sc, ew, ec, it in rows:
+    print("| side | threads | build | solve | build + solve | sweeps |")
+    print("|---|---|---|---|---|---|")
+    for name, th, bw, bc, sw, sc, ew, ec, it in rows:
         build = "in the constructor" if bw is None else f"{f(bw)} ({f(bc)})"
         solve = f(sw) if sc is None else f"{f(sw)} ({f(sc)})"
-        print(f"| {name} | {build} | {solve} | {f(ew)} ({f(ec)}) | {it} |")
+        print(f"| {name} | {th} | {build} | {solve} | {f(ew)} ({f(ec)}) | {it} |")
     print()
-    print(
-        f"end to end, same stopping rule and sweeps: pymdptoolbox / rlforge = "
-        f"{py_w / e2e_w:.2f} wall, {py_c / e2e_c:.2f} CPU"
-    )
+    for label, (ew, ec) in e2e.items():
+        print(
+            f"end to end, same stopping rule and sweeps, rlforge on {label} thread(s): "
+            f"pymdptoolbox / rlforge = {py_w / ew:.2f} wall, {py_c / ec:.2f} CPU"
+        )
+    shift = span.V - np.asarray(vi.V)
     print(
         f"same iterate: sweeps {vi.iter} vs {span.iterations}; V_rlforge - V_pymdptoolbox is the constant "
         f"{shift.mean():.6g} (spread {np.ptp(shift):.2e}); greedy policies differ in "

@@ -140,6 +140,7 @@ class NativeMdp:
         r: Union[np.ndarray, List[CsrTuple]],
         gamma: float,
         storage: str = "auto",
+        threads: int = 0,
     ) -> "NativeMdp":
         """Builds from pymdptoolbox arrays (``P`` (A, S, S) or A CSR tuples; ``R`` (S,),
         (S, A), (A, S, S) or A CSR tuples), validated in one pass with the GIL released."""

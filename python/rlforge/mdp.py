@@ -240,7 +240,7 @@ class MDP:
 
     @classmethod
     def from_arrays(
-        cls, P: Any, R: Any, gamma: float, *, storage: str = "auto"
+        cls, P: Any, R: Any, gamma: float, *, storage: str = "auto", threads: int = 0
     ) -> "MDP":
         """A model from pymdptoolbox's arrays, validated in one pass (the GIL released).
 
@@ -256,6 +256,9 @@ class MDP:
             gamma: the discount, ``0 <= gamma <= 1``.
             storage: ``"auto"`` (dense when at least a quarter of the entries are non-zero
                 and the matrix is small, sparse otherwise), ``"dense"`` or ``"sparse"``.
+            threads: threads of the pass over the rows, 0 (the default) for all cores; the
+                model, and the error reported for a bad input (the first in row order), are
+                the same for any number.
 
         Raises:
             ValueError: a shape mismatch, a row not summing to 1, a negative, NaN or
@@ -273,7 +276,7 @@ class MDP:
         p = _matrices(P, "P")
         r = _matrices(R, "R")
         _same_index_dtype(p, r)
-        return cls(_native.NativeMdp.from_arrays(p, r, gamma, storage))
+        return cls(_native.NativeMdp.from_arrays(p, r, gamma, storage, threads))
 
     @classmethod
     def from_grid(cls, grid: Union[str, "GridWorld"]) -> "MDP":
@@ -397,7 +400,7 @@ class MDP:
         max_iter: int = 100_000,
         *,
         stopping: str = "sup",
-        threads: int = 1,
+        threads: int = 0,
     ) -> Solution:
         """Value iteration from ``V = 0`` with Jacobi sweeps (the GIL released).
 
@@ -414,7 +417,9 @@ class MDP:
                 ``_boundIter``, which rlforge does not have) and returns pymdptoolbox's ``V``
                 plus the constant that centres it between MacQueen's bounds (so within
                 ``epsilon / 2`` of ``V*``, which pymdptoolbox's is not).
-            threads: worker threads (0 = all cores); results do not depend on it.
+            threads: worker threads of the sweeps, 0 (the default) for all cores; the
+                result is bit for bit the same for any number (each state's backup is
+                computed the same way on whichever thread runs it).
 
         Example:
             >>> import mdptoolbox.example
@@ -430,7 +435,7 @@ class MDP:
         max_iter: int = 100_000,
         *,
         evaluation: str = "auto",
-        threads: int = 1,
+        threads: int = 0,
     ) -> Solution:
         """Policy iteration (Howard) from the policy greedy for the immediate reward, as
         pymdptoolbox starts; stops when the policy is stable (the GIL released).
@@ -442,7 +447,8 @@ class MDP:
             evaluation: ``"exact"`` (dense LU of ``(I - gamma P_pi) V = R_pi``, as
                 pymdptoolbox's ``eval_type="matrix"``), ``"iterative"`` or ``"auto"``
                 (exact up to 512 states).
-            threads: worker threads of the iterative sweeps (0 = all cores).
+            threads: worker threads of the iterative sweeps, 0 (the default) for all cores;
+                the result does not depend on it.
         """
         return Solution(
             *self._native.policy_iteration(epsilon, max_iter, evaluation, threads)

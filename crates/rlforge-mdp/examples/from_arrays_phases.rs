@@ -7,7 +7,7 @@
 
 use rlforge_core::Rng;
 use rlforge_mdp::Storage;
-use rlforge_mdp::import::{CsrArrays, PArrays, RArrays, from_pymdptoolbox_arrays_direct};
+use rlforge_mdp::import::{CsrArrays, PArrays, RArrays, from_pymdptoolbox_arrays_direct_threads};
 use rlforge_mdp::solve::{SolveOptions, Stopping, value_iteration};
 use std::time::Instant;
 
@@ -58,11 +58,12 @@ fn main() {
         .collect();
 
     let build = || {
-        from_pymdptoolbox_arrays_direct(
+        from_pymdptoolbox_arrays_direct_threads(
             PArrays::Csr(&mats),
             RArrays::PerStateAction(&reward),
             0.95,
             Storage::Auto,
+            threads,
         )
         .unwrap()
     };
@@ -75,6 +76,10 @@ fn main() {
     let (mut tb, mut ts) = (f64::INFINITY, f64::INFINITY);
     let (mut cb, mut cs) = (f64::INFINITY, f64::INFINITY);
     let mut m = build();
+    if mode == "exp2" {
+        exp::run2(&m);
+        return;
+    }
     if mode == "exp" {
         exp::run(&m);
         return;
@@ -116,6 +121,156 @@ pub mod exp {
             b = b.min(t.elapsed().as_secs_f64());
         }
         (b, x)
+    }
+
+    #[inline]
+    fn dot4(p: &[f64], j: &[u32], v: &[f64]) -> f64 {
+        let mut s = 0.0;
+        let (pc, jc) = (p.chunks_exact(4), j.chunks_exact(4));
+        let (pr, jr) = (pc.remainder(), jc.remainder());
+        for (p, j) in pc.zip(jc) {
+            s += p[0] * v[j[0] as usize];
+            s += p[1] * v[j[1] as usize];
+            s += p[2] * v[j[2] as usize];
+            s += p[3] * v[j[3] as usize];
+        }
+        for (p, &j) in pr.iter().zip(jr) {
+            s += p * v[j as usize];
+        }
+        s
+    }
+
+    pub fn run2(m: &Mdp) {
+        let Transitions::Sparse(t) = m.transitions() else {
+            panic!()
+        };
+        let (rp, nx, pr) = (t.row_ptr(), t.next(), t.prob());
+        let rw = m.row_rewards();
+        let g = m.gamma();
+        let n = m.n_states();
+        let na = m.n_actions();
+        let v: Vec<f64> = (0..n).map(|i| (i % 97) as f64 * 0.01).collect();
+        let mut out = vec![0.0; n];
+        for round in 0..3 {
+            let (tb, x) = best(&mut || {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (s, o) in out.iter_mut().enumerate() {
+                    let rows = &rp[s * na..(s + 1) * na + 1];
+                    let mut bestq = f64::NEG_INFINITY;
+                    for (w, &r) in rows.windows(2).zip(&rw[s * na..(s + 1) * na]) {
+                        let mut acc = 0.0;
+                        for (p, &j) in pr[w[0]..w[1]].iter().zip(&nx[w[0]..w[1]]) {
+                            acc += p * v[j as usize];
+                        }
+                        let q = r + g * acc;
+                        bestq = if q > bestq { q } else { bestq };
+                    }
+                    let d = bestq - v[s];
+                    lo = if d < lo { d } else { lo };
+                    hi = if d > hi { d } else { hi };
+                    *o = bestq;
+                }
+                hi - lo
+            });
+            println!("{round} per-state windows: {:.2} ms ({x})", tb * 1e3);
+            let (tb, x) = best(&mut || {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (s, o) in out.iter_mut().enumerate() {
+                    let rows = &rp[s * na..(s + 1) * na + 1];
+                    let mut bestq = f64::NEG_INFINITY;
+                    for (w, &r) in rows.windows(2).zip(&rw[s * na..(s + 1) * na]) {
+                        let acc = dot4(&pr[w[0]..w[1]], &nx[w[0]..w[1]], &v);
+                        let q = r + g * acc;
+                        bestq = if q > bestq { q } else { bestq };
+                    }
+                    let d = bestq - v[s];
+                    lo = if d < lo { d } else { lo };
+                    hi = if d > hi { d } else { hi };
+                    *o = bestq;
+                }
+                hi - lo
+            });
+            println!(
+                "{round} per-state windows, unrolled by 4: {:.2} ms ({x})",
+                tb * 1e3
+            );
+            let (tb, x) = best(&mut || {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (s, o) in out.iter_mut().enumerate() {
+                    let mut bestq = f64::NEG_INFINITY;
+                    for row in s * na..(s + 1) * na {
+                        let acc = dot4(&pr[rp[row]..rp[row + 1]], &nx[rp[row]..rp[row + 1]], &v);
+                        let q = rw[row] + g * acc;
+                        bestq = if q > bestq { q } else { bestq };
+                    }
+                    let d = bestq - v[s];
+                    lo = if d < lo { d } else { lo };
+                    hi = if d > hi { d } else { hi };
+                    *o = bestq;
+                }
+                hi - lo
+            });
+            println!("{round} per-row, unrolled by 4: {:.2} ms ({x})", tb * 1e3);
+            let (tb, x) = best(&mut || {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (s, o) in out.iter_mut().enumerate() {
+                    let rows = &rp[s * na..(s + 1) * na + 1];
+                    let mut bestq = f64::NEG_INFINITY;
+                    for (w, &r) in rows.windows(2).zip(&rw[s * na..(s + 1) * na]) {
+                        let mut acc = [0.0; 2];
+                        for (p, j) in pr[w[0]..w[1]].chunks(2).zip(nx[w[0]..w[1]].chunks(2)) {
+                            acc[0] += p[0] * v[j[0] as usize];
+                            acc[1] += p[1] * v[j[1] as usize];
+                        }
+                        let q = r + g * (acc[0] + acc[1]);
+                        bestq = if q > bestq { q } else { bestq };
+                    }
+                    let d = bestq - v[s];
+                    lo = if d < lo { d } else { lo };
+                    hi = if d > hi { d } else { hi };
+                    *o = bestq;
+                }
+                hi - lo
+            });
+            println!(
+                "{round} DIAGNOSTIC 2 chains per row (other sums): {:.2} ms ({x})",
+                tb * 1e3
+            );
+            let (tb, x) = best(&mut || {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (s, o) in out.iter_mut().enumerate() {
+                    let base = rp[s * na];
+                    let mut bestq = f64::NEG_INFINITY;
+                    let p = &pr[base..base + 32];
+                    let j = &nx[base..base + 32];
+                    let mut acc = [0.0f64; 4];
+                    for k in 0..8 {
+                        for r in 0..4 {
+                            acc[r] += p[r * 8 + k] * v[j[r * 8 + k] as usize];
+                        }
+                    }
+                    for r in 0..4 {
+                        let q = rw[s * na + r] + g * acc[r];
+                        bestq = if q > bestq { q } else { bestq };
+                    }
+                    let d = bestq - v[s];
+                    lo = if d < lo { d } else { lo };
+                    hi = if d > hi { d } else { hi };
+                    *o = bestq;
+                }
+                hi - lo
+            });
+            println!("{round} fixed 4x8 interleaved: {:.2} ms ({x})", tb * 1e3);
+            for th in [1, 2] {
+                let sw = rlforge_mdp::solve::Sweeper::new(th).unwrap();
+                let (tb, x) =
+                    best(&mut || rlforge_mdp::solve::bellman_sweep(m, &sw, &v, &mut out).unwrap());
+                println!(
+                    "{round} library bellman_sweep threads={th}: {:.2} ms ({x})",
+                    tb * 1e3
+                );
+            }
+        }
     }
 
     pub fn run(m: &Mdp) {

@@ -649,17 +649,44 @@ fn csr_lookup<I: CsrIndex>(
 
 /// The model of pymdptoolbox arrays, without [`MdpBuilder`]: the arrays are checked and
 /// interleaved into [`Mdp::from_csr`]'s state-major rows, each row sorted, validated and
-/// summed as `from_csr` does while it is in cache, in one linear pass; the direct path for large models (the Python package's
-/// `MDP.from_arrays`). The model is the one [`from_pymdptoolbox`] builds from the same
-/// arrays (zero probabilities are not stored, every (state, action) pair is a row, no state
-/// is terminal). Problems name the array: `P[2].indptr[5]: ...`, `P: probabilities of state
-/// 3, action 1 sum to 0.9 (...)`, `R: ...`.
+/// summed as `from_csr` does while it is in cache, in one linear pass; the direct path for
+/// large models (the Python package's `MDP.from_arrays`). The model is the one
+/// [`from_pymdptoolbox`] builds from the same arrays (zero probabilities are not stored,
+/// every (state, action) pair is a row, no state is terminal). Problems name the array:
+/// `P[2].indptr[5]: ...`, `P: probabilities of state 3, action 1 sum to 0.9 (...)`, `R: ...`.
+/// One thread; [`from_pymdptoolbox_arrays_direct_threads`] splits the pass over threads.
 pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     p: PArrays<'_, I>,
     r: RArrays<'_, I>,
     gamma: f64,
     storage: Storage,
 ) -> Result<Mdp> {
+    from_pymdptoolbox_arrays_direct_threads(p, r, gamma, storage, 1)
+}
+
+/// States per work chunk of [`from_pymdptoolbox_arrays_direct_threads`]: fixed, so the split
+/// (and the first problem reported) is the same for any thread count.
+const IMPORT_CHUNK_STATES: usize = 2048;
+
+/// [`from_pymdptoolbox_arrays_direct`] on `threads` threads (0 = all cores, 1 = the calling
+/// thread): the states are cut in fixed chunks, a first pass counts each chunk's stored
+/// non-zero entries, and the rows of the chunks are then gathered, sorted, checked and summed
+/// in parallel, each into its own part of the arrays. The model, and the problem reported
+/// (the first in row order), are the same for any `threads`.
+pub fn from_pymdptoolbox_arrays_direct_threads<I: CsrIndex>(
+    p: PArrays<'_, I>,
+    r: RArrays<'_, I>,
+    gamma: f64,
+    storage: Storage,
+    threads: usize,
+) -> Result<Mdp> {
+    if threads > crate::solve::MAX_THREADS {
+        return Err(MdpError::BadParameter {
+            name: "threads",
+            value: threads.to_string(),
+            expected: format!("0 (all cores) or 1..={}", crate::solve::MAX_THREADS),
+        });
+    }
     let (na, ns) = match p {
         PArrays::Dense {
             data,
@@ -752,83 +779,144 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
     // Sizes the arrays cannot justify are refused before anything is allocated.
     let nrows =
         crate::model::check_csr_parameters(ns, na, gamma, PROB_TOLERANCE).map_err(in_p_or_r)?;
-    let cap = match p {
-        PArrays::Dense { .. } => nrows,
-        PArrays::Csr(mats) => mats.iter().map(|m| m.data.len()).sum(),
+    let sw = crate::solve::Sweeper::new(threads)?;
+    let n_chunks = ns.div_ceil(IMPORT_CHUNK_STATES);
+    let states = |c: usize| c * IMPORT_CHUNK_STATES..((c + 1) * IMPORT_CHUNK_STATES).min(ns);
+    // Pass 1: the stored non-zero entries of each chunk (zeros are not stored).
+    let nonzero = |x: &[f64]| x.iter().map(|&x| (x != 0.0) as usize).sum::<usize>();
+    let count = |c: usize| -> usize {
+        let st = states(c);
+        match p {
+            PArrays::Dense { data, .. } => (0..na)
+                .map(|a| nonzero(&data[(a * ns + st.start) * ns..(a * ns + st.end) * ns]))
+                .sum(),
+            PArrays::Csr(mats) => mats
+                .iter()
+                .map(|m| {
+                    // Checked by `check_csr`: pointers are in range and non-decreasing.
+                    let lo = m.indptr[st.start].to_index().unwrap_or(0);
+                    let hi = m.indptr[st.end].to_index().unwrap_or(0);
+                    nonzero(&m.data[lo..hi])
+                })
+                .sum(),
+        }
     };
-    let mut row_ptr = Vec::with_capacity(nrows + 1);
-    let mut next: Vec<u32> = Vec::with_capacity(cap);
-    let mut prob = Vec::with_capacity(cap);
+    let counts: Vec<usize> = sw.run(n_chunks, count);
+    let nnz: usize = counts.iter().sum();
     let per_entry = matches!(r, RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_));
-    let mut reward = Vec::with_capacity(if per_entry { cap } else { 0 });
-    let mut row_reward = Vec::with_capacity(nrows);
-    let mut entry_row_reward = Vec::with_capacity(if per_entry { 0 } else { nrows });
-    let mut scratch = Vec::new();
-    row_ptr.push(0);
-    // One pass: each row is gathered from P[a], then sorted, checked and summed by
-    // `csr_row` while its entries are still in cache (as `Mdp::from_csr` would, without a
-    // second pass over the arrays).
-    for s in 0..ns {
-        for a in 0..na {
-            let start = next.len();
-            // The row's stored non-zero successors (NaN is kept, to be reported).
-            match p {
-                PArrays::Dense { data, .. } => {
-                    let base = (a * ns + s) * ns;
-                    for (j, &x) in data[base..base + ns].iter().enumerate() {
-                        if x != 0.0 {
-                            next.push(j as u32);
-                            prob.push(x);
+    let mut next = vec![0u32; nnz];
+    let mut prob = vec![0.0f64; nnz];
+    let mut reward = vec![0.0f64; if per_entry { nnz } else { 0 }];
+    let mut row_ptr = vec![0usize; nrows + 1];
+    let mut row_reward = vec![0.0f64; nrows];
+    let mut entry_row_reward = vec![0.0f64; if per_entry { 0 } else { nrows }];
+    // Each chunk's part of every array.
+    let mut parts = Vec::with_capacity(n_chunks);
+    {
+        let (mut nx, mut pr, mut rw) = (&mut next[..], &mut prob[..], &mut reward[..]);
+        let (mut ends, mut rr) = (&mut row_ptr[1..], &mut row_reward[..]);
+        let mut er = &mut entry_row_reward[..];
+        let mut base = 0;
+        for (c, &n) in counts.iter().enumerate() {
+            let rows = states(c).len() * na;
+            parts.push(Part {
+                chunk: c,
+                base,
+                next: take(&mut nx, n),
+                prob: take(&mut pr, n),
+                reward: take(&mut rw, if per_entry { n } else { 0 }),
+                row_end: take(&mut ends, rows),
+                row_reward: take(&mut rr, rows),
+                entry_row_reward: take(&mut er, if per_entry { 0 } else { rows }),
+            });
+            base += n;
+        }
+    }
+    // Pass 2: every row gathered from P[a], then sorted, checked and summed by `csr_row`
+    // while its entries are still in cache (as `Mdp::from_csr` would, without a second pass
+    // over the arrays).
+    let fill = |part: Part<'_>| -> Result<()> {
+        let Part {
+            chunk,
+            base,
+            next,
+            prob,
+            reward,
+            row_end,
+            row_reward,
+            entry_row_reward,
+        } = part;
+        let st = states(chunk);
+        let mut scratch = Vec::new();
+        let mut pos = 0;
+        for s in st.clone() {
+            for a in 0..na {
+                let row = (s - st.start) * na + a;
+                let start = pos;
+                // The row's stored non-zero successors (NaN is kept, to be reported).
+                match p {
+                    PArrays::Dense { data, .. } => {
+                        let first = (a * ns + s) * ns;
+                        for (j, &x) in data[first..first + ns].iter().enumerate() {
+                            if x != 0.0 {
+                                next[pos] = j as u32;
+                                prob[pos] = x;
+                                pos += 1;
+                            }
                         }
                     }
-                }
-                PArrays::Csr(mats) => {
-                    let m = &mats[a];
-                    // Checked by `check_csr`: pointers and columns are in range.
-                    let lo = m.indptr[s].to_index().unwrap_or(0);
-                    let hi = m.indptr[s + 1].to_index().unwrap_or(0);
-                    let (data, cols) = (&m.data[lo..hi], &m.indices[lo..hi]);
-                    if data.iter().fold(true, |all, &x| all & (x != 0.0)) {
-                        // No zero to skip (the usual row): two slice copies, without a
-                        // capacity check and a branch per entry.
-                        next.extend(cols.iter().map(|j| j.to_index().unwrap_or(0) as u32));
-                        prob.extend_from_slice(data);
-                    } else {
-                        for (&x, &j) in data.iter().zip(cols) {
-                            if x != 0.0 {
-                                next.push(j.to_index().unwrap_or(0) as u32);
-                                prob.push(x);
+                    PArrays::Csr(mats) => {
+                        let m = &mats[a];
+                        let lo = m.indptr[s].to_index().unwrap_or(0);
+                        let hi = m.indptr[s + 1].to_index().unwrap_or(0);
+                        let (data, cols) = (&m.data[lo..hi], &m.indices[lo..hi]);
+                        if data.iter().fold(true, |all, &x| all & (x != 0.0)) {
+                            // No zero to skip (the usual row): two slice copies, without a
+                            // branch per entry.
+                            let end = pos + data.len();
+                            for (d, j) in next[pos..end].iter_mut().zip(cols) {
+                                *d = j.to_index().unwrap_or(0) as u32;
+                            }
+                            prob[pos..end].copy_from_slice(data);
+                            pos = end;
+                        } else {
+                            for (&x, &j) in data.iter().zip(cols) {
+                                if x != 0.0 {
+                                    next[pos] = j.to_index().unwrap_or(0) as u32;
+                                    prob[pos] = x;
+                                    pos += 1;
+                                }
                             }
                         }
                     }
                 }
-            }
-            let end = next.len();
-            let row_r = match r {
-                RArrays::PerTransition(r) => {
-                    let base = (a * ns + s) * ns;
-                    reward.extend(next[start..].iter().map(|&j| r[base + j as usize]));
-                    RowReward::PerEntry(&mut reward[start..end])
-                }
-                RArrays::PerTransitionCsr(mats) => {
-                    let m = &mats[a];
-                    let lo = m.indptr[s].to_index().unwrap_or(0);
-                    let hi = m.indptr[s + 1].to_index().unwrap_or(0);
-                    let sorted = m.indices[lo..hi].is_sorted_by_key(|j| j.to_index());
-                    for &j in &next[start..] {
-                        reward.push(csr_lookup(m, lo, hi, sorted, j as usize));
+                let end = pos;
+                let row_r = match r {
+                    RArrays::PerTransition(r) => {
+                        let first = (a * ns + s) * ns;
+                        for (d, &j) in reward[start..end].iter_mut().zip(&next[start..end]) {
+                            *d = r[first + j as usize];
+                        }
+                        RowReward::PerEntry(&mut reward[start..end])
                     }
-                    RowReward::PerEntry(&mut reward[start..end])
+                    RArrays::PerTransitionCsr(mats) => {
+                        let m = &mats[a];
+                        let lo = m.indptr[s].to_index().unwrap_or(0);
+                        let hi = m.indptr[s + 1].to_index().unwrap_or(0);
+                        let sorted = m.indices[lo..hi].is_sorted_by_key(|j| j.to_index());
+                        for (d, &j) in reward[start..end].iter_mut().zip(&next[start..end]) {
+                            *d = csr_lookup(m, lo, hi, sorted, j as usize);
+                        }
+                        RowReward::PerEntry(&mut reward[start..end])
+                    }
+                    RArrays::PerState(r) => RowReward::PerRow(r[s]),
+                    RArrays::PerStateAction(r) => RowReward::PerRow(r[s * na + a]),
+                };
+                if let RowReward::PerRow(x) = row_r {
+                    // r(s, a, s') = r(s, a), as `Mdp::from_csr` stores `CsrRewards::PerRow`.
+                    entry_row_reward[row] = 0.0 + x;
                 }
-                RArrays::PerState(r) => RowReward::PerRow(r[s]),
-                RArrays::PerStateAction(r) => RowReward::PerRow(r[s * na + a]),
-            };
-            if let RowReward::PerRow(x) = row_r {
-                // r(s, a, s') = r(s, a), as `Mdp::from_csr` stores `CsrRewards::PerRow`.
-                entry_row_reward.push(0.0 + x);
-            }
-            row_reward.push(
-                csr_row(
+                row_reward[row] = csr_row(
                     ns,
                     (s, a),
                     &mut next[start..end],
@@ -836,12 +924,18 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
                     row_r,
                     PROB_TOLERANCE,
                     &mut scratch,
-                )
-                .map_err(in_p_or_r)?,
-            );
-            row_ptr.push(end);
+                )?;
+                row_end[row] = base + end;
+            }
         }
-    }
+        Ok(())
+    };
+    // The first problem in row order: that of the first chunk with one.
+    sw.run_parts(parts, fill)
+        .into_iter()
+        .find_map(|r| r.err())
+        .map_or(Ok(()), Err)
+        .map_err(in_p_or_r)?;
     let entry_reward = if per_entry {
         EntryRewards::PerEntry(reward)
     } else {
@@ -858,6 +952,30 @@ pub fn from_pymdptoolbox_arrays_direct<I: CsrIndex>(
         gamma,
         storage,
     ))
+}
+
+/// The first `n` elements of `*x`, which keeps the rest.
+fn take<'a, T>(x: &mut &'a mut [T], n: usize) -> &'a mut [T] {
+    let (head, tail) = std::mem::take(x).split_at_mut(n);
+    *x = tail;
+    head
+}
+
+/// One chunk's share of the arrays [`from_pymdptoolbox_arrays_direct_threads`] fills.
+struct Part<'a> {
+    /// The chunk's index.
+    chunk: usize,
+    /// Entries before the chunk's first.
+    base: usize,
+    next: &'a mut [u32],
+    prob: &'a mut [f64],
+    /// Empty for per-row rewards.
+    reward: &'a mut [f64],
+    /// `row_ptr[row + 1]` of the chunk's rows.
+    row_end: &'a mut [usize],
+    row_reward: &'a mut [f64],
+    /// Empty for per-entry rewards.
+    entry_row_reward: &'a mut [f64],
 }
 
 /// A model as pymdptoolbox arrays, all C order.
@@ -1559,6 +1677,130 @@ mod tests {
                 data,
             })
             .collect()
+    }
+
+    /// A random (A, S, S) model as A CSR matrices over several import chunks: `k` entries a
+    /// row, columns unsorted and sometimes repeated, an explicit zero in every 7th row.
+    fn random_csr_mats(ns: usize, na: usize, k: usize) -> Vec<(Vec<i64>, Vec<i64>, Vec<f64>)> {
+        let mut rng = rlforge_core::Rng::seed_from_u64(3);
+        (0..na)
+            .map(|_| {
+                let (mut indptr, mut indices, mut data) = (vec![0i64], Vec::new(), Vec::new());
+                for s in 0..ns {
+                    let w: Vec<f64> = (0..k).map(|_| rng.uniform() + 0.01).collect();
+                    let total: f64 = w.iter().sum();
+                    for x in w {
+                        indices.push(rng.index(ns) as i64);
+                        data.push(x / total);
+                    }
+                    if s % 7 == 0 {
+                        indices.push(rng.index(ns) as i64);
+                        data.push(0.0);
+                    }
+                    indptr.push(indices.len() as i64);
+                }
+                (indptr, indices, data)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn direct_path_on_threads_is_from_csr_of_the_interleaved_rows() {
+        let (ns, na, k) = (2 * IMPORT_CHUNK_STATES + 300, 2, 3);
+        let mats = random_csr_mats(ns, na, k);
+        let pv = views(&mats, ns);
+        let r2: Vec<f64> = (0..ns * na).map(|i| (i % 13) as f64 * 0.25 - 1.0).collect();
+        // Rewards r(s, a, s') as CSR matrices with P's structure.
+        let rmats: Vec<_> = mats
+            .iter()
+            .map(|(ip, ix, d)| {
+                (
+                    ip.clone(),
+                    ix.clone(),
+                    d.iter().map(|x| x * 3.0 - 0.5).collect(),
+                )
+            })
+            .collect();
+        let rv = views(&rmats, ns);
+        // Ground truth: the state-major CSR model written out here, through `Mdp::from_csr`.
+        let mut csr = crate::model::CsrModel {
+            n_states: ns,
+            n_actions: na,
+            row_ptr: vec![0],
+            next: Vec::new(),
+            prob: Vec::new(),
+            reward: crate::model::CsrRewards::PerRow(r2.clone()),
+            gamma: 0.9,
+            tolerance: PROB_TOLERANCE,
+            storage: Storage::Sparse,
+        };
+        for s in 0..ns {
+            for (ip, ix, d) in &mats {
+                for e in ip[s] as usize..ip[s + 1] as usize {
+                    if d[e] != 0.0 {
+                        csr.next.push(ix[e] as u32);
+                        csr.prob.push(d[e]);
+                    }
+                }
+                csr.row_ptr.push(csr.next.len());
+            }
+        }
+        let expected = Mdp::from_csr(csr).unwrap();
+        for threads in [1, 2, 3] {
+            let got = from_pymdptoolbox_arrays_direct_threads(
+                PArrays::Csr(&pv),
+                RArrays::PerStateAction(&r2),
+                0.9,
+                Storage::Sparse,
+                threads,
+            )
+            .unwrap();
+            assert_eq!(got, expected, "threads = {threads}");
+            let per_entry = |t| {
+                from_pymdptoolbox_arrays_direct_threads(
+                    PArrays::Csr(&pv),
+                    RArrays::PerTransitionCsr(&rv),
+                    0.9,
+                    Storage::Sparse,
+                    t,
+                )
+                .unwrap()
+            };
+            assert_eq!(per_entry(threads), per_entry(1), "threads = {threads}");
+        }
+        // Two bad rows in different chunks: every thread count reports the first.
+        let mut bad = mats.clone();
+        let second = bad[1].0[ns - 5] as usize; // state ns - 5, action 1: a negative entry
+        bad[1].2[second] = -0.5;
+        let first = bad[0].0[IMPORT_CHUNK_STATES + 17] as usize; // a row summing to < 1
+        bad[0].2[first] *= 0.5;
+        let bv = views(&bad, ns);
+        for threads in [1, 2, 3] {
+            let e = from_pymdptoolbox_arrays_direct_threads(
+                PArrays::Csr(&bv),
+                RArrays::PerStateAction(&r2),
+                0.9,
+                Storage::Sparse,
+                threads,
+            )
+            .unwrap_err()
+            .to_string();
+            let state = IMPORT_CHUNK_STATES + 17;
+            assert!(
+                e.contains(&format!("state {state}, action 0")),
+                "{threads}: {e}"
+            );
+        }
+        assert!(
+            from_pymdptoolbox_arrays_direct_threads(
+                PArrays::Csr(&pv),
+                RArrays::PerStateAction(&r2),
+                0.9,
+                Storage::Sparse,
+                crate::solve::MAX_THREADS + 1,
+            )
+            .is_err()
+        );
     }
 
     #[test]

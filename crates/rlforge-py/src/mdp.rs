@@ -21,10 +21,10 @@ use pyo3::types::{PyDict, PyList, PyTuple};
 use rlforge_mdp::grid::{self, GridWorld, Slip};
 use rlforge_mdp::import::{
     CsrArrays, CsrIndex, GymTransition, GymnasiumTable, PArrays, RArrays, from_gymnasium,
-    from_pymdptoolbox_arrays_direct, to_pymdptoolbox,
+    from_pymdptoolbox_arrays_direct_threads, to_pymdptoolbox,
 };
 use rlforge_mdp::solve::{
-    EvalMethod, Solution, SolveOptions, Stopping, evaluate_iterative_with, per_row_table,
+    EvalMethod, Solution, SolveOptions, Stopping, evaluate_iterative_with, per_row_table_flat,
 };
 use rlforge_mdp::{
     MarkovChain, Mdp, MdpError, Policy, Pomdp, Storage, evaluate_exact, policy_iteration, q_values,
@@ -211,6 +211,7 @@ fn build_arrays<I: Element + CsrIndex>(
     r: &Bound<'_, PyAny>,
     gamma: f64,
     storage: Storage,
+    threads: usize,
 ) -> PyResult<Mdp> {
     // P: an (A, S, S) array or a list of CSR tuples.
     let p_csr: Option<Vec<CsrOwned<'_, I>>> = match p.cast::<PyList>() {
@@ -294,7 +295,7 @@ fn build_arrays<I: Element + CsrIndex>(
         }
         (RIn::Csr(_), None) => unreachable_p()?,
     };
-    py.detach(|| from_pymdptoolbox_arrays_direct(p_arr, r_arr, gamma, storage))
+    py.detach(|| from_pymdptoolbox_arrays_direct_threads(p_arr, r_arr, gamma, storage, threads))
         .map_err(mdp_err)
 }
 
@@ -455,12 +456,19 @@ fn options(
     Ok(opts)
 }
 
+/// A per-row vector as an (S, A) array, NaN where an action is unavailable; moved into numpy
+/// without a copy when every state offers every action (from S row vectors, this took ~10 ms
+/// of a 10^5 x 4 solve's return).
+fn table<'py>(py: Python<'py>, m: &Mdp, per_row: Vec<f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let flat = per_row_table_flat(m, per_row, f64::NAN).map_err(mdp_err)?;
+    PyArray1::from_vec(py, flat).reshape([m.n_states(), m.n_actions()])
+}
+
 /// A solution as the tuple `rlforge.mdp.Solution` is made from:
 /// `(V, Q, policy, iterations, sweeps, residual, elapsed, method)`, Q as (S, A) with NaN
 /// where an action is unavailable, the policy as (S,) int64 with -1 on terminal states.
 fn solution_to_py<'py>(py: Python<'py>, m: &Mdp, sol: Solution) -> PyResult<Bound<'py, PyTuple>> {
-    let q = per_row_table(m, &sol.q, f64::NAN).map_err(mdp_err)?;
-    let q = PyArray2::from_vec2(py, &q).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let q = table(py, m, sol.q)?;
     let policy: Vec<i64> = sol
         .policy
         .iter()
@@ -483,15 +491,17 @@ fn solution_to_py<'py>(py: Python<'py>, m: &Mdp, sol: Solution) -> PyResult<Boun
 impl NativeMdp {
     /// Builds from pymdptoolbox arrays: `p` an (A, S, S) array or a list of A
     /// `(shape, indptr, indices, data)` CSR tuples; `r` an (S,), (S, A) or (A, S, S) array
-    /// or a list of A CSR tuples. The index arrays of all tuples share one dtype.
+    /// or a list of A CSR tuples. The index arrays of all tuples share one dtype. `threads`
+    /// builds on that many threads (0 = all cores); the model does not depend on it.
     #[staticmethod]
-    #[pyo3(signature = (p, r, gamma, storage = "auto"))]
+    #[pyo3(signature = (p, r, gamma, storage = "auto", threads = 0))]
     fn from_arrays(
         py: Python<'_>,
         p: &Bound<'_, PyAny>,
         r: &Bound<'_, PyAny>,
         gamma: &Bound<'_, PyAny>,
         storage: &str,
+        threads: usize,
     ) -> PyResult<Self> {
         let gamma = gamma_of(gamma)?;
         let storage = storage_from_str(storage)?;
@@ -511,9 +521,9 @@ impl NativeMdp {
             }
         }
         let mdp = if wide {
-            build_arrays::<i64>(py, p, r, gamma, storage)?
+            build_arrays::<i64>(py, p, r, gamma, storage, threads)?
         } else {
-            build_arrays::<i32>(py, p, r, gamma, storage)?
+            build_arrays::<i32>(py, p, r, gamma, storage, threads)?
         };
         Ok(Self::new(mdp))
     }
@@ -664,8 +674,7 @@ impl NativeMdp {
 
     /// Expected rewards R(s, a) as (S, A), NaN where an action is unavailable.
     fn reward_table<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let t = per_row_table(&self.mdp, self.mdp.row_rewards(), f64::NAN).map_err(mdp_err)?;
-        PyArray2::from_vec2(py, &t).map_err(|e| PyValueError::new_err(e.to_string()))
+        table(py, &self.mdp, self.mdp.row_rewards().to_vec())
     }
 
     /// pymdptoolbox arrays `(P (A, S, S), R (S, A))` of the model (terminal states become
@@ -764,8 +773,7 @@ impl NativeMdp {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let v = vector(v, "V", self.mdp.n_states())?;
         let q = py.detach(|| q_values(&self.mdp, &v)).map_err(mdp_err)?;
-        let t = per_row_table(&self.mdp, &q, f64::NAN).map_err(mdp_err)?;
-        PyArray2::from_vec2(py, &t).map_err(|e| PyValueError::new_err(e.to_string()))
+        table(py, &self.mdp, q)
     }
 
     /// The Markov chain of a policy (terminal states absorbing).

@@ -286,10 +286,60 @@ pub fn per_row_table(mdp: &Mdp, per_row: &[f64], missing: f64) -> Result<Vec<Vec
         .collect())
 }
 
+/// [`per_row_table`] flat and row-major, `out[s * A + a]`: `per_row` itself, without a copy,
+/// when every state offers every action (its rows are then `s * A + a`), e.g. for a Python
+/// (S, A) array made from it without building S vectors first.
+pub fn per_row_table_flat(mdp: &Mdp, per_row: Vec<f64>, missing: f64) -> Result<Vec<f64>> {
+    if per_row.len() != mdp.n_rows() {
+        return Err(MdpError::ShapeMismatch {
+            what: "per-row values".into(),
+            expected: format!("{} values (one per row)", mdp.n_rows()),
+            found: per_row.len().to_string(),
+        });
+    }
+    let na = mdp.n_actions();
+    if mdp.n_rows() == mdp.n_states() * na {
+        return Ok(per_row);
+    }
+    let mut out = vec![missing; mdp.n_states() * na];
+    for s in 0..mdp.n_states() {
+        for row in mdp.rows(s) {
+            out[s * na + mdp.row_action(row)] = per_row[row];
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::model::MdpBuilder;
+
+    #[test]
+    fn flat_table_is_the_table_row_by_row() {
+        // State 1 offers only action 1, state 2 is terminal; then a full model.
+        let mut b = MdpBuilder::new(3, 2);
+        b.gamma(0.9).terminal(2);
+        b.transition(0, 0, 1, 1.0, 1.0)
+            .transition(0, 1, 2, 1.0, 2.0)
+            .transition(1, 1, 0, 1.0, 3.0);
+        let partial = b.build().unwrap();
+        let full = crate::random::random_sparse(5, 3, 2, 0.9, 1, crate::Storage::Sparse).unwrap();
+        for m in [partial, full] {
+            let per_row: Vec<f64> = (0..m.n_rows()).map(|r| r as f64 + 0.5).collect();
+            let table = per_row_table(&m, &per_row, -7.0).unwrap();
+            let flat = per_row_table_flat(&m, per_row.clone(), -7.0).unwrap();
+            assert_eq!(flat, table.concat());
+        }
+        assert!(
+            per_row_table_flat(
+                &crate::random::random_sparse(5, 3, 2, 0.9, 1, crate::Storage::Sparse).unwrap(),
+                vec![0.0; 2],
+                0.0
+            )
+            .is_err()
+        );
+    }
 
     /// One state looping on itself with reward 1 w.p. p, terminating w.p. 1 − p (reward 1):
     /// V = 1 + γ p V, so V = 1 / (1 − γ p).

@@ -34,7 +34,7 @@ mod vi;
 
 pub use eval::{
     EXACT_EVAL_MAX_STATES, Evaluation, advantages, evaluate_exact, evaluate_iterative,
-    evaluate_iterative_with, per_row_table, q_values, state_view,
+    evaluate_iterative_with, per_row_table, per_row_table_flat, q_values, state_view,
 };
 pub use finite::{FINITE_HORIZON_MAX_VALUES, FiniteHorizon, finite_horizon};
 pub use pi::{EXACT_EVAL_AUTO_MAX_STATES, modified_policy_iteration, policy_iteration};
@@ -280,6 +280,26 @@ impl Sweeper {
                     .map(chunk)
                     .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), join)
             }),
+        }
+    }
+
+    /// `(0..n).map(f)` collected in order, on the sweeper's threads.
+    pub(crate) fn run<T: Send, F: Fn(usize) -> T + Sync>(&self, n: usize, f: F) -> Vec<T> {
+        match &self.pool {
+            None => (0..n).map(f).collect(),
+            Some(p) => p.install(|| (0..n).into_par_iter().map(&f).collect()),
+        }
+    }
+
+    /// `parts.map(f)` collected in order, on the sweeper's threads.
+    pub(crate) fn run_parts<P: Send, T: Send, F: Fn(P) -> T + Sync>(
+        &self,
+        parts: Vec<P>,
+        f: F,
+    ) -> Vec<T> {
+        match &self.pool {
+            None => parts.into_iter().map(f).collect(),
+            Some(p) => p.install(|| parts.into_par_iter().map(&f).collect()),
         }
     }
 
