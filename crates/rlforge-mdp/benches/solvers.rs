@@ -6,12 +6,16 @@
 //! - `solve/vi_sparse_1e5x4x8`: a full value-iteration solve (γ = 0.95, ε = 1e-2);
 //! - `solve/pi_sparse_1e4x4x8`: policy iteration on 10⁴ states (γ = 0.95, ε = 1e-6,
 //!   iterative evaluation);
-//! - `build/random_sparse_1e5x4x8`: generating and validating the 10⁵-state model.
+//! - `build/random_sparse_1e5x4x8`: generating and validating the 10⁵-state model;
+//! - `build/from_arrays_1e5x4x8/threads=T`: the direct import of pymdptoolbox's arrays
+//!   (`from_pymdptoolbox_arrays_direct_threads`: one CSR matrix per action, successors
+//!   unsorted, R of shape (S, A)), the Rust half of the Python package's `MDP.from_arrays`.
 //!
 //! Run: `CARGO_TARGET_DIR=... cargo bench -p rlforge-mdp --bench solvers [-- FILTER]`.
 //! Models are built lazily, only for the benchmarks that run.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use rlforge_mdp::import::{CsrArrays, PArrays, RArrays, from_pymdptoolbox_arrays_direct_threads};
 use rlforge_mdp::model::Kernel;
 use rlforge_mdp::random::{random_dense, random_sparse};
 use rlforge_mdp::solve::{SolveOptions, Sweeper, bellman_sweep, policy_iteration, value_iteration};
@@ -141,9 +145,69 @@ fn solve(c: &mut Criterion) {
     g.finish();
 }
 
+/// pymdptoolbox's arrays of a random S x A x K model: per action (indptr, indices, data) of
+/// an (S, S) CSR matrix with K unsorted successors a row, and R (S, A).
+struct ToolboxArrays {
+    ns: usize,
+    mats: Vec<(Vec<i32>, Vec<i32>, Vec<f64>)>,
+    reward: Vec<f64>,
+}
+
+fn toolbox_arrays(ns: usize, na: usize, k: usize) -> ToolboxArrays {
+    let mut rng = rlforge_core::Rng::seed_from_u64(42);
+    let indptr: Vec<i32> = (0..=ns).map(|s| (s * k) as i32).collect();
+    let mats = (0..na)
+        .map(|_| {
+            let (mut ix, mut d) = (Vec::with_capacity(ns * k), Vec::with_capacity(ns * k));
+            for _ in 0..ns {
+                let w: Vec<f64> = (0..k).map(|_| rng.uniform() + 1e-3).collect();
+                let t: f64 = w.iter().sum();
+                for x in w {
+                    ix.push(rng.index(ns) as i32);
+                    d.push(x / t);
+                }
+            }
+            (indptr.clone(), ix, d)
+        })
+        .collect();
+    let reward = (0..ns * na).map(|_| rng.uniform_range(-1.0, 1.0)).collect();
+    ToolboxArrays { ns, mats, reward }
+}
+
+static ARRAYS_1E5: LazyLock<ToolboxArrays> = LazyLock::new(|| toolbox_arrays(100_000, 4, 8));
+
 fn build(c: &mut Criterion) {
     let mut g = c.benchmark_group("build");
     g.sample_size(10).measurement_time(Duration::from_secs(5));
+    for threads in [1usize, 2] {
+        g.bench_function(
+            BenchmarkId::new("from_arrays_1e5x4x8", format!("threads={threads}")),
+            |b| {
+                let a: &ToolboxArrays = &ARRAYS_1E5;
+                let mats: Vec<CsrArrays<'_, i32>> = a
+                    .mats
+                    .iter()
+                    .map(|(indptr, indices, data)| CsrArrays {
+                        shape: (a.ns, a.ns),
+                        indptr,
+                        indices,
+                        data,
+                    })
+                    .collect();
+                b.iter(|| {
+                    let m = from_pymdptoolbox_arrays_direct_threads(
+                        PArrays::Csr(&mats),
+                        RArrays::PerStateAction(&a.reward),
+                        0.95,
+                        Storage::Auto,
+                        threads,
+                    )
+                    .unwrap();
+                    black_box(m.n_entries())
+                })
+            },
+        );
+    }
     g.bench_function("random_sparse_1e5x4x8", |b| {
         b.iter(|| {
             black_box(
