@@ -226,7 +226,41 @@ def test_to_arrays_round_trips_through_pymdptoolbox():
 def test_threads_do_not_change_results():
     P, R = rand(50, 3, seed=9)
     m = MDP.from_arrays(P, R, 0.95)
-    one = m.value_iteration(epsilon=1e-9)
+    one = m.value_iteration(epsilon=1e-9, threads=1)
     two = m.value_iteration(epsilon=1e-9, threads=2)
-    np.testing.assert_array_equal(one.V, two.V)
-    assert one.iterations == two.iterations
+    default = m.value_iteration(epsilon=1e-9)  # all cores
+    for sol in (two, default):
+        np.testing.assert_array_equal(one.V, sol.V)
+        np.testing.assert_array_equal(one.Q, sol.Q)
+        assert one.iterations == sol.iterations
+
+
+def test_from_arrays_builds_the_same_model_on_any_number_of_threads():
+    # 5000 states span several of the import's fixed chunks: one scipy CSR matrix per
+    # action with 4 unsorted successors a row, R of shape (S, A).
+    S, A, K = 5000, 3, 4
+    rng = np.random.default_rng(4)
+    indptr = np.arange(0, S * K + 1, K, dtype=np.int32)
+    P = []
+    for _ in range(A):
+        w = rng.random((S, K)) + 1e-3
+        w /= w.sum(axis=1, keepdims=True)
+        cols = rng.integers(0, S, size=(S, K), dtype=np.int32)
+        P.append(sp.csr_matrix((w.ravel(), cols.ravel(), indptr), shape=(S, S)))
+    R = rng.standard_normal((S, A))
+    models = [MDP.from_arrays(P, R, 0.9, threads=t) for t in (1, 2, 3, 0)]
+    sols = [m.value_iteration(epsilon=1e-6, threads=1) for m in models]
+    for m, sol in zip(models[1:], sols[1:]):
+        np.testing.assert_array_equal(m.R, models[0].R)
+        np.testing.assert_array_equal(sol.V, sols[0].V)
+        np.testing.assert_array_equal(sol.Q, sols[0].Q)
+    # A bad row is reported the same way (the first in row order) on any number of threads.
+    bad = [p.tocsr(copy=True) for p in P]
+    bad[1].data[bad[1].indptr[4000]] += 0.5
+    bad[0].data[bad[0].indptr[3000]] += 0.25
+    msgs = set()
+    for t in (1, 2, 3):
+        with pytest.raises(ValueError) as e:
+            MDP.from_arrays(bad, R, 0.9, threads=t)
+        msgs.add(str(e.value))
+    assert len(msgs) == 1 and "state 3000, action 0" in msgs.pop()
