@@ -60,6 +60,7 @@ pub mod checker;
 pub mod env;
 pub mod error;
 pub mod fs;
+pub mod mem;
 pub mod numpy_random;
 pub mod rng;
 pub mod running_stats;

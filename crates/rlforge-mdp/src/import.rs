@@ -804,12 +804,17 @@ pub fn from_pymdptoolbox_arrays_direct_threads<I: CsrIndex>(
     let counts: Vec<usize> = sw.run(n_chunks, count);
     let nnz: usize = counts.iter().sum();
     let per_entry = matches!(r, RArrays::PerTransition(_) | RArrays::PerTransitionCsr(_));
-    let mut next = vec![0u32; nnz];
-    let mut prob = vec![0.0f64; nnz];
-    let mut reward = vec![0.0f64; if per_entry { nnz } else { 0 }];
-    let mut row_ptr = vec![0usize; nrows + 1];
-    let mut row_reward = vec![0.0f64; nrows];
-    let mut entry_row_reward = vec![0.0f64; if per_entry { 0 } else { nrows }];
+    // Huge pages where the kernel offers them: first writes to fresh 4 KiB pages were ~40 %
+    // of this function's time on the 10^5 x 4 x 8 benchmark model (perf). With them, one
+    // thread took 0.070–0.090 s wall (0.044–0.050 s CPU) against 0.089–0.128 s (0.057–0.082)
+    // without, runs interleaved at load ~5 (examples/from_arrays_phases, best of 10 each).
+    use rlforge_core::mem::zeroed_vec;
+    let mut next: Vec<u32> = zeroed_vec(nnz);
+    let mut prob: Vec<f64> = zeroed_vec(nnz);
+    let mut reward: Vec<f64> = zeroed_vec(if per_entry { nnz } else { 0 });
+    let mut row_ptr: Vec<usize> = zeroed_vec(nrows + 1);
+    let mut row_reward: Vec<f64> = zeroed_vec(nrows);
+    let mut entry_row_reward: Vec<f64> = zeroed_vec(if per_entry { 0 } else { nrows });
     // Each chunk's part of every array.
     let mut parts = Vec::with_capacity(n_chunks);
     {
