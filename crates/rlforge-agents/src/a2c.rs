@@ -674,23 +674,9 @@ mod tests {
             let loss = A2cLoss { buf: &buf, coefs };
             let rows: Vec<usize> = (0..m).collect();
             let total = |o: &Losses| o.policy - 0.05 * o.entropy + 0.5 * o.value;
-            one_pass(&mut p, &loss, &rows);
-            let grads = p.net().grads().to_vec();
-            for k in (0..grads.len()).step_by(3) {
-                let orig = p.net().params()[k];
-                let h = 1e-3f32;
-                p.net_mut().params_mut()[k] = orig + h;
-                let lp = total(&one_pass(&mut p, &loss, &rows));
-                p.net_mut().params_mut()[k] = orig - h;
-                let lm = total(&one_pass(&mut p, &loss, &rows));
-                p.net_mut().params_mut()[k] = orig;
-                let fd = (lp - lm) / (2.0 * h as f64);
-                assert!(
-                    (fd - grads[k] as f64).abs() < 3e-3 + 2e-2 * fd.abs(),
-                    "{act:?} param {k}: fd {fd} vs {}",
-                    grads[k]
-                );
-            }
+            crate::sb3_reference::assert_finite_differences(&mut p, &format!("{act:?}"), |p| {
+                total(&one_pass(p, &loss, &rows))
+            });
         }
     }
 
@@ -699,7 +685,6 @@ mod tests {
     /// the clipped gradient and torch's RMSprop step, discrete and Gaussian.
     #[test]
     fn one_update_equals_stable_baselines3s() {
-        use rlforge_nn::optim::clip_grad_norm;
         let cases = crate::sb3_reference::cases("a2c");
         assert_eq!(cases.len(), 2);
         for case in cases {
@@ -709,24 +694,11 @@ mod tests {
             let loss = A2cLoss { buf: &buf, coefs };
             let rows: Vec<usize> = (0..case.rows()).collect();
             let out = one_pass(&mut p, &loss, &rows);
-            let what = &case.env_id;
-            for (name, got, want) in [
+            case.assert_losses(&[
                 ("policy loss", out.policy, case.logged("policy_loss")),
                 ("value loss", out.value, case.logged("value_loss")),
                 ("entropy", out.entropy, -case.logged("entropy_loss")),
-            ] {
-                assert!(
-                    (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
-                    "{what} {name}: rlforge {got} vs SB3 {want}"
-                );
-            }
-            let (params, g) = p.net_mut().params_and_grads_mut();
-            let norm = clip_grad_norm(g, case.hyper("max_grad_norm") as f32) as f64;
-            let want = case.grad_norm();
-            assert!(
-                (norm - want).abs() <= 1e-5 * want,
-                "{what} norm {norm} vs {want}"
-            );
+            ]);
             let rms = RmsPropConfig {
                 lr: case.hyper("learning_rate"),
                 alpha: 0.99,
@@ -734,15 +706,12 @@ mod tests {
                 style: RmsPropStyle::Torch,
                 ..RmsPropConfig::default()
             };
-            RmsProp::new(rms, params.len())
-                .unwrap()
-                .step(params, g)
-                .unwrap();
-            let grads = p.net().grads().to_vec();
-            let eg = case.assert_close(&p, &grads, "grad_after_clip", false, 1e-4);
-            let after = p.net().params().to_vec();
-            let ep = case.assert_close(&p, &after, "params_after", true, 2e-4);
-            eprintln!("a2c {what}: worst relative error gradient {eg:.1e}, step {ep:.1e}");
+            case.assert_clip_and_step(&mut p, |params, g| {
+                RmsProp::new(rms, params.len())
+                    .unwrap()
+                    .step(params, g)
+                    .unwrap();
+            });
         }
     }
 }

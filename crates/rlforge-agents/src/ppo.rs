@@ -922,23 +922,9 @@ mod tests {
         let total = |o: &MinibatchLosses| {
             o.policy_loss - config.ent_coef * o.entropy + config.vf_coef * o.value_loss
         };
-        one_pass(&mut p, &loss, &rows);
-        let grads = p.net().grads().to_vec();
-        for k in (0..grads.len()).step_by(3) {
-            let orig = p.net().params()[k];
-            let hstep = 1e-3f32;
-            p.net_mut().params_mut()[k] = orig + hstep;
-            let lp = total(&one_pass(&mut p, &loss, &rows));
-            p.net_mut().params_mut()[k] = orig - hstep;
-            let lm = total(&one_pass(&mut p, &loss, &rows));
-            p.net_mut().params_mut()[k] = orig;
-            let fd = (lp - lm) / (2.0 * hstep as f64);
-            assert!(
-                (fd - grads[k] as f64).abs() < 3e-3 + 2e-2 * fd.abs(),
-                "param {k}: fd {fd} vs {}",
-                grads[k]
-            );
-        }
+        crate::sb3_reference::assert_finite_differences(&mut p, "ppo", |p| {
+            total(&one_pass(p, &loss, &rows))
+        });
     }
 
     /// The actor/critic split computes, per network, exactly the one-pass gradient (bit
@@ -1093,7 +1079,6 @@ mod tests {
     /// the same loss is `vf_coef = 1.0` here and the logged value loss is half SB3's.
     #[test]
     fn one_update_equals_stable_baselines3s() {
-        use rlforge_nn::optim::clip_grad_norm;
         let cases = crate::sb3_reference::cases("ppo");
         assert_eq!(cases.len(), 2);
         for case in cases {
@@ -1109,8 +1094,7 @@ mod tests {
             let loss = PpoLoss::new(&config, &buf, case.hyper("clip_range") as f32);
             let rows: Vec<usize> = (0..case.rows()).collect();
             let out = one_pass(&mut p, &loss, &rows);
-            let what = &case.env_id;
-            for (name, got, want) in [
+            case.assert_losses(&[
                 (
                     "policy loss",
                     out.policy_loss,
@@ -1128,30 +1112,12 @@ mod tests {
                     out.clip_fraction,
                     case.logged("clip_fraction"),
                 ),
-            ] {
-                assert!(
-                    (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
-                    "{what} {name}: rlforge {got} vs SB3 {want}"
-                );
-            }
-            let (params, g) = p.net_mut().params_and_grads_mut();
-            let norm = clip_grad_norm(g, case.hyper("max_grad_norm") as f32) as f64;
-            let want = case.grad_norm();
-            assert!(
-                (norm - want).abs() <= 1e-5 * want,
-                "{what} norm {norm} vs {want}"
-            );
-            let mut adam = Adam::new(
-                AdamConfig::cleanrl(case.hyper("learning_rate")),
-                params.len(),
-            )
-            .unwrap();
-            adam.step(params, g).unwrap();
-            let grads = p.net().grads().to_vec();
-            let eg = case.assert_close(&p, &grads, "grad_after_clip", false, 1e-4);
-            let after = p.net().params().to_vec();
-            let ep = case.assert_close(&p, &after, "params_after", true, 2e-4);
-            eprintln!("ppo {what}: worst relative error gradient {eg:.1e}, step {ep:.1e}");
+            ]);
+            let lr = case.hyper("learning_rate");
+            case.assert_clip_and_step(&mut p, |params, g| {
+                let mut adam = Adam::new(AdamConfig::cleanrl(lr), params.len()).unwrap();
+                adam.step(params, g).unwrap();
+            });
         }
     }
 

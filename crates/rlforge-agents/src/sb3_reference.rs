@@ -1,4 +1,5 @@
-//! Test support: one update of Stable-Baselines3 itself, recorded by
+//! Test support for the loss tests: central finite differences, and one update of
+//! Stable-Baselines3 itself, recorded by
 //! `scripts/record_sb3_updates.py` into `tests/data/sb3_updates.json`, and the pieces the
 //! PPO and A2C tests need to replay it in rlforge (the same starting parameters and rollout)
 //! and compare the gradient, its norm, the parameters after the step and the losses.
@@ -147,5 +148,74 @@ impl Case {
             }
         }
         worst
+    }
+
+    /// Asserts each `(name, rlforge's, SB3's)` loss within 1e-5 (relative to 1 + |SB3's|).
+    pub(crate) fn assert_losses(&self, losses: &[(&str, f64, f64)]) {
+        for (name, got, want) in losses {
+            assert!(
+                (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                "{} {} {name}: rlforge {got} vs SB3 {want}",
+                self.algo,
+                self.env_id
+            );
+        }
+    }
+
+    /// With `policy`'s gradient of the recorded rollout computed: clips it to SB3's
+    /// `max_grad_norm` (the norm before clipping must be SB3's), applies `step` (the
+    /// optimizer, on parameters and gradient), and asserts the clipped gradient and the
+    /// step equal SB3's.
+    pub(crate) fn assert_clip_and_step(
+        &self,
+        policy: &mut Policy,
+        step: impl FnOnce(&mut [f32], &mut [f32]),
+    ) {
+        let (params, g) = policy.net_mut().params_and_grads_mut();
+        let max = self.hyper("max_grad_norm") as f32;
+        let norm = rlforge_nn::optim::clip_grad_norm(g, max) as f64;
+        let want = self.grad_norm();
+        assert!(
+            (norm - want).abs() <= 1e-5 * want,
+            "{} {}: gradient norm {norm} vs SB3 {want}",
+            self.algo,
+            self.env_id
+        );
+        step(params, g);
+        let grads = policy.net().grads().to_vec();
+        let eg = self.assert_close(policy, &grads, "grad_after_clip", false, 1e-4);
+        let after = policy.net().params().to_vec();
+        let ep = self.assert_close(policy, &after, "params_after", true, 2e-4);
+        eprintln!(
+            "{} {}: worst relative error gradient {eg:.1e}, step {ep:.1e}",
+            self.algo, self.env_id
+        );
+    }
+}
+
+/// Asserts `policy`'s accumulated gradient (left by `loss`, which recomputes it and returns
+/// the total loss) against central finite differences of that loss in every third
+/// parameter (an f32 network: a loose tolerance).
+pub(crate) fn assert_finite_differences(
+    policy: &mut Policy,
+    what: &str,
+    mut loss: impl FnMut(&mut Policy) -> f64,
+) {
+    loss(policy);
+    let grads = policy.net().grads().to_vec();
+    for k in (0..grads.len()).step_by(3) {
+        let orig = policy.net().params()[k];
+        let h = 1e-3f32;
+        policy.net_mut().params_mut()[k] = orig + h;
+        let lp = loss(policy);
+        policy.net_mut().params_mut()[k] = orig - h;
+        let lm = loss(policy);
+        policy.net_mut().params_mut()[k] = orig;
+        let fd = (lp - lm) / (2.0 * h as f64);
+        assert!(
+            (fd - grads[k] as f64).abs() < 3e-3 + 2e-2 * fd.abs(),
+            "{what} param {k}: fd {fd} vs {}",
+            grads[k]
+        );
     }
 }
