@@ -13,6 +13,7 @@
 //! | [`checkpoint`] | whole training state in one atomically written safetensors file |
 //! | [`train`] | vector-env construction, [`UpdateMetrics`](train::UpdateMetrics), the [`Callback`](train::Callback) hook with early stop, [`TrainResult`](train::TrainResult) |
 //! | [`tabular`] | a trained agent on a tabular MDP against value iteration and exact `V^π` |
+//! | [`td`] | tabular TD: TD(0) and TD(λ) evaluation (accumulating / replacing traces), Q-learning, SARSA, Expected SARSA, n-step SARSA; ε-greedy with schedules |
 //! | [`algo`] | [`Algo`](algo::Algo) names and [`AlgoConfig`](algo::AlgoConfig): one front over every algorithm's config and `train_with` |
 //! | [`config`] | `--set key=value` overrides (`set_field`), key aliases, range checks, [`RunConfig`](config::RunConfig) |
 //!
@@ -54,6 +55,7 @@ pub mod rollout;
 #[cfg(test)]
 mod sb3_reference;
 pub mod tabular;
+pub mod td;
 pub mod train;
 
 pub use error::{AgentsError, Result};
