@@ -66,12 +66,22 @@ pub enum Schedule {
         /// The floor.
         end: f64,
     },
+    /// Learning rates only: `x0 / n^power`, `n` the number of updates of the table entry
+    /// being updated, this one included (the polynomial step sizes of Even-Dar & Mansour,
+    /// *Learning rates for Q-learning*, JMLR 2003; `power` in `(0.5, 1]` meets the
+    /// Robbins–Monro conditions, 1 makes each entry the running mean of its targets).
+    Visits {
+        /// The exponent ω.
+        power: f64,
+    },
 }
 
 impl Schedule {
-    /// The value at env step `t` (0-based) for base value `x0`.
-    pub fn at(&self, x0: f64, t: u64) -> f64 {
+    /// The value at env step `t` (0-based) for base value `x0`, for an entry updated for
+    /// the `visits`-th time (1-based; used by [`Schedule::Visits`] only).
+    pub fn at(&self, x0: f64, t: u64, visits: u64) -> f64 {
         match *self {
+            Schedule::Visits { power } => x0 / (visits.max(1) as f64).powf(power),
             Schedule::Constant => x0,
             Schedule::Linear { end, steps } if t >= steps => end,
             Schedule::Linear { end, steps } => x0 + (end - x0) * (t as f64 / steps as f64),
@@ -79,7 +89,7 @@ impl Schedule {
         }
     }
 
-    fn validate(&self, field: &str, unit: bool) -> Result<()> {
+    fn validate(&self, field: &str, unit: bool, per_visit: bool) -> Result<()> {
         let check_end = |end: f64| {
             let ok = end.is_finite() && end >= 0.0 && (!unit || end <= 1.0);
             if ok {
@@ -98,6 +108,18 @@ impl Schedule {
         };
         match *self {
             Schedule::Constant => Ok(()),
+            Schedule::Visits { power } if per_visit => {
+                if power > 0.5 && power <= 1.0 {
+                    Ok(())
+                } else {
+                    Err(invalid(&format!("{field}.power"), power, "a value in (0.5, 1]"))
+                }
+            }
+            Schedule::Visits { .. } => Err(invalid(
+                field,
+                "visits",
+                "constant, linear or exponential (visits is for learning rates)",
+            )),
             Schedule::Linear { end, steps } => {
                 check_end(end)?;
                 check_at_least_one(&format!("{field}.steps"), steps)
@@ -194,9 +216,10 @@ impl TdConfig {
             ));
         }
         self.learning_rate_schedule
-            .validate("learning_rate_schedule", true)?;
+            .validate("learning_rate_schedule", true, true)?;
         check_unit("epsilon", self.epsilon)?;
-        self.epsilon_schedule.validate("epsilon_schedule", true)?;
+        self.epsilon_schedule
+            .validate("epsilon_schedule", true, false)?;
         check_unit("lambda", self.lambda)?;
         check_at_least_one("n", self.n as u64)?;
         if !self.initial_value.is_finite() {
@@ -216,12 +239,14 @@ impl TdConfig {
         Ok(gamma)
     }
 
-    fn alpha(&self, t: u64) -> f64 {
-        self.learning_rate_schedule.at(self.learning_rate, t)
+    /// α at env step `t` for an entry updated for the `visits`-th time.
+    fn alpha(&self, t: u64, visits: u64) -> f64 {
+        self.learning_rate_schedule
+            .at(self.learning_rate, t, visits)
     }
 
     fn eps(&self, t: u64) -> f64 {
-        self.epsilon_schedule.at(self.epsilon, t)
+        self.epsilon_schedule.at(self.epsilon, t, 1)
     }
 }
 
@@ -378,6 +403,12 @@ fn initial_q(mdp: &Mdp, config: &TdConfig) -> Vec<f64> {
     vec![config.initial_value; mdp.n_rows()]
 }
 
+/// Counts the update of `row` and returns its step size at env step `t`.
+fn step_size(config: &TdConfig, visits: &mut [u64], row: usize, t: u64) -> f64 {
+    visits[row] += 1;
+    config.alpha(t, visits[row])
+}
+
 /// The ε-greedy row of state `s` (not terminal): with probability ε a uniformly random
 /// available action, else a maximiser of Q with ties broken uniformly at random.
 fn epsilon_greedy(mdp: &Mdp, q: &[f64], s: usize, eps: f64, rng: &mut Rng) -> usize {
@@ -448,9 +479,12 @@ pub fn td_zero(env: &MdpEnv, policy: &Policy, config: &TdConfig, seed: u64) -> R
         .map(|s| if mdp.is_terminal(s) { 0.0 } else { config.initial_value })
         .collect();
 
+    let mut visits = vec![0u64; mdp.n_states()];
+
     let mut s = run.reset(Some(env_seed))?;
     while !run.over() {
-        let alpha = config.alpha(run.t);
+        visits[s] += 1;
+        let alpha = config.alpha(run.t, visits[s]);
         let row = sample_policy(mdp, policy, s, &mut rng);
         let (r, s_next, status) = run.step(mdp.row_action(row))?;
         // Bootstrap unless the episode terminated (a truncated state is not terminal).
@@ -496,10 +530,11 @@ pub fn td_lambda(
     let mut e = vec![0.0; n];
     // States with a non-zero trace, so a step costs O(visited) and not O(S).
     let mut active: Vec<usize> = Vec::new();
+    let mut visits = vec![0u64; n];
 
     let mut s = run.reset(Some(env_seed))?;
     while !run.over() {
-        let alpha = config.alpha(run.t);
+        visits[s] += 1;
         let row = sample_policy(mdp, policy, s, &mut rng);
         let (r, s_next, status) = run.step(mdp.row_action(row))?;
         // --- TD error: bootstrap unless terminated
@@ -520,7 +555,7 @@ pub fn td_lambda(
         // --- update every state with a trace, then decay the traces
         let decay = gamma * config.lambda;
         for &x in &active {
-            v[x] += alpha * delta * e[x];
+            v[x] += config.alpha(run.t - 1, visits[x]) * delta * e[x];
             e[x] *= decay;
         }
         active.retain(|&x| e[x] != 0.0);
@@ -555,11 +590,12 @@ pub fn q_learning(env: &MdpEnv, config: &TdConfig, seed: u64) -> Result<Control>
     let (env_seed, mut rng) = seeds(seed);
     let mut run = Run::new(env, config)?;
     let mut q = initial_q(mdp, config);
+    let mut visits = vec![0u64; mdp.n_rows()];
 
     let mut s = run.reset(Some(env_seed))?;
     while !run.over() {
-        let (alpha, eps) = (config.alpha(run.t), config.eps(run.t));
-        let row = epsilon_greedy(mdp, &q, s, eps, &mut rng);
+        let row = epsilon_greedy(mdp, &q, s, config.eps(run.t), &mut rng);
+        let alpha = step_size(config, &mut visits, row, run.t);
         let (r, s_next, status) = run.step(mdp.row_action(row))?;
         let target = if status.is_terminated() {
             r
@@ -585,11 +621,12 @@ pub fn sarsa(env: &MdpEnv, config: &TdConfig, seed: u64) -> Result<Control> {
     let (env_seed, mut rng) = seeds(seed);
     let mut run = Run::new(env, config)?;
     let mut q = initial_q(mdp, config);
+    let mut visits = vec![0u64; mdp.n_rows()];
 
     let s0 = run.reset(Some(env_seed))?;
     let mut row = epsilon_greedy(mdp, &q, s0, config.eps(run.t), &mut rng);
     while !run.over() {
-        let alpha = config.alpha(run.t);
+        let alpha = step_size(config, &mut visits, row, run.t);
         let (r, s_next, status) = run.step(mdp.row_action(row))?;
         if status.is_terminated() {
             q[row] += alpha * (r - q[row]);
@@ -620,11 +657,12 @@ pub fn expected_sarsa(env: &MdpEnv, config: &TdConfig, seed: u64) -> Result<Cont
     let (env_seed, mut rng) = seeds(seed);
     let mut run = Run::new(env, config)?;
     let mut q = initial_q(mdp, config);
+    let mut visits = vec![0u64; mdp.n_rows()];
 
     let mut s = run.reset(Some(env_seed))?;
     while !run.over() {
-        let (alpha, eps) = (config.alpha(run.t), config.eps(run.t));
-        let row = epsilon_greedy(mdp, &q, s, eps, &mut rng);
+        let row = epsilon_greedy(mdp, &q, s, config.eps(run.t), &mut rng);
+        let alpha = step_size(config, &mut visits, row, run.t);
         let (r, s_next, status) = run.step(mdp.row_action(row))?;
         let target = if status.is_terminated() {
             r
@@ -662,13 +700,13 @@ pub fn n_step_sarsa(env: &MdpEnv, config: &TdConfig, seed: u64) -> Result<Contro
     let (env_seed, mut rng) = seeds(seed);
     let mut run = Run::new(env, config)?;
     let mut q = initial_q(mdp, config);
+    let mut visits = vec![0u64; mdp.n_rows()];
     let n = config.n;
     let mut buf: VecDeque<(usize, f64)> = VecDeque::with_capacity(n + 1);
 
     let s = run.reset(Some(env_seed))?;
     let mut row = epsilon_greedy(mdp, &q, s, config.eps(run.t), &mut rng);
     while !run.over() {
-        let alpha = config.alpha(run.t);
         let (r, s_next, status) = run.step(mdp.row_action(row))?;
         buf.push_back((row, r));
         if status == Status::Running {
@@ -677,6 +715,7 @@ pub fn n_step_sarsa(env: &MdpEnv, config: &TdConfig, seed: u64) -> Result<Contro
             if buf.len() == n {
                 let g = n_step_return(&buf, gamma, q[next_row]);
                 let (tau_row, _) = buf[0];
+                let alpha = step_size(config, &mut visits, tau_row, run.t - 1);
                 q[tau_row] += alpha * (g - q[tau_row]);
                 buf.pop_front();
             }
@@ -692,6 +731,7 @@ pub fn n_step_sarsa(env: &MdpEnv, config: &TdConfig, seed: u64) -> Result<Contro
         while !buf.is_empty() {
             let g = n_step_return(&buf, gamma, bootstrap);
             let (tau_row, _) = buf[0];
+            let alpha = step_size(config, &mut visits, tau_row, run.t - 1);
             q[tau_row] += alpha * (g - q[tau_row]);
             buf.pop_front();
         }
@@ -724,20 +764,22 @@ mod tests {
 
     #[test]
     fn schedules() {
-        assert_eq!(Schedule::Constant.at(0.3, 1000), 0.3);
+        assert_eq!(Schedule::Constant.at(0.3, 1000, 1), 0.3);
         let lin = Schedule::Linear {
             end: 0.1,
             steps: 10,
         };
-        assert_eq!(lin.at(1.0, 0), 1.0);
-        assert!((lin.at(1.0, 5) - 0.55).abs() < 1e-12);
-        assert_eq!(lin.at(1.0, 20), 0.1);
+        assert_eq!(lin.at(1.0, 0, 1), 1.0);
+        assert!((lin.at(1.0, 5, 1) - 0.55).abs() < 1e-12);
+        assert_eq!(lin.at(1.0, 20, 1), 0.1);
         let exp = Schedule::Exponential {
             decay: 0.5,
             end: 0.1,
         };
-        assert_eq!(exp.at(1.0, 2), 0.25);
-        assert_eq!(exp.at(1.0, 10), 0.1);
+        assert_eq!(exp.at(1.0, 2, 1), 0.25);
+        assert_eq!(exp.at(1.0, 10, 1), 0.1);
+        let visits = Schedule::Visits { power: 1.0 };
+        assert_eq!(visits.at(0.5, 99, 4), 0.125);
         let json = serde_json::to_string(&lin).unwrap();
         assert_eq!(serde_json::from_str::<Schedule>(&json).unwrap(), lin);
     }
@@ -775,6 +817,11 @@ mod tests {
         assert!(c.validate(mdp).unwrap_err().to_string().contains("decay"));
         c.epsilon_schedule = Schedule::Linear { end: 0.0, steps: 0 };
         assert!(c.validate(mdp).unwrap_err().to_string().contains("steps"));
+        c.epsilon_schedule = Schedule::Visits { power: 1.0 };
+        assert!(c.validate(mdp).is_err());
+        c.epsilon_schedule = Schedule::Constant;
+        c.learning_rate_schedule = Schedule::Visits { power: 0.5 };
+        assert!(c.validate(mdp).unwrap_err().to_string().contains("power"));
     }
 
     /// On a deterministic chain with α = 1, one episode of TD(0) gives V(1) = 2 (terminal
