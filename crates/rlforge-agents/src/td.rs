@@ -112,7 +112,11 @@ impl Schedule {
                 if power > 0.5 && power <= 1.0 {
                     Ok(())
                 } else {
-                    Err(invalid(&format!("{field}.power"), power, "a value in (0.5, 1]"))
+                    Err(invalid(
+                        &format!("{field}.power"),
+                        power,
+                        "a value in (0.5, 1]",
+                    ))
                 }
             }
             Schedule::Visits { .. } => Err(invalid(
@@ -129,7 +133,11 @@ impl Schedule {
                 if decay > 0.0 && decay <= 1.0 {
                     Ok(())
                 } else {
-                    Err(invalid(&format!("{field}.decay"), decay, "a value in (0, 1]"))
+                    Err(invalid(
+                        &format!("{field}.decay"),
+                        decay,
+                        "a value in (0, 1]",
+                    ))
                 }
             }
         }
@@ -419,7 +427,9 @@ fn epsilon_greedy(mdp: &Mdp, q: &[f64], s: usize, eps: f64, rng: &mut Rng) -> us
     let best = rows.clone().map(|r| q[r]).fold(f64::NEG_INFINITY, f64::max);
     let n_best = rows.clone().filter(|&r| q[r] == best).count();
     let k = if n_best == 1 { 0 } else { rng.index(n_best) };
-    rows.filter(|&r| q[r] == best).nth(k).unwrap_or(mdp.rows(s).start)
+    rows.filter(|&r| q[r] == best)
+        .nth(k)
+        .unwrap_or(mdp.rows(s).start)
 }
 
 /// `Σ_a π_ε(a|s) Q(s, a)` under the ε-greedy policy of Q (the greedy mass shared among
@@ -476,7 +486,13 @@ pub fn td_zero(env: &MdpEnv, policy: &Policy, config: &TdConfig, seed: u64) -> R
     let (env_seed, mut rng) = seeds(seed);
     let mut run = Run::new(env, config)?;
     let mut v: Vec<f64> = (0..mdp.n_states())
-        .map(|s| if mdp.is_terminal(s) { 0.0 } else { config.initial_value })
+        .map(|s| {
+            if mdp.is_terminal(s) {
+                0.0
+            } else {
+                config.initial_value
+            }
+        })
         .collect();
 
     let mut visits = vec![0u64; mdp.n_states()];
@@ -525,7 +541,13 @@ pub fn td_lambda(
     let mut run = Run::new(env, config)?;
     let n = mdp.n_states();
     let mut v: Vec<f64> = (0..n)
-        .map(|s| if mdp.is_terminal(s) { 0.0 } else { config.initial_value })
+        .map(|s| {
+            if mdp.is_terminal(s) {
+                0.0
+            } else {
+                config.initial_value
+            }
+        })
         .collect();
     let mut e = vec![0.0; n];
     // States with a non-zero trace, so a step costs O(visited) and not O(S).
@@ -868,11 +890,8 @@ mod tests {
     /// λ = 0 makes TD(λ) TD(0) step for step.
     #[test]
     fn td_lambda_zero_is_td_zero() {
-        let env = MdpEnv::grid_preset(
-            "lecture-3x4",
-            rlforge_envs::toy_text::ObsEncoding::Index,
-        )
-        .unwrap();
+        let env =
+            MdpEnv::grid_preset("lecture-3x4", rlforge_envs::toy_text::ObsEncoding::Index).unwrap();
         let policy = Policy::uniform(env.mdp());
         let c = TdConfig {
             learning_rate: 0.1,
