@@ -14,6 +14,9 @@ const SEEDS: u64 = 50;
 const EPISODES: usize = 500;
 const SMOOTH: usize = 10;
 
+/// A control method of `rlforge_agents::td`.
+type Method = fn(&MdpEnv, &TdConfig, u64) -> rlforge_agents::Result<td::Control>;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::env::args_os().nth(1).map_or_else(
         || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../docs/cliff-walking.png"),
@@ -33,10 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "episode",
         "sum of rewards during episode (10-episode mean)",
     );
-    let methods: [(
-        &str,
-        fn(&MdpEnv, &TdConfig, u64) -> rlforge_agents::Result<td::Control>,
-    ); 2] = [("SARSA", td::sarsa), ("Q-learning", td::q_learning)];
+    let methods: [(&str, Method); 2] = [("SARSA", td::sarsa), ("Q-learning", td::q_learning)];
     for (i, (name, method)) in methods.into_iter().enumerate() {
         let mut mean = vec![0.0; EPISODES];
         for seed in 0..SEEDS {
