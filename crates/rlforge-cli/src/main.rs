@@ -24,6 +24,7 @@ mod render;
 mod run_policy;
 mod solve;
 mod train;
+mod train_td;
 
 /// rlforge: reinforcement learning from exact tabular MDPs to policy-gradient agents.
 #[derive(Debug, Parser)]

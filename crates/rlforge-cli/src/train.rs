@@ -20,12 +20,32 @@ use rlforge_run::runlog::{
 };
 
 use crate::output::print;
+use crate::train_td;
 
 /// Checkpoint boundaries (and env resets) about every this many env steps by default.
 const CHECKPOINT_STEPS: u64 = 10_000;
 
 pub(crate) fn parse_algo(s: &str) -> Result<Algo, String> {
     s.parse::<Algo>().map_err(|e| e.to_string())
+}
+
+/// What `train` trains: a network algorithm or a tabular TD method.
+#[derive(Clone, Copy, Debug)]
+pub enum TrainAlgo {
+    /// PPO, A2C, ... into a run folder.
+    Deep(Algo),
+    /// Q-learning, SARSA, ... on a tabular env, printed (see `train_td`).
+    Tabular(train_td::Method),
+}
+
+fn parse_train_algo(s: &str) -> Result<TrainAlgo, String> {
+    match parse_algo(s) {
+        Ok(a) => Ok(TrainAlgo::Deep(a)),
+        Err(deep) => s
+            .parse::<train_td::Method>()
+            .map(TrainAlgo::Tabular)
+            .map_err(|_| format!("{deep}; or a tabular method: {}", train_td::NAMES)),
+    }
 }
 
 fn parse_set(s: &str) -> Result<(String, String), String> {
@@ -43,9 +63,10 @@ fn parse_set(s: &str) -> Result<(String, String), String> {
     after_help = "Examples:\n  rlforge train ppo CartPole-v1\n  rlforge train a2c CartPole-v1 --set learning_rate=1e-3 --steps 200000 --seed 3\n  rlforge train ppo Acrobot-v1 --config my.toml --until-solved\nSee `rlforge presets` for the shipped hyperparameters."
 )]
 pub struct TrainArgs {
-    /// The algorithm (ppo, a2c, ...).
-    #[arg(value_parser = parse_algo)]
-    algo: Algo,
+    /// The algorithm (ppo, a2c, ...) or a tabular method (q_learning, sarsa,
+    /// expected_sarsa, n_step_sarsa).
+    #[arg(value_parser = parse_train_algo)]
+    algo: TrainAlgo,
     /// A registered env id, e.g. CartPole-v1 (see `rlforge envs`).
     env: String,
     /// A TOML file of config keys, laid over the preset (or the defaults).
@@ -104,9 +125,9 @@ pub struct ResumeArgs {
 }
 
 /// The config of `rlforge train`'s arguments, validated, and where it started from.
-fn build_config(args: &TrainArgs) -> anyhow::Result<(AlgoConfig, Source)> {
+fn build_config(algo: Algo, args: &TrainArgs) -> anyhow::Result<(AlgoConfig, Source)> {
     registry::spec(&args.env)?;
-    let (mut config, source) = presets::resolve(args.algo, &args.env)?;
+    let (mut config, source) = presets::resolve(algo, &args.env)?;
     if let Some(path) = &args.config {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("reading --config {}", path.display()))?;
@@ -144,7 +165,24 @@ fn build_config(args: &TrainArgs) -> anyhow::Result<(AlgoConfig, Source)> {
 
 /// Runs `rlforge train`.
 pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
-    let (mut config, source) = build_config(&args)?;
+    let algo = match args.algo {
+        TrainAlgo::Deep(a) => a,
+        TrainAlgo::Tabular(m) => {
+            if args.envs.is_some() || args.out.is_some() || args.until_solved {
+                bail!("--envs, --out and --until-solved are for the network algorithms, not {m}");
+            }
+            return train_td::run(
+                m,
+                &args.env,
+                args.config.as_deref(),
+                &args.set,
+                args.steps,
+                args.seed,
+                args.quiet,
+            );
+        }
+    };
+    let (mut config, source) = build_config(algo, &args)?;
     let stop_at = if args.until_solved {
         let spec = registry::spec(&args.env)?;
         Some(spec.reward_threshold.with_context(|| {
@@ -166,7 +204,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
         Some(d) => d.clone(),
         None => runlog::default_run_dir(
             Path::new("runs"),
-            args.algo,
+            algo,
             &args.env,
             args.seed,
             runlog::unix_now(),
@@ -178,22 +216,16 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
         Some(dir.file(runlog::LATEST_CHECKPOINT)),
     );
     dir.write_config(&config)?;
-    let info = RunInfo::new(
-        args.algo,
-        &args.env,
-        args.seed,
-        eval,
-        std::env::args().collect(),
-    );
+    let info = RunInfo::new(algo, &args.env, args.seed, eval, std::env::args().collect());
     dir.write_info(&info)?;
     if !args.quiet {
         let from = match source {
             Source::Preset(p) => format!("preset presets/{}/{}.toml", p.algo, p.env_id),
-            Source::Defaults => format!("{} defaults (no preset for {})", args.algo, args.env),
+            Source::Defaults => format!("{algo} defaults (no preset for {})", args.env),
         };
         eprintln!(
             "training {} on {} (seed {}, {} steps, {from}) -> {}",
-            args.algo,
+            algo,
             args.env,
             args.seed,
             config.total_timesteps(),
