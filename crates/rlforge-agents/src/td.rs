@@ -963,6 +963,24 @@ mod tests {
         assert_eq!(epsilon_greedy_expectation(&mdp, &q, 1, 0.3), 0.0);
     }
 
+    /// With ε = 0 the expectation of Expected SARSA is the max of Q-learning, and both
+    /// draw the same random numbers: the runs are identical.
+    #[test]
+    fn greedy_expected_sarsa_is_q_learning() {
+        let env = MdpEnv::frozen_lake("4x4", true).unwrap();
+        let c = TdConfig {
+            epsilon: 0.0,
+            initial_value: 1.0,
+            total_timesteps: 5_000,
+            max_episode_steps: Some(100),
+            ..TdConfig::default()
+        };
+        assert_eq!(
+            q_learning(&env, &c, 2).unwrap(),
+            expected_sarsa(&env, &c, 2).unwrap()
+        );
+    }
+
     #[test]
     fn runs_are_deterministic_for_a_seed() {
         let env = MdpEnv::frozen_lake("4x4", true).unwrap();
