@@ -238,8 +238,8 @@ fn q_learning_frozen_lake() {
 
 /// Q-learning on Taxi-v3 at γ = 0.95 (Gymnasium's 200-step limit), ε = 0.5, α linear
 /// 0.5 → 0 over 2 000 000 steps: greedy = value iteration's on the 240 reachable states
-/// with a unique optimal action, max |Q − Q*| ≤ 0.02 over reachable states (measured
-/// 0.005).
+/// with a unique optimal action, max |Q − Q*| ≤ 0.05 over reachable states (measured
+/// 0.005 for this seed, at most 0.029 over 5 seeds: `q_learning_taxi_seeds`).
 #[test]
 fn q_learning_taxi() {
     let env = MdpEnv::taxi().unwrap();
@@ -258,7 +258,7 @@ fn q_learning_taxi() {
         ..TdConfig::default()
     };
     let r = q_learning(&env, &c, 0).unwrap();
-    assert_control("q-learning taxi", &mdp, &r, &star, 0.02);
+    assert_control("q-learning taxi", &mdp, &r, &star, 0.05);
 }
 
 // ---------------------------------------------------------------------------------------
@@ -397,4 +397,58 @@ fn cliff_walking_sarsa_safe_q_learning_optimal() {
 /// columns (the row next to the cliff).
 fn is_safe(path: &[(usize, usize)]) -> bool {
     path.last() == Some(&(3, 11)) && path.iter().all(|&(r, c)| r != 2 || !(1..11).contains(&c))
+}
+
+// ---------------------------------------------------------------------------------------
+// Longer checks (`cargo test --release -- --ignored`)
+// ---------------------------------------------------------------------------------------
+
+/// Q-learning on FrozenLake8x8-v1 (slippery, γ = 0.95, 200-step limit), ε = 0.5,
+/// α = 1 / n(s,a)^0.6, 10 000 000 steps: value iteration's greedy policy on all 46 states
+/// with a unique optimal action, max |Q − Q*| ≤ 0.08 over reachable states (measured
+/// 0.066; with ω = 0.8 the far states stay under-estimated and 3 greedy actions differ,
+/// with ω = 0.7 and 20 M steps one does).
+#[test]
+#[ignore = "long: 10 M steps"]
+fn q_learning_frozen_lake_8x8() {
+    let env = MdpEnv::frozen_lake("8x8", true).unwrap();
+    let mdp = env.mdp().clone().with_gamma(0.95).unwrap();
+    let star = solve(&mdp);
+    let c = TdConfig {
+        gamma: Some(0.95),
+        learning_rate: 1.0,
+        learning_rate_schedule: Schedule::Visits { power: 0.6 },
+        epsilon: 0.5,
+        total_timesteps: 10_000_000,
+        max_episode_steps: Some(200),
+        ..TdConfig::default()
+    };
+    let r = q_learning(&env, &c, 0).unwrap();
+    assert_control("q-learning frozenlake 8x8", &mdp, &r, &star, 0.08);
+}
+
+/// Q-learning on Taxi-v3 over 5 seeds (as [`q_learning_taxi`]): measured max |Q − Q*|
+/// 0.005, 0.029, 0.006, 0.016, 0.004.
+#[test]
+#[ignore = "long: 5 x 2 M steps"]
+fn q_learning_taxi_seeds() {
+    let env = MdpEnv::taxi().unwrap();
+    let mdp = env.mdp().clone().with_gamma(0.95).unwrap();
+    let star = solve(&mdp);
+    let c = TdConfig {
+        gamma: Some(0.95),
+        learning_rate: 0.5,
+        learning_rate_schedule: Schedule::Linear {
+            end: 0.0,
+            steps: 2_000_000,
+        },
+        epsilon: 0.5,
+        total_timesteps: 2_000_000,
+        max_episode_steps: Some(200),
+        ..TdConfig::default()
+    };
+    for seed in 0..5 {
+        let r = q_learning(&env, &c, seed).unwrap();
+        assert_control("q-learning taxi", &mdp, &r, &star, 0.05);
+    }
 }
