@@ -377,7 +377,16 @@ impl Run {
         self.env.reset_into(seed, &mut self.obs, &mut self.info)?;
         self.ep_return = 0.0;
         self.ep_len = 0;
-        Ok(self.env.inner().state())
+        let s = self.env.inner().state();
+        // Only a model whose states are all terminal can start in one (MdpBuilder's rule).
+        if self.env.inner().mdp().is_terminal(s) {
+            return Err(invalid(
+                "env",
+                format!("start state {s} is terminal"),
+                "a model with a non-terminal state to start from",
+            ));
+        }
+        Ok(s)
     }
 
     /// One step with action `a`: `(reward, next state, status)`; records finished episodes.
