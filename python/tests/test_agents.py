@@ -455,6 +455,16 @@ class WrongShape(Corridor):
         return np.zeros(3, dtype=np.float32), r, term, trunc, info
 
 
+def _saved_model() -> str:
+    """An untrained PPO model saved once per process (for the bad `load` calls)."""
+    import tempfile
+
+    path = os.path.join(tempfile.gettempdir(), f"rlforge-bad-calls-{os.getpid()}.safetensors")
+    if not os.path.exists(path):
+        rlforge.PPO("MlpPolicy", "CartPole-v1").save(path)
+    return path
+
+
 BAD_CALLS = [
     (lambda: rlforge.PPO("CnnPolicy", "CartPole-v1"), ValueError, "policy"),
     (lambda: rlforge.PPO("MlpPolicy", "NoSuchEnv-v0"), ValueError, "NoSuchEnv-v0"),
@@ -476,7 +486,7 @@ BAD_CALLS = [
     (lambda: rlforge.PPO("MlpPolicy", DictObs()), TypeError, "observation_space"),
     (lambda: rlforge.PPO("MlpPolicy", Corridor(), num_envs=4), ValueError, "num_envs"),
     (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn(0), ValueError, "total_timesteps"),
-    (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn(10), ValueError, "total_timesteps"),
+    (lambda: rlforge.PPO.load(_saved_model(), num_envs=3), ValueError, "num_envs"),
     (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn("100"), TypeError,
      "total_timesteps"),
     (lambda: rlforge.PPO("MlpPolicy", "CartPole-v1").learn(1000, callback=3), TypeError,
