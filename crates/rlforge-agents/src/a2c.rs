@@ -266,12 +266,15 @@ pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result
         optimizer.set_lr(lr);
 
         // Rollout.
-        collector.collect(venv.as_mut(), &mut policy, &mut rng)?;
+        collector
+            .collect(venv.as_mut(), &mut policy, &mut rng)
+            .map_err(|e| e.at_update(run.update))?;
         run.global_step += batch as u64;
 
         // Advantages (λ = 1: n-step returns minus values).
         let b = &mut collector.buffer;
-        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
+        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)
+            .map_err(|e| e.at_update(run.update))?;
 
         // Update: one clipped gradient step on the whole rollout.
         let a2c_loss = A2cLoss {

@@ -907,13 +907,18 @@ fn worker_loop(
     let mut scratch = LossScratch::new(batch);
     let rows: Vec<usize> = (0..batch).collect();
     while has_slot {
-        // Rollout with the local parameters.
-        collector.collect(venv.as_mut(), policy, &mut rng)?;
+        // Rollout with the local parameters (a non-finite input is reported at the update
+        // after the one these parameters come from).
+        let at = |e: AgentsError| e.at_update(synced_at + 1);
+        collector
+            .collect(venv.as_mut(), policy, &mut rng)
+            .map_err(at)?;
 
         // Advantages (λ = 1: n-step returns minus values).
         collector
             .buffer
-            .compute_gae(c.gamma as f32, c.gae_lambda as f32)?;
+            .compute_gae(c.gamma as f32, c.gae_lambda as f32)
+            .map_err(at)?;
 
         // Local gradient of A2C's loss on the rollout.
         let a2c = A2cLoss {

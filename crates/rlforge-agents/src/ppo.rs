@@ -366,12 +366,15 @@ pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result
         let clip = clip_of(config, frac);
 
         // Rollout.
-        collector.collect(venv.as_mut(), &mut policy, &mut rng)?;
+        collector
+            .collect(venv.as_mut(), &mut policy, &mut rng)
+            .map_err(|e| e.at_update(run.update))?;
         run.global_step += batch_size as u64;
 
         // Advantages.
         let b = &mut collector.buffer;
-        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)?;
+        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)
+            .map_err(|e| e.at_update(run.update))?;
 
         // Update: epochs of shuffled minibatches, one clipped gradient step each.
         let loss = PpoLoss::new(config, &collector.buffer, clip);

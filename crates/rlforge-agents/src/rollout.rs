@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use rlforge_core::{AutoresetMode, Rng, RunningMeanStd, Status, VectorEnv};
 
-use crate::error::{Result, invalid};
+use crate::error::{AgentsError, Result, invalid};
 use crate::policy::Policy;
 
 /// Observation and reward normalisation shared by all envs of a vector env (one set of
@@ -184,7 +184,9 @@ impl RolloutBuffer {
             lambda,
             &mut self.advantages,
             &mut self.returns,
-        )
+        )?;
+        check_finite("value target", self.returns.iter().map(|&x| x as f64))?;
+        check_finite("advantage", self.advantages.iter().map(|&x| x as f64))
     }
 }
 
@@ -359,6 +361,9 @@ impl Collector {
             }
             let actions = policy.env_actions(&b.actions[r0 * ad..(r0 + n) * ad]);
             venv.step(actions)?;
+            // A non-finite input is named here, not later as a non-finite gradient.
+            check_finite("observation", venv.observations().iter().map(|&x| x as f64))?;
+            check_finite("reward", venv.rewards().iter().copied())?;
             let statuses = venv.statuses();
             b.statuses[r0..r0 + n].copy_from_slice(statuses);
             self.normalizer
@@ -374,8 +379,9 @@ impl Collector {
                 b.next_values[r0 + i] = 0.0;
                 if s.is_truncated() {
                     self.final_rows.push(i);
-                    self.final_obs
-                        .extend_from_slice(&venv.final_observations()[i * od..(i + 1) * od]);
+                    let last = &venv.final_observations()[i * od..(i + 1) * od];
+                    check_finite("observation", last.iter().map(|&x| x as f64))?;
+                    self.final_obs.extend_from_slice(last);
                 }
             }
             if !self.final_rows.is_empty() {
@@ -417,6 +423,20 @@ impl Collector {
         }
         Ok(())
     }
+}
+
+/// `Err(NonFinite)` naming `what` at the first non-finite value (the training loops name the
+/// update: [`AgentsError::at_update`] makes it [`AgentsError::Diverged`]).
+pub(crate) fn check_finite(what: &'static str, values: impl Iterator<Item = f64>) -> Result<()> {
+    for v in values {
+        if !v.is_finite() {
+            return Err(AgentsError::Nn(rlforge_nn::NnError::NonFinite {
+                what,
+                value: v,
+            }));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -326,3 +326,62 @@ fn invalid_config_fails_before_any_work() {
     .unwrap_err();
     assert!(matches!(e, AgentsError::Envs(_)), "{e}");
 }
+
+/// A NaN observation or reward is caught in the rollout that sees it, as a `Diverged`
+/// error naming the site and the update (not later as a non-finite gradient), by PPO,
+/// A2C and A3C: `NanEnv` emits it at step 100 of each env, inside update 4 of 32-step
+/// rollouts (steps 97-128).
+#[test]
+fn a_nan_observation_or_reward_is_named_with_its_update() {
+    use rlforge_agents::a3c::{self, A3cConfig};
+    use rlforge_core::testing::{NanEnv, NanTarget};
+    fn obs(_: usize) -> rlforge_agents::Result<Box<dyn rlforge_core::Env>> {
+        Ok(Box::new(NanEnv::new(100, NanTarget::Observation)?))
+    }
+    fn reward(_: usize) -> rlforge_agents::Result<Box<dyn rlforge_core::Env>> {
+        Ok(Box::new(NanEnv::new(100, NanTarget::Reward)?))
+    }
+    type Factory = fn(usize) -> rlforge_agents::Result<Box<dyn rlforge_core::Env>>;
+    let cases: [(&str, Factory); 2] = [("observation", obs), ("reward", reward)];
+    for (site, factory) in cases {
+        let opts = || RunOptions {
+            env_factory: Some(&factory),
+            ..RunOptions::default()
+        };
+        let ppo_cfg = PpoConfig {
+            env_id: "NanEnv".into(),
+            num_envs: 2,
+            n_steps: 32,
+            total_timesteps: 2 * 32 * 10,
+            ..PpoConfig::default()
+        };
+        let a2c_cfg = A2cConfig {
+            env_id: "NanEnv".into(),
+            num_envs: 2,
+            n_steps: 32,
+            total_timesteps: 2 * 32 * 10,
+            ..A2cConfig::default()
+        };
+        let a3c_cfg = A3cConfig {
+            env_id: "NanEnv".into(),
+            workers: 1,
+            envs_per_worker: 2,
+            n_steps: 32,
+            total_timesteps: 2 * 32 * 10,
+            ..A3cConfig::default()
+        };
+        let errors = [
+            ("ppo", ppo::train_with(&ppo_cfg, 0, opts()).unwrap_err()),
+            ("a2c", a2c::train_with(&a2c_cfg, 0, opts()).unwrap_err()),
+            ("a3c", a3c::train_with(&a3c_cfg, 0, opts()).unwrap_err()),
+        ];
+        for (name, e) in errors {
+            match &e {
+                AgentsError::Diverged { update, what, .. } => {
+                    assert_eq!((*what, *update), (site, 4), "{name}: {e}");
+                }
+                other => panic!("{name}: {other}"),
+            }
+        }
+    }
+}
