@@ -472,6 +472,15 @@ impl Sampler {
                 &mut self.values,
             )?;
             venv.step(policy.env_actions(acts))?;
+            crate::rollout::check_finite(
+                "observation",
+                venv.observations().iter().map(|&x| x as f64),
+            )?;
+            crate::rollout::check_finite("reward", venv.rewards().iter().copied())?;
+            crate::rollout::check_finite(
+                "observation",
+                venv.final_observations().iter().map(|&x| x as f64),
+            )?;
             // `s'`: the final observation where the step ended the episode, normalised with
             // the statistics before this step's observations update them (as the rollout
             // `Collector` does); otherwise the next observation, which updates them.
@@ -869,7 +878,9 @@ pub fn train_with(
         let updates_per_iteration = config.n_steps / steps_per_update;
         let mut sum = Losses::default();
         for _ in 0..updates_per_iteration {
-            sampler.collect(venv.as_mut(), &mut policy, &mut rng, &mut buf)?;
+            sampler
+                .collect(venv.as_mut(), &mut policy, &mut rng, &mut buf)
+                .map_err(|e| e.at_update(run.update))?;
             run.global_step += buf.rows as u64;
             let l = update_on(
                 &mut policy,

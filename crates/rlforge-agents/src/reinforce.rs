@@ -423,6 +423,15 @@ impl EpisodeCollector {
             )?;
             let env_actions = policy.env_actions(&self.actions);
             venv.step(env_actions)?;
+            crate::rollout::check_finite(
+                "observation",
+                venv.observations().iter().map(|&x| x as f64),
+            )?;
+            crate::rollout::check_finite("reward", venv.rewards().iter().copied())?;
+            crate::rollout::check_finite(
+                "observation",
+                venv.final_observations().iter().map(|&x| x as f64),
+            )?;
             steps += n as u64;
             for e in 0..n {
                 if !active[e] {
@@ -551,13 +560,15 @@ pub fn train_with(
 
         // Rollout: whole episodes from freshly reset envs.
         collector.reset(venv.as_mut(), reset_seed)?;
-        run.global_step += collector.collect(
-            venv.as_mut(),
-            &mut policy,
-            &mut rng,
-            config.episodes_per_update,
-            config.total_timesteps.max(1_000_000),
-        )?;
+        run.global_step += collector
+            .collect(
+                venv.as_mut(),
+                &mut policy,
+                &mut rng,
+                config.episodes_per_update,
+                config.total_timesteps.max(1_000_000),
+            )
+            .map_err(|e| e.at_update(run.update))?;
 
         // Returns, baseline, loss and gradient.
         let out = reinforce_gradient(&mut policy, &collector.batch, config, &mut scratch)?;

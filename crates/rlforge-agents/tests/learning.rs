@@ -328,12 +328,14 @@ fn invalid_config_fails_before_any_work() {
 }
 
 /// A NaN observation or reward is caught in the rollout that sees it, as a `Diverged`
-/// error naming the site and the update (not later as a non-finite gradient), by PPO,
-/// A2C and A3C: `NanEnv` emits it at step 100 of each env, inside update 4 of 32-step
-/// rollouts (steps 97-128).
+/// error naming the site and the update (not later as a non-finite gradient), by every
+/// algorithm: `NanEnv` emits it at step 100 of each env, inside update 4 of 32-step
+/// rollouts (steps 97-128), and inside REINFORCE's first batch of episodes.
 #[test]
 fn a_nan_observation_or_reward_is_named_with_its_update() {
     use rlforge_agents::a3c::{self, A3cConfig};
+    use rlforge_agents::actor_critic::{self, ActorCriticConfig};
+    use rlforge_agents::reinforce::{self, ReinforceConfig};
     use rlforge_core::testing::{NanEnv, NanTarget};
     fn obs(_: usize) -> rlforge_agents::Result<Box<dyn rlforge_core::Env>> {
         Ok(Box::new(NanEnv::new(100, NanTarget::Observation)?))
@@ -370,15 +372,39 @@ fn a_nan_observation_or_reward_is_named_with_its_update() {
             total_timesteps: 2 * 32 * 10,
             ..A3cConfig::default()
         };
+        let ac_cfg = ActorCriticConfig {
+            env_id: "NanEnv".into(),
+            num_envs: 2,
+            n_steps: 32,
+            total_timesteps: 2 * 32 * 10,
+            ..ActorCriticConfig::default()
+        };
+        // REINFORCE's first update collects whole episodes, which never end here.
+        let reinforce_cfg = ReinforceConfig {
+            env_id: "NanEnv".into(),
+            num_envs: 2,
+            total_timesteps: 10_000,
+            ..ReinforceConfig::default()
+        };
         let errors = [
-            ("ppo", ppo::train_with(&ppo_cfg, 0, opts()).unwrap_err()),
-            ("a2c", a2c::train_with(&a2c_cfg, 0, opts()).unwrap_err()),
-            ("a3c", a3c::train_with(&a3c_cfg, 0, opts()).unwrap_err()),
+            ("ppo", 4, ppo::train_with(&ppo_cfg, 0, opts()).unwrap_err()),
+            ("a2c", 4, a2c::train_with(&a2c_cfg, 0, opts()).unwrap_err()),
+            ("a3c", 4, a3c::train_with(&a3c_cfg, 0, opts()).unwrap_err()),
+            (
+                "actor-critic",
+                4,
+                actor_critic::train_with(&ac_cfg, 0, opts()).unwrap_err(),
+            ),
+            (
+                "reinforce",
+                1,
+                reinforce::train_with(&reinforce_cfg, 0, opts()).unwrap_err(),
+            ),
         ];
-        for (name, e) in errors {
+        for (name, want, e) in errors {
             match &e {
                 AgentsError::Diverged { update, what, .. } => {
-                    assert_eq!((*what, *update), (site, 4), "{name}: {e}");
+                    assert_eq!((*what, *update), (site, want), "{name}: {e}");
                 }
                 other => panic!("{name}: {other}"),
             }
