@@ -472,15 +472,7 @@ impl Sampler {
                 &mut self.values,
             )?;
             venv.step(policy.env_actions(acts))?;
-            crate::rollout::check_finite(
-                "observation",
-                venv.observations().iter().map(|&x| x as f64),
-            )?;
-            crate::rollout::check_finite("reward", venv.rewards().iter().copied())?;
-            crate::rollout::check_finite(
-                "observation",
-                venv.final_observations().iter().map(|&x| x as f64),
-            )?;
+            crate::rollout::check_step(venv)?;
             // `s'`: the final observation where the step ended the episode, normalised with
             // the statistics before this step's observations update them (as the rollout
             // `Collector` does); otherwise the next observation, which updates them.

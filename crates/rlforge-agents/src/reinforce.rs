@@ -423,15 +423,7 @@ impl EpisodeCollector {
             )?;
             let env_actions = policy.env_actions(&self.actions);
             venv.step(env_actions)?;
-            crate::rollout::check_finite(
-                "observation",
-                venv.observations().iter().map(|&x| x as f64),
-            )?;
-            crate::rollout::check_finite("reward", venv.rewards().iter().copied())?;
-            crate::rollout::check_finite(
-                "observation",
-                venv.final_observations().iter().map(|&x| x as f64),
-            )?;
+            crate::rollout::check_step(venv)?;
             steps += n as u64;
             for e in 0..n {
                 if !active[e] {

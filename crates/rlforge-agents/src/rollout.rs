@@ -362,8 +362,7 @@ impl Collector {
             let actions = policy.env_actions(&b.actions[r0 * ad..(r0 + n) * ad]);
             venv.step(actions)?;
             // A non-finite input is named here, not later as a non-finite gradient.
-            check_finite("observation", venv.observations().iter().map(|&x| x as f64))?;
-            check_finite("reward", venv.rewards().iter().copied())?;
+            check_step(venv)?;
             let statuses = venv.statuses();
             b.statuses[r0..r0 + n].copy_from_slice(statuses);
             self.normalizer
@@ -379,9 +378,8 @@ impl Collector {
                 b.next_values[r0 + i] = 0.0;
                 if s.is_truncated() {
                     self.final_rows.push(i);
-                    let last = &venv.final_observations()[i * od..(i + 1) * od];
-                    check_finite("observation", last.iter().map(|&x| x as f64))?;
-                    self.final_obs.extend_from_slice(last);
+                    self.final_obs
+                        .extend_from_slice(&venv.final_observations()[i * od..(i + 1) * od]);
                 }
             }
             if !self.final_rows.is_empty() {
@@ -427,6 +425,21 @@ impl Collector {
 
 /// `Err(NonFinite)` naming `what` at the first non-finite value (the training loops name the
 /// update: [`AgentsError::at_update`] makes it [`AgentsError::Diverged`]).
+/// Checks what the last step of `venv` returned: the observations, the rewards and the
+/// final observations of the envs it finished (see [`check_finite`]).
+pub(crate) fn check_step(venv: &dyn VectorEnv) -> Result<()> {
+    let od = venv.obs_dim();
+    check_finite("observation", venv.observations().iter().map(|&x| x as f64))?;
+    check_finite("reward", venv.rewards().iter().copied())?;
+    for (i, s) in venv.statuses().iter().enumerate() {
+        if s.is_done() {
+            let last = &venv.final_observations()[i * od..(i + 1) * od];
+            check_finite("observation", last.iter().map(|&x| x as f64))?;
+        }
+    }
+    Ok(())
+}
+
 pub(crate) fn check_finite(what: &'static str, values: impl Iterator<Item = f64>) -> Result<()> {
     for v in values {
         if !v.is_finite() {
