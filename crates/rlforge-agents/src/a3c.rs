@@ -123,6 +123,7 @@ use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer};
 use crate::train::{
     Boundary, Control, EnvFactory, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
+    progress_remaining, steps_per_second,
     make_vector_env, notify, state_bytes,
 };
 use rlforge_nn::engine::Loss;
@@ -945,10 +946,9 @@ fn worker_loop(
         let s = &mut *guard;
         let update = s.applied + 1;
         let staleness = s.applied - synced_at;
-        let lr = if c.anneal_lr {
-            (1.0 - (update - 1) as f64 / ctx.num_updates as f64) * c.learning_rate
-        } else {
-            c.learning_rate
+        let lr = match c.anneal_lr {
+            true => progress_remaining(update, ctx.num_updates) * c.learning_rate,
+            false => c.learning_rate,
         };
         s.optimizer.set_lr(lr);
         s.optimizer.step(&mut s.params, policy.net().grads())?;
@@ -994,8 +994,7 @@ fn worker_loop(
             explained_variance: explained_variance(&b.values, &b.returns),
             learning_rate: lr,
             grad_norm: norm as f64,
-            fps: (global_step - ctx.first_step) as f64
-                / ctx.started.elapsed().as_secs_f64().max(1e-9),
+            fps: steps_per_second(global_step - ctx.first_step, Some(ctx.started)),
         };
         if let Some(optimizer) = &snapshot {
             let boundary = Boundary {

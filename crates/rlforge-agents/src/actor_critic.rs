@@ -72,19 +72,21 @@
 //! update per step on their batch of transitions); set them after the switch
 //! (`--set mode=online --set num_envs=4`, or `--envs 4`, which the CLI applies last).
 
+use std::ops::AddAssign;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
+use rlforge_nn::engine::{Engine, EngineConfig, Loss};
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, GroupOptimizer, Optimizer};
-use rlforge_nn::{Architecture, Parameters};
+use rlforge_nn::Architecture;
 
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_resumed_normalizer, set_field};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{explained_variance, n_step_returns};
-use crate::policy::{Policy, PolicyConfig};
+use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
@@ -169,6 +171,10 @@ pub struct ActorCriticConfig {
     pub handle_timeout_termination: bool,
     /// Threads stepping the envs (results do not depend on it).
     pub env_threads: usize,
+    /// Row shards of each gradient, each on its own thread (see
+    /// [`PpoConfig::update_shards`](crate::ppo::PpoConfig::update_shards)); 1 computes it in
+    /// one pass. The results depend on this number, not on the threads.
+    pub update_shards: usize,
     /// Checkpoint boundary every this many iterations (0: never); envs are reset there.
     pub checkpoint_every: u64,
     /// Where checkpoints are written at each boundary, if anywhere.
@@ -230,6 +236,7 @@ impl Default for ActorCriticConfig {
             adam_eps: 1e-5,
             handle_timeout_termination: true,
             env_threads: 1,
+            update_shards: 1,
             checkpoint_every: 0,
             checkpoint_path: None,
             policy: PolicyConfig::default(),
@@ -327,6 +334,7 @@ impl ActorCriticConfig {
                 ("num_envs", self.num_envs as u64),
                 ("n_steps", self.n_steps as u64),
                 ("critic_steps", self.critic_steps as u64),
+                ("update_shards", self.update_shards as u64),
             ],
             learning_rate: self.learning_rate,
             gamma: self.gamma,
@@ -361,6 +369,13 @@ impl ActorCriticConfig {
                 "normalize_advantage",
                 true,
                 "false when an update has one row (the std of one advantage is undefined)",
+            ));
+        }
+        if self.update_shards > update_rows {
+            return Err(invalid(
+                "update_shards",
+                self.update_shards,
+                &format!("at most the {update_rows} rows of an update (one row per shard)"),
             ));
         }
         let num_iterations = self.total_timesteps / iteration_steps as u64;
@@ -542,52 +557,9 @@ impl Optimizers {
     }
 }
 
-/// One clipped step of `group` on the policy's network.
-fn step_group(
-    group: &mut GroupOptimizer,
-    policy: &mut Policy,
-    max_norm: Option<f32>,
-    update: u64,
-) -> Result<f32> {
-    let (params, grads) = policy.net_mut().params_and_grads_mut();
-    group
-        .step(params, grads, max_norm)
-        .map_err(|e| AgentsError::from(e).at_update(update))
-}
-
 // ---------------------------------------------------------------------------------------
 // Losses
 // ---------------------------------------------------------------------------------------
-
-/// Scratch vectors of one update (`2 * rows` long where the `s'` rows are included).
-#[derive(Clone, Debug, Default)]
-struct Scratch {
-    log_prob: Vec<f32>,
-    entropy: Vec<f32>,
-    values: Vec<f32>,
-    targets: Vec<f32>,
-    advantages: Vec<f32>,
-    d_logp: Vec<f32>,
-    d_ent: Vec<f32>,
-    d_v: Vec<f32>,
-}
-
-impl Scratch {
-    fn resize(&mut self, rows: usize) {
-        for v in [
-            &mut self.log_prob,
-            &mut self.entropy,
-            &mut self.values,
-            &mut self.d_logp,
-            &mut self.d_ent,
-            &mut self.d_v,
-        ] {
-            v.resize(2 * rows, 0.0);
-        }
-        self.targets.resize(rows, 0.0);
-        self.advantages.resize(rows, 0.0);
-    }
-}
 
 /// The critic's fitting targets from `next_values = V̂(s')` (`[rows]`): `r + γ V̂(s')`
 /// (`V̂(s') = 0` after a termination), or the discounted reward sums of the rollout,
@@ -638,6 +610,281 @@ fn td_advantages(buf: &Transitions, values: &[f32], gamma: f32, normalize: bool,
     }
 }
 
+/// Row sums of one gradient's statistics (divided by the rows at the end of the update).
+#[derive(Clone, Copy, Debug, Default)]
+struct Sums {
+    policy: f64,
+    value: f64,
+    entropy: f64,
+}
+
+impl AddAssign for Sums {
+    fn add_assign(&mut self, o: Self) {
+        self.policy += o.policy;
+        self.value += o.value;
+        self.entropy += o.entropy;
+    }
+}
+
+/// What one update's losses are computed from: the rollout, and the targets `y`, the
+/// advantages `Â` and the values `[V̂(s); V̂(s')]` of the latest evaluation, held fixed in
+/// the gradient that follows.
+#[derive(Clone, Debug, Default)]
+struct Fixed {
+    values: Vec<f32>,
+    targets: Vec<f32>,
+    advantages: Vec<f32>,
+}
+
+impl Fixed {
+    /// Evaluates `[V̂(s); V̂(s')]` with the current critic, then the targets and (for the
+    /// actor's step) the advantages.
+    fn evaluate(
+        &mut self,
+        policy: &mut Policy,
+        buf: &Transitions,
+        config: &ActorCriticConfig,
+        advantages: bool,
+    ) -> Result<()> {
+        let (rows, gamma) = (buf.rows, config.gamma as f32);
+        self.values.resize(2 * rows, 0.0);
+        self.targets.resize(rows, 0.0);
+        self.advantages.resize(rows, 0.0);
+        policy.values(&buf.obs, 2 * rows, &mut self.values)?;
+        let (values, targets) = (&self.values, &mut self.targets);
+        critic_targets(buf, &values[rows..], config.critic_target, gamma, targets)?;
+        if advantages {
+            let normalize = config.normalize_advantage;
+            td_advantages(buf, values, gamma, normalize, &mut self.advantages);
+        }
+        Ok(())
+    }
+}
+
+/// Per-shard scratch of the two losses.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    obs: Vec<f32>,
+    actions: Vec<f32>,
+    log_prob: Vec<f32>,
+    entropy: Vec<f32>,
+    values: Vec<f32>,
+    d_logp: Vec<f32>,
+    d_ent: Vec<f32>,
+    d_v: Vec<f32>,
+}
+
+impl Scratch {
+    /// Gathers the observations (and the actions) of `rows` and sizes the vectors.
+    fn gather(&mut self, buf: &Transitions, rows: &[usize], actions: bool) {
+        let (od, ad) = (buf.obs_dim, buf.action_dim);
+        self.obs.clear();
+        self.actions.clear();
+        for &i in rows {
+            self.obs.extend_from_slice(&buf.obs[i * od..(i + 1) * od]);
+            if actions {
+                self.actions
+                    .extend_from_slice(&buf.actions[i * ad..(i + 1) * ad]);
+            }
+        }
+        let m = rows.len();
+        for v in [
+            &mut self.log_prob,
+            &mut self.entropy,
+            &mut self.values,
+            &mut self.d_logp,
+            &mut self.d_ent,
+            &mut self.d_v,
+        ] {
+            v.resize(m, 0.0);
+        }
+    }
+
+    /// `d_v = coef (V̂ − y) / n` over `rows`; returns `Σ ½ (V̂ − y)²`.
+    fn value_terms(&mut self, fixed: &Fixed, rows: &[usize], coef: f32, inv: f32) -> f64 {
+        let mut loss = 0.0f64;
+        for (j, &i) in rows.iter().enumerate() {
+            let err = self.values[j] - fixed.targets[i];
+            loss += 0.5 * (err * err) as f64;
+            self.d_v[j] = coef * err * inv;
+        }
+        loss
+    }
+
+    /// `d_logp = −Â / n`, `d_ent = −c_e / n` over `rows`; returns `(Σ −Â log π, Σ H)`.
+    fn policy_terms(
+        &mut self,
+        fixed: &Fixed,
+        rows: &[usize],
+        ent_coef: f32,
+        inv: f32,
+    ) -> (f64, f64) {
+        let (mut pl, mut el) = (0.0f64, 0.0f64);
+        for (j, &i) in rows.iter().enumerate() {
+            let adv = fixed.advantages[i];
+            pl -= (adv * self.log_prob[j]) as f64;
+            el += self.entropy[j] as f64;
+            self.d_logp[j] = -adv * inv;
+            self.d_ent[j] = -ent_coef * inv;
+        }
+        (pl, el)
+    }
+}
+
+/// The critic's fitting loss `½ mean_i (V̂(s_i) − y_i)²` (separate networks), the targets
+/// held fixed: semi-gradient TD for bootstrapped targets.
+struct CriticLoss<'b> {
+    buf: &'b Transitions,
+    fixed: &'b Fixed,
+}
+
+impl Loss<Policy> for CriticLoss<'_> {
+    type Consts = f32;
+    type Sums = Sums;
+    type Scratch = Scratch;
+    type Error = AgentsError;
+
+    fn consts(&self, rows: &[usize]) -> f32 {
+        1.0 / rows.len() as f32
+    }
+
+    fn gradient(
+        &self,
+        policy: &mut Policy,
+        rows: &[usize],
+        inv: &f32,
+        s: &mut Scratch,
+    ) -> Result<Sums> {
+        if let Some((_, mut critic)) = policy.split_mut() {
+            return self.critic_gradient(&mut critic, rows, inv, s);
+        }
+        s.gather(self.buf, rows, false);
+        let m = rows.len();
+        policy.values(&s.obs, m, &mut s.values)?;
+        let value = s.value_terms(self.fixed, rows, 1.0, *inv);
+        policy.net_mut().backward(None, Some(&s.d_v))?;
+        Ok(Sums {
+            value,
+            ..Sums::default()
+        })
+    }
+
+    fn actor_gradient(
+        &self,
+        _: &mut ActorPart<'_>,
+        _: &[usize],
+        _: &f32,
+        _: &mut Scratch,
+    ) -> Result<Sums> {
+        Ok(Sums::default())
+    }
+
+    fn critic_gradient(
+        &self,
+        critic: &mut CriticPart<'_>,
+        rows: &[usize],
+        inv: &f32,
+        s: &mut Scratch,
+    ) -> Result<Sums> {
+        s.gather(self.buf, rows, false);
+        critic.values(&s.obs, rows.len(), &mut s.values)?;
+        let value = s.value_terms(self.fixed, rows, 1.0, *inv);
+        critic.backward(&s.d_v)?;
+        Ok(Sums {
+            value,
+            ..Sums::default()
+        })
+    }
+}
+
+/// The actor's loss `−mean_i(Â_i log π(a_i|s_i)) − c_e mean_i H_i`, plus
+/// `vf_coef · ½ mean_i (V̂(s_i) − y_i)²` with a shared trunk, `Â` and `y` held fixed.
+struct ActorLoss<'b> {
+    buf: &'b Transitions,
+    fixed: &'b Fixed,
+    ent_coef: f32,
+    /// The value coefficient (shared trunk; 0 with separate networks: no critic terms).
+    vf_coef: f32,
+}
+
+impl Loss<Policy> for ActorLoss<'_> {
+    type Consts = f32;
+    type Sums = Sums;
+    type Scratch = Scratch;
+    type Error = AgentsError;
+
+    fn consts(&self, rows: &[usize]) -> f32 {
+        1.0 / rows.len() as f32
+    }
+
+    fn gradient(
+        &self,
+        policy: &mut Policy,
+        rows: &[usize],
+        inv: &f32,
+        s: &mut Scratch,
+    ) -> Result<Sums> {
+        if let Some((mut actor, _)) = policy.split_mut() {
+            return self.actor_gradient(&mut actor, rows, inv, s);
+        }
+        s.gather(self.buf, rows, true);
+        let m = rows.len();
+        let Scratch {
+            obs,
+            actions,
+            log_prob,
+            entropy,
+            values,
+            ..
+        } = s;
+        policy.evaluate_actions(obs, actions, m, log_prob, entropy, values)?;
+        let (policy_loss, entropy) = s.policy_terms(self.fixed, rows, self.ent_coef, *inv);
+        let value = s.value_terms(self.fixed, rows, self.vf_coef, *inv);
+        policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
+        Ok(Sums {
+            policy: policy_loss,
+            value,
+            entropy,
+        })
+    }
+
+    fn actor_gradient(
+        &self,
+        actor: &mut ActorPart<'_>,
+        rows: &[usize],
+        inv: &f32,
+        s: &mut Scratch,
+    ) -> Result<Sums> {
+        s.gather(self.buf, rows, true);
+        let m = rows.len();
+        let Scratch {
+            obs,
+            actions,
+            log_prob,
+            entropy,
+            ..
+        } = s;
+        actor.evaluate_actions(obs, actions, m, log_prob, entropy)?;
+        let (policy_loss, entropy) = s.policy_terms(self.fixed, rows, self.ent_coef, *inv);
+        actor.backward(&s.d_logp, &s.d_ent)?;
+        Ok(Sums {
+            policy: policy_loss,
+            entropy,
+            ..Sums::default()
+        })
+    }
+
+    fn critic_gradient(
+        &self,
+        _: &mut CriticPart<'_>,
+        _: &[usize],
+        _: &f32,
+        _: &mut Scratch,
+    ) -> Result<Sums> {
+        Ok(Sums::default())
+    }
+}
+
 /// Losses of one update.
 #[derive(Clone, Copy, Debug, Default)]
 struct Losses {
@@ -647,131 +894,60 @@ struct Losses {
     grad_norm: f64,
 }
 
-/// Accumulates into the network's gradients the gradient of the critic loss
-/// `coef · ½ mean_i (V̂(s_i) − y_i)²`, the targets `y` held fixed (computed from the same
-/// forward pass); returns the loss without `coef`. Leaves the values `[V̂(s); V̂(s')]` and
-/// the targets in `sc`.
-fn critic_backward(
-    policy: &mut Policy,
-    buf: &Transitions,
-    target: CriticTarget,
-    gamma: f32,
-    sc: &mut Scratch,
-) -> Result<f64> {
-    let rows = buf.rows;
-    sc.resize(rows);
-    let (_, v) = policy.net_mut().forward(&buf.obs, 2 * rows)?;
-    sc.values.copy_from_slice(v);
-    critic_targets(buf, &sc.values[rows..], target, gamma, &mut sc.targets)?;
-    let inv = 1.0 / rows as f32;
-    let mut loss = 0.0f64;
-    for i in 0..rows {
-        let err = sc.values[i] - sc.targets[i];
-        loss += 0.5 * (err * err) as f64;
-        sc.d_v[i] = err * inv;
-    }
-    sc.d_v[rows..].fill(0.0);
-    policy.net_mut().backward(None, Some(&sc.d_v))?;
-    Ok(loss / rows as f64)
-}
-
-/// Accumulates into the network's gradients the gradient of
-/// `−mean_i(Â_i log π(a_i|s_i)) − c_e mean_i H_i + vf_coef · ½ mean_i (V̂(s_i) − y_i)²`, with
-/// `Â` ([`td_advantages`]) and `y` ([`critic_targets`]) computed from the same forward pass
-/// and held fixed (`vf_coef = 0`: the actor loss alone). Returns `(policy loss, value loss,
-/// mean entropy)`.
-fn actor_backward(
-    policy: &mut Policy,
-    buf: &Transitions,
-    config: &ActorCriticConfig,
-    vf_coef: f32,
-    sc: &mut Scratch,
-) -> Result<(f64, f64, f64)> {
-    let rows = buf.rows;
-    let gamma = config.gamma as f32;
-    sc.resize(rows);
-    policy.evaluate_actions(
-        &buf.obs,
-        &buf.actions,
-        2 * rows,
-        &mut sc.log_prob,
-        &mut sc.entropy,
-        &mut sc.values,
-    )?;
-    td_advantages(
-        buf,
-        &sc.values,
-        gamma,
-        config.normalize_advantage,
-        &mut sc.advantages,
-    );
-    critic_targets(
-        buf,
-        &sc.values[rows..],
-        config.critic_target,
-        gamma,
-        &mut sc.targets,
-    )?;
-    let inv = 1.0 / rows as f32;
-    let ent_coef = config.ent_coef as f32;
-    let (mut pl, mut vl, mut el) = (0.0f64, 0.0f64, 0.0f64);
-    for i in 0..rows {
-        pl -= (sc.advantages[i] * sc.log_prob[i]) as f64;
-        el += sc.entropy[i] as f64;
-        let err = sc.values[i] - sc.targets[i];
-        vl += 0.5 * (err * err) as f64;
-        sc.d_logp[i] = -sc.advantages[i] * inv;
-        sc.d_ent[i] = -ent_coef * inv;
-        sc.d_v[i] = vf_coef * err * inv;
-    }
-    for d in [&mut sc.d_logp, &mut sc.d_ent, &mut sc.d_v] {
-        d[rows..].fill(0.0);
-    }
-    policy.backward(&sc.d_logp, &sc.d_ent, &sc.d_v)?;
-    let r = rows as f64;
-    Ok((pl / r, vl / r, el / r))
-}
-
-/// One update on `buf`: the critic's fitting steps then one actor step with the updated
-/// critic (separate networks), or one step on the summed loss (shared trunk).
+/// One update on `buf` through the engine: the critic's fitting steps, each with targets
+/// from the critic before it, then one actor step with advantages from the updated critic
+/// (separate networks); or one step on the summed loss (shared trunk). Appends the first
+/// evaluation's `V̂(s)` and targets to `ev`.
+#[allow(clippy::too_many_arguments)]
 fn update_on(
+    engine: &mut Engine<Policy, Scratch>,
     policy: &mut Policy,
     opt: &mut Optimizers,
     buf: &Transitions,
     config: &ActorCriticConfig,
-    sc: &mut Scratch,
+    fixed: &mut Fixed,
     update: u64,
     ev: &mut (Vec<f32>, Vec<f32>),
 ) -> Result<Losses> {
     let max_norm = config.max_grad_norm.map(|g| g as f32);
-    let rows = buf.rows;
+    let rows: Vec<usize> = (0..buf.rows).collect();
+    let at = |e: AgentsError| e.at_update(update);
     let mut out = Losses::default();
-    match &mut opt.critic {
-        Some(critic) => {
-            for k in 0..config.critic_steps {
-                policy.net_mut().zero_grad();
-                let vl =
-                    critic_backward(policy, buf, config.critic_target, config.gamma as f32, sc)?;
-                if k == 0 {
-                    ev.0.extend_from_slice(&sc.values[..rows]);
-                    ev.1.extend_from_slice(&sc.targets);
-                }
-                out.value = vl;
-                step_group(critic, policy, max_norm, update)?;
+    let r = buf.rows as f64;
+    if let Some(critic) = &mut opt.critic {
+        for k in 0..config.critic_steps {
+            fixed.evaluate(policy, buf, config, false)?;
+            if k == 0 {
+                ev.0.extend_from_slice(&fixed.values[..buf.rows]);
+                ev.1.extend_from_slice(&fixed.targets);
             }
-            policy.net_mut().zero_grad();
-            let (pl, _, el) = actor_backward(policy, buf, config, 0.0, sc)?;
-            (out.policy, out.entropy) = (pl, el);
-        }
-        None => {
-            policy.net_mut().zero_grad();
-            let (pl, vl, el) = actor_backward(policy, buf, config, config.vf_coef as f32, sc)?;
-            ev.0.extend_from_slice(&sc.values[..rows]);
-            ev.1.extend_from_slice(&sc.targets);
-            (out.policy, out.value, out.entropy) = (pl, vl, el);
+            let loss = CriticLoss { buf, fixed };
+            let mut session = engine.session(policy, critic, max_norm)?;
+            let step = session.step(&loss, &rows).map_err(at)?;
+            session.finish(&loss)?;
+            out.value = step.sums.value / r;
         }
     }
-    out.grad_norm = step_group(&mut opt.actor, policy, max_norm, update)? as f64;
+    fixed.evaluate(policy, buf, config, true)?;
+    let shared = opt.critic.is_none();
+    if shared {
+        ev.0.extend_from_slice(&fixed.values[..buf.rows]);
+        ev.1.extend_from_slice(&fixed.targets);
+    }
+    let loss = ActorLoss {
+        buf,
+        fixed,
+        ent_coef: config.ent_coef as f32,
+        vf_coef: if shared { config.vf_coef as f32 } else { 0.0 },
+    };
+    let mut session = engine.session(policy, &mut opt.actor, max_norm)?;
+    let step = session.step(&loss, &rows).map_err(at)?;
+    session.finish(&loss)?;
+    (out.policy, out.entropy) = (step.sums.policy / r, step.sums.entropy / r);
+    if shared {
+        out.value = step.sums.value / r;
+    }
+    out.grad_norm = step.grad_norm as f64;
     Ok(out)
 }
 
@@ -823,6 +999,11 @@ pub fn train_with(
     let (mut venv, mut policy, mut rng, mut run) =
         setup::<ActorCritic>(config, Limit::Updates(num_updates), seed, opts)?;
     let mut opt = Optimizers::new(&policy, config)?;
+    let engine_config = EngineConfig {
+        shards: config.update_shards,
+        ..EngineConfig::default()
+    };
+    let mut engine = Engine::new(engine_config, &policy, &opt.actor.optimizer)?;
     let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
     let mut sampler = Sampler {
         obs: vec![0.0; n * obs_dim],
@@ -851,7 +1032,7 @@ pub fn train_with(
     sampler.reset(venv.as_mut(), run.reset_seed())?;
     let steps_per_update = sizes.update_rows / n;
     let mut buf = Transitions::new(steps_per_update, n, obs_dim, policy.action_dim());
-    let mut sc = Scratch::default();
+    let mut fixed = Fixed::default();
     let mut ev = (Vec::new(), Vec::new());
 
     while run.next_update() {
@@ -875,11 +1056,12 @@ pub fn train_with(
                 .map_err(|e| e.at_update(run.update))?;
             run.global_step += buf.rows as u64;
             let l = update_on(
+                &mut engine,
                 &mut policy,
                 &mut opt,
                 &buf,
                 config,
-                &mut sc,
+                &mut fixed,
                 run.update,
                 &mut ev,
             )?;
@@ -929,6 +1111,7 @@ pub fn train_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rlforge_nn::Parameters;
     use rlforge_core::Space;
 
     #[test]
@@ -1144,6 +1327,128 @@ mod tests {
         assert!(mean.abs() < 1e-5 && (var - 1.0).abs() < 1e-4);
     }
 
+    /// The critic loss's gradient on all rows of `b` (zeroed first); returns what it held
+    /// fixed.
+    fn critic_gradient(p: &mut Policy, b: &Transitions, config: &ActorCriticConfig) -> Fixed {
+        let mut f = Fixed::default();
+        f.evaluate(p, b, config, false).unwrap();
+        let rows: Vec<usize> = (0..b.rows).collect();
+        p.net_mut().zero_grad();
+        let loss = CriticLoss { buf: b, fixed: &f };
+        let inv = loss.consts(&rows);
+        loss.gradient(p, &rows, &inv, &mut Scratch::default())
+            .unwrap();
+        f
+    }
+
+    /// The actor loss's gradient (value coefficient `vf`) on all rows of `b`.
+    fn actor_gradient(
+        p: &mut Policy,
+        b: &Transitions,
+        config: &ActorCriticConfig,
+        vf: f32,
+    ) -> Fixed {
+        let mut f = Fixed::default();
+        f.evaluate(p, b, config, true).unwrap();
+        let rows: Vec<usize> = (0..b.rows).collect();
+        p.net_mut().zero_grad();
+        let loss = ActorLoss {
+            buf: b,
+            fixed: &f,
+            ent_coef: config.ent_coef as f32,
+            vf_coef: vf,
+        };
+        let inv = loss.consts(&rows);
+        loss.gradient(p, &rows, &inv, &mut Scratch::default())
+            .unwrap();
+        f
+    }
+
+    /// Row shards split the update's gradient: their sum equals the one-pass gradient (up
+    /// to the summation order), for both losses and both architectures.
+    #[test]
+    fn row_shards_sum_to_the_one_pass_gradient() {
+        let cont = Space::box_f32(&[-2.0, -1.0], &[2.0, 1.0]).unwrap();
+        let b = tiny_transitions(2);
+        let config = ActorCriticConfig {
+            gamma: 0.9,
+            ent_coef: 0.05,
+            ..ActorCriticConfig::default()
+        };
+        for arch in [Architecture::Separate, Architecture::Shared] {
+            for actor in [false, true] {
+                let mut p = tiny_policy(arch, &cont);
+                let f = match actor {
+                    false => critic_gradient(&mut p, &b, &config),
+                    true => actor_gradient(&mut p, &b, &config, 0.5),
+                };
+                let whole = p.net().grads().to_vec();
+                let inv = 1.0 / 6.0;
+                let mut sum = vec![0.0f32; whole.len()];
+                for rows in [&[0usize, 1, 2][..], &[3, 4, 5]] {
+                    p.net_mut().zero_grad();
+                    let mut sc = Scratch::default();
+                    if actor {
+                        let loss = ActorLoss {
+                            buf: &b,
+                            fixed: &f,
+                            ent_coef: 0.05,
+                            vf_coef: 0.5,
+                        };
+                        loss.gradient(&mut p, rows, &inv, &mut sc).unwrap();
+                    } else {
+                        let loss = CriticLoss { buf: &b, fixed: &f };
+                        loss.gradient(&mut p, rows, &inv, &mut sc).unwrap();
+                    }
+                    for (s, g) in sum.iter_mut().zip(p.net().grads()) {
+                        *s += g;
+                    }
+                }
+                let norm = whole.iter().map(|g| g.abs()).fold(0.0f32, f32::max);
+                assert!(norm > 1e-3, "{arch:?} actor={actor}: a gradient to compare");
+                for (k, (s, w)) in sum.iter().zip(&whole).enumerate() {
+                    assert!(
+                        (s - w).abs() <= 1e-6 * (1.0 + w.abs()),
+                        "{arch:?} {actor} {k}: {s} vs {w}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// With row shards a run is still a pure function of `(config, seed)`, and learns as
+    /// the one-pass run does (the parameters differ only through the summation order).
+    #[test]
+    fn a_sharded_run_is_deterministic_and_close_to_one_pass() {
+        let c = |shards| ActorCriticConfig {
+            total_timesteps: 4_096,
+            update_shards: shards,
+            ..ActorCriticConfig::default()
+        };
+        let (a, b, one) = (
+            train(&c(2), 5).unwrap(),
+            train(&c(2), 5).unwrap(),
+            train(&c(1), 5).unwrap(),
+        );
+        assert_eq!(a.policy.net().params(), b.policy.net().params());
+        let diff = a
+            .policy
+            .net()
+            .params()
+            .iter()
+            .zip(one.policy.net().params())
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(diff > 0.0 && diff < 1e-3, "max |Δθ| {diff}");
+        let mut bad = c(1);
+        bad.update_shards = 300;
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("update_shards = 300") && e.contains("256 rows"),
+            "{e}"
+        );
+    }
+
     /// Central finite differences of `loss(θ)` against the accumulated gradient.
     fn fd_compare(policy: &mut Policy, loss: &dyn Fn(&mut Policy) -> f64, what: &str) {
         let grads = policy.net().grads().to_vec();
@@ -1184,12 +1489,9 @@ mod tests {
                         ..ActorCriticConfig::default()
                     };
                     let mut p = tiny_policy(arch, space);
-                    let mut sc = Scratch::default();
 
                     // Critic: ½ mean (V(s) - y)², y frozen at θ0.
-                    p.net_mut().zero_grad();
-                    critic_backward(&mut p, &b, target, 0.9, &mut sc).unwrap();
-                    let y = sc.targets.clone();
+                    let y = critic_gradient(&mut p, &b, &config).targets;
                     let critic_loss = |p: &mut Policy| {
                         let mut v = vec![0.0f32; 6];
                         p.values(&b.obs[..6 * 3], 6, &mut v).unwrap();
@@ -1206,9 +1508,8 @@ mod tests {
                     } else {
                         0.0
                     };
-                    p.net_mut().zero_grad();
-                    actor_backward(&mut p, &b, &config, vf, &mut sc).unwrap();
-                    let (adv, y) = (sc.advantages.clone(), sc.targets.clone());
+                    let f = actor_gradient(&mut p, &b, &config, vf);
+                    let (adv, y) = (f.advantages, f.targets);
                     let ent_coef = config.ent_coef;
                     let actor_loss = |p: &mut Policy| {
                         let (mut lp, mut h, mut v) = (vec![0.0; 6], vec![0.0; 6], vec![0.0; 6]);
@@ -1266,11 +1567,20 @@ mod tests {
         let mut opt = Optimizers::new(&p, &ActorCriticConfig::default()).unwrap();
         let before = p.net().params().to_vec();
         let b = tiny_transitions(2);
-        let mut sc = Scratch::default();
-        p.net_mut().zero_grad();
-        critic_backward(&mut p, &b, CriticTarget::Bootstrap, 0.9, &mut sc).unwrap();
+        let config = ActorCriticConfig {
+            gamma: 0.9,
+            ..ActorCriticConfig::default()
+        };
+        let fixed = critic_gradient(&mut p, &b, &config);
+        let mut engine = Engine::new(EngineConfig::default(), &p, &opt.actor.optimizer).unwrap();
+        let loss = CriticLoss {
+            buf: &b,
+            fixed: &fixed,
+        };
         let c = opt.critic.as_mut().unwrap();
-        step_group(c, &mut p, Some(0.5), 1).unwrap();
+        let mut session = engine.session(&mut p, c, Some(0.5)).unwrap();
+        session.step(&loss, &[0, 1, 2, 3, 4, 5]).unwrap();
+        session.finish(&loss).unwrap();
         let after = p.net().params();
         for r in opt.actor.ranges() {
             assert_eq!(&before[r.clone()], &after[r.clone()]);

@@ -157,6 +157,19 @@ struct KeptState {
 /// them, as `save` does).
 type KeptConfig = Box<dyn Fn() -> serde_json::Result<Box<serde_json::value::RawValue>>>;
 
+
+/// The fraction of a run of `num_updates` updates still ahead at the start of update
+/// `update` (from 1): `1 - (update - 1) / num_updates`, CleanRL's `frac` for linear
+/// annealing (the harness's and A3C's coordinator-ordered updates).
+pub fn progress_remaining(update: u64, num_updates: u64) -> f64 {
+    1.0 - update.saturating_sub(1) as f64 / num_updates as f64
+}
+
+/// Env steps per second of `steps` taken since `started` (0 before any start).
+pub fn steps_per_second(steps: u64, started: Option<Instant>) -> f64 {
+    steps as f64 / started.map_or(0.0, |t| t.elapsed().as_secs_f64()).max(1e-9)
+}
+
 impl Run<'_> {
     /// Resuming: loads the checkpoint named in the run options (checked against this run:
     /// algorithm, env, network, number of envs, seed), its weights into `policy`, and the
@@ -217,7 +230,7 @@ impl Run<'_> {
     /// `1 - global_step / total` for a step limit.
     pub fn progress_remaining(&self) -> f64 {
         match self.limit {
-            Limit::Updates(n) => 1.0 - self.update.saturating_sub(1) as f64 / n as f64,
+            Limit::Updates(n) => progress_remaining(self.update, n),
             Limit::Steps(n) => 1.0 - self.global_step as f64 / n as f64,
         }
     }
@@ -237,11 +250,7 @@ impl Run<'_> {
         UpdateMetrics {
             update: self.update,
             global_step: self.global_step,
-            fps: (self.global_step - self.first_step) as f64
-                / self
-                    .started
-                    .map_or(0.0, |t| t.elapsed().as_secs_f64())
-                    .max(1e-9),
+            fps: steps_per_second(self.global_step - self.first_step, self.started),
             ..UpdateMetrics::default()
         }
     }

@@ -31,8 +31,8 @@ use crate::actor_critic::{ActorCritic, Architecture, NetPart};
 use crate::error::NnError;
 use crate::module::Parameters;
 use crate::optim::{
-    AdamStep, AdamSteps, AnyOptimizer, Optimizer, RmsPropStep, RmsPropSteps, clip_checked,
-    clip_coefficient, scale_grads, sum_of_squares,
+    AdamStep, AdamSteps, AnyOptimizer, GroupOptimizer, Optimizer, RmsPropStep, RmsPropSteps,
+    clip_checked, clip_coefficient, scale_grads, sum_of_squares,
 };
 
 /// A model the engine differentiates: an [`ActorCritic`] network plus whatever the loss
@@ -128,6 +128,55 @@ pub trait Loss<M: Model>: Sync {
         k: &Self::Consts,
         s: &mut Self::Scratch,
     ) -> Result<Self::Sums, Self::Error>;
+}
+
+/// What a session's steps update: the whole model ([`AnyOptimizer`]) or one group of its
+/// parameters ([`GroupOptimizer`], e.g. only the critic of an actor-critic, with its own
+/// learning rate). The actor/critic split needs the whole model's Adam or RMSprop.
+pub trait Stepper: Send {
+    /// Clips the gradients it steps to the global norm `max_norm` (if any), takes one
+    /// optimizer step and returns the norm before clipping; a non-finite norm is
+    /// [`NnError::NonFinite`] and nothing changes.
+    fn clip_and_step(
+        &mut self,
+        params: &mut [f32],
+        grads: &mut [f32],
+        max_norm: Option<f32>,
+    ) -> Result<f32, NnError>;
+    /// The whole model's optimizer (`None` for a parameter group).
+    fn whole(&mut self) -> Option<&mut AnyOptimizer>;
+}
+
+impl Stepper for AnyOptimizer {
+    fn clip_and_step(
+        &mut self,
+        params: &mut [f32],
+        grads: &mut [f32],
+        max_norm: Option<f32>,
+    ) -> Result<f32, NnError> {
+        let grad_norm = clip_checked(grads, max_norm)?;
+        self.step(params, grads)?;
+        Ok(grad_norm)
+    }
+
+    fn whole(&mut self) -> Option<&mut AnyOptimizer> {
+        Some(self)
+    }
+}
+
+impl Stepper for GroupOptimizer {
+    fn clip_and_step(
+        &mut self,
+        params: &mut [f32],
+        grads: &mut [f32],
+        max_norm: Option<f32>,
+    ) -> Result<f32, NnError> {
+        self.step(params, grads, max_norm)
+    }
+
+    fn whole(&mut self) -> Option<&mut AnyOptimizer> {
+        None
+    }
 }
 
 /// How an [`Engine`] computes its gradients.
@@ -269,12 +318,13 @@ impl<M: Model, S: Default + Send> Engine<M, S> {
         Ok(Self { inner })
     }
 
-    /// Starts an update of `model` with `optimizer`, clipping each minibatch gradient to
-    /// the global norm `max_norm` (no clipping for `None`).
+    /// Starts an update of `model` with `optimizer` (the whole model's, or one parameter
+    /// group's in one pass or row shards), clipping each minibatch gradient to the global
+    /// norm `max_norm` (no clipping for `None`).
     pub fn session<'s, L: Loss<M, Scratch = S>>(
         &'s mut self,
         model: &'s mut M,
-        optimizer: &'s mut AnyOptimizer,
+        optimizer: &'s mut dyn Stepper,
         max_norm: Option<f32>,
     ) -> Result<Session<'s, M, L>, L::Error> {
         Ok(Session(match &mut self.inner {
@@ -300,8 +350,9 @@ impl<M: Model, S: Default + Send> Engine<M, S> {
                 let not_split = || NnError::InvalidConfig {
                     field: "engine",
                     value: "actor/critic split".into(),
-                    expected: "separate networks and Adam or RMSprop",
+                    expected: "separate networks and the whole model's Adam or RMSprop",
                 };
+                let optimizer = optimizer.whole().ok_or_else(not_split)?;
                 let n = model.network().num_params();
                 let state_len = match &*optimizer {
                     AnyOptimizer::Adam(a) => a.exp_avg().len(),
@@ -383,13 +434,13 @@ pub struct Session<'s, M: Model + 's, L: Loss<M>>(SessionInner<'s, M, L>);
 enum SessionInner<'s, M: Model + 's, L: Loss<M>> {
     OnePass {
         model: &'s mut M,
-        optimizer: &'s mut AnyOptimizer,
+        optimizer: &'s mut dyn Stepper,
         scratch: &'s mut L::Scratch,
         max_norm: Option<f32>,
     },
     Sharded {
         model: &'s mut M,
-        optimizer: &'s mut AnyOptimizer,
+        optimizer: &'s mut dyn Stepper,
         pool: &'s mut Pool,
         shards: &'s [Mutex<Shard<M, L::Scratch>>],
         /// Each shard's latest result.
@@ -475,8 +526,7 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
                 model.network_mut().zero_grad();
                 let sums = loss.gradient(model, rows, &k, scratch)?;
                 let (params, grads) = model.network_mut().params_and_grads_mut();
-                let grad_norm = clip_checked(grads, *max_norm)?;
-                optimizer.step(params, grads)?;
+                let grad_norm = optimizer.clip_and_step(params, grads, *max_norm)?;
                 Ok(Stepped { sums, grad_norm })
             }
             SessionInner::Sharded {
@@ -530,8 +580,7 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
                     }
                 }
                 let (params, grads) = model.network_mut().params_and_grads_mut();
-                let grad_norm = clip_checked(grads, *max_norm)?;
-                optimizer.step(params, grads)?;
+                let grad_norm = optimizer.clip_and_step(params, grads, *max_norm)?;
                 Ok(Stepped { sums, grad_norm })
             }
             SessionInner::Split(s) => s.step(loss, Some((rows, &k))),
