@@ -10,6 +10,7 @@
 //! Run: `CARGO_TARGET_DIR=... cargo bench -p rlforge-agents --bench ppo`. Wall time: on a
 //! loaded machine compare figures taken under similar load (`uptime`).
 
+use rlforge_agents::algo::Algorithm;
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
@@ -53,7 +54,7 @@ fn a2c_updates(c: &mut Criterion) {
         ..A2cConfig::zoo_cartpole()
     };
     c.bench_function("a2c 25 updates zoo 8x5", |b| {
-        b.iter(|| black_box(a2c::train(&zoo, 0).unwrap().global_step))
+        b.iter(|| black_box(a2c::A2c::train(&zoo, 0).unwrap().global_step))
     });
 }
 
@@ -107,7 +108,7 @@ fn time_to_threshold(c: &mut Criterion) {
                     next: 10_000,
                     solved: false,
                 };
-                let r = ppo::train_with(
+                let r = ppo::Ppo::train_with(
                     &cleanrl,
                     seed,
                     RunOptions {
@@ -130,14 +131,14 @@ fn one_iteration(c: &mut Criterion) {
         ..PpoConfig::default()
     };
     c.bench_function("ppo iteration CleanRL 4x128 4x4", |b| {
-        b.iter(|| black_box(ppo::train(&cleanrl, 0).unwrap().global_step))
+        b.iter(|| black_box(ppo::Ppo::train(&cleanrl, 0).unwrap().global_step))
     });
     let zoo = PpoConfig {
         total_timesteps: 256,
         ..PpoConfig::zoo_cartpole()
     };
     c.bench_function("ppo iteration zoo 8x32 20x1", |b| {
-        b.iter(|| black_box(ppo::train(&zoo, 0).unwrap().global_step))
+        b.iter(|| black_box(ppo::Ppo::train(&zoo, 0).unwrap().global_step))
     });
     for (name, base) in [("CleanRL 4x128 4x4", cleanrl), ("zoo 8x32 20x1", zoo)] {
         let two = PpoConfig {
@@ -145,14 +146,14 @@ fn one_iteration(c: &mut Criterion) {
             ..base.clone()
         };
         c.bench_function(&format!("ppo iteration {name} 2 update shards"), |b| {
-            b.iter(|| black_box(ppo::train(&two, 0).unwrap().global_step))
+            b.iter(|| black_box(ppo::Ppo::train(&two, 0).unwrap().global_step))
         });
         let threads = PpoConfig {
             update_threads: 2,
             ..base
         };
         c.bench_function(&format!("ppo iteration {name} 2 update threads"), |b| {
-            b.iter(|| black_box(ppo::train(&threads, 0).unwrap().global_step))
+            b.iter(|| black_box(ppo::Ppo::train(&threads, 0).unwrap().global_step))
         });
     }
 }

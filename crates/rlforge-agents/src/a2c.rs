@@ -208,115 +208,107 @@ impl Algorithm for A2c {
         (config.num_envs * config.n_steps) as u64
     }
 
+    /// Trains from `config` and `seed` with the run options (callback, env factory,
+    /// resume point).
     fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-        train_with(config, seed, opts)
+        let (batch, num_updates) = config.validate()?;
+        let (mut venv, mut policy, mut rng, mut run) =
+            setup::<A2c>(config, Limit::Updates(num_updates), seed, opts)?;
+        let rms = RmsPropConfig {
+            lr: config.learning_rate,
+            alpha: config.rms_prop_alpha,
+            eps: config.rms_prop_eps,
+            style: config.rms_prop_style,
+            ..RmsPropConfig::default()
+        };
+        let mut optimizer = AnyOptimizer::RmsProp(RmsProp::new(rms, policy.net().num_params())?);
+        let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+        let normalizer = Normalizer::new(
+            obs_dim,
+            n,
+            config.normalize_observation,
+            config.normalize_reward,
+            config.gamma,
+        );
+        let mut collector = Collector::new(
+            venv.as_ref(),
+            config.n_steps,
+            policy.action_dim(),
+            normalizer,
+        )?;
+        collector.handle_timeout_termination = config.handle_timeout_termination;
+        if let Some(s) = run.resume::<A2cConfig>(&mut policy)? {
+            (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
+        }
+        collector.reset(venv.as_mut(), Some(run.reset_seed()))?;
+        let coefs = LossCoefs::of(config.ent_coef, config.vf_coef, config.normalize_advantage);
+        let engine_config = EngineConfig {
+            shards: config.update_shards,
+            threads: config.update_threads,
+            split: config.update_threads == 2,
+        };
+        let mut engine = Engine::new(engine_config, &policy, &optimizer)?;
+        let rows: Vec<usize> = (0..batch).collect();
+
+        while run.next_update() {
+            let lr = run.annealed(config.learning_rate, config.anneal_lr);
+            optimizer.set_lr(lr);
+
+            // Rollout.
+            collector
+                .collect(venv.as_mut(), &mut policy, &mut rng)
+                .map_err(|e| e.at_update(run.update))?;
+            run.global_step += batch as u64;
+
+            // Advantages (λ = 1: n-step returns minus values).
+            let b = &mut collector.buffer;
+            b.compute_gae(config.gamma as f32, config.gae_lambda as f32)
+                .map_err(|e| e.at_update(run.update))?;
+
+            // Update: one clipped gradient step on the whole rollout.
+            let a2c_loss = A2cLoss {
+                buf: &collector.buffer,
+                coefs,
+            };
+            let max_norm = Some(config.max_grad_norm as f32);
+            let mut session = engine.session(&mut policy, &mut optimizer, max_norm)?;
+            let step = session
+                .step(&a2c_loss, &rows)
+                .map_err(|e| e.at_update(run.update))?;
+            session.finish(&a2c_loss)?;
+            let (loss, norm) = (step.sums.mean(batch), step.grad_norm);
+
+            // Logging.
+            let b = &collector.buffer;
+            let m = UpdateMetrics {
+                episode_returns: collector.episode_returns.clone(),
+                episode_lengths: collector.episode_lengths.clone(),
+                policy_loss: loss.policy,
+                value_loss: loss.value,
+                entropy: loss.entropy,
+                explained_variance: explained_variance(&b.values, &b.returns),
+                learning_rate: lr,
+                grad_norm: norm as f64,
+                ..run.metrics()
+            };
+            let learner = Learner {
+                policy: &policy,
+                rng: &rng,
+                optimizer: &optimizer,
+                normalizer: &collector.normalizer,
+            };
+            if let Some(s) = run.checkpoint(&m, config, learner)? {
+                collector.reset(venv.as_mut(), Some(s))?;
+            }
+            if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
+                break;
+            }
+        }
+        run.finish(policy, collector.normalizer)
     }
 }
 
 crate::run_config!(A2cConfig, envs);
-
-/// Trains A2C from scratch: a pure function of `(config, seed)`.
-pub fn train(config: &A2cConfig, seed: u64) -> Result<TrainResult> {
-    train_with(config, seed, RunOptions::default())
-}
-
-/// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
-pub fn train_with(config: &A2cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-    let (batch, num_updates) = config.validate()?;
-    let (mut venv, mut policy, mut rng, mut run) =
-        setup::<A2c>(config, Limit::Updates(num_updates), seed, opts)?;
-    let rms = RmsPropConfig {
-        lr: config.learning_rate,
-        alpha: config.rms_prop_alpha,
-        eps: config.rms_prop_eps,
-        style: config.rms_prop_style,
-        ..RmsPropConfig::default()
-    };
-    let mut optimizer = AnyOptimizer::RmsProp(RmsProp::new(rms, policy.net().num_params())?);
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-    let normalizer = Normalizer::new(
-        obs_dim,
-        n,
-        config.normalize_observation,
-        config.normalize_reward,
-        config.gamma,
-    );
-    let mut collector = Collector::new(
-        venv.as_ref(),
-        config.n_steps,
-        policy.action_dim(),
-        normalizer,
-    )?;
-    collector.handle_timeout_termination = config.handle_timeout_termination;
-    if let Some(s) = run.resume::<A2cConfig>(&mut policy)? {
-        (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
-    }
-    collector.reset(venv.as_mut(), Some(run.reset_seed()))?;
-    let coefs = LossCoefs::of(config.ent_coef, config.vf_coef, config.normalize_advantage);
-    let engine_config = EngineConfig {
-        shards: config.update_shards,
-        threads: config.update_threads,
-        split: config.update_threads == 2,
-    };
-    let mut engine = Engine::new(engine_config, &policy, &optimizer)?;
-    let rows: Vec<usize> = (0..batch).collect();
-
-    while run.next_update() {
-        let lr = run.annealed(config.learning_rate, config.anneal_lr);
-        optimizer.set_lr(lr);
-
-        // Rollout.
-        collector
-            .collect(venv.as_mut(), &mut policy, &mut rng)
-            .map_err(|e| e.at_update(run.update))?;
-        run.global_step += batch as u64;
-
-        // Advantages (λ = 1: n-step returns minus values).
-        let b = &mut collector.buffer;
-        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)
-            .map_err(|e| e.at_update(run.update))?;
-
-        // Update: one clipped gradient step on the whole rollout.
-        let a2c_loss = A2cLoss {
-            buf: &collector.buffer,
-            coefs,
-        };
-        let max_norm = Some(config.max_grad_norm as f32);
-        let mut session = engine.session(&mut policy, &mut optimizer, max_norm)?;
-        let step = session
-            .step(&a2c_loss, &rows)
-            .map_err(|e| e.at_update(run.update))?;
-        session.finish(&a2c_loss)?;
-        let (loss, norm) = (step.sums.mean(batch), step.grad_norm);
-
-        // Logging.
-        let b = &collector.buffer;
-        let m = UpdateMetrics {
-            episode_returns: collector.episode_returns.clone(),
-            episode_lengths: collector.episode_lengths.clone(),
-            policy_loss: loss.policy,
-            value_loss: loss.value,
-            entropy: loss.entropy,
-            explained_variance: explained_variance(&b.values, &b.returns),
-            learning_rate: lr,
-            grad_norm: norm as f64,
-            ..run.metrics()
-        };
-        let learner = Learner {
-            policy: &policy,
-            rng: &rng,
-            optimizer: &optimizer,
-            normalizer: &collector.normalizer,
-        };
-        if let Some(s) = run.checkpoint(&m, config, learner)? {
-            collector.reset(venv.as_mut(), Some(s))?;
-        }
-        if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
-            break;
-        }
-    }
-    run.finish(policy, collector.normalizer)
-}
 
 // ---------------------------------------------------------------------------------------
 // Loss (shared with A3C, whose per-worker gradient is this one)
@@ -607,7 +599,7 @@ mod tests {
             callback: Some(&mut cb),
             ..RunOptions::default()
         };
-        let e = train_with(&c, 0, opts).unwrap_err().to_string();
+        let e = A2c::train_with(&c, 0, opts).unwrap_err().to_string();
         assert!(e.contains("callback = 3"), "{e}");
         assert_eq!(cb.1, 3, "no update after the failing one");
         let a = crate::a3c::A3cConfig {
@@ -620,7 +612,9 @@ mod tests {
             callback: Some(&mut cb),
             ..RunOptions::default()
         };
-        let e = crate::a3c::train_with(&a, 0, opts).unwrap_err().to_string();
+        let e = crate::a3c::A3c::train_with(&a, 0, opts)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("callback = 2"), "{e}");
     }
 

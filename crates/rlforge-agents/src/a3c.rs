@@ -123,8 +123,7 @@ use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer};
 use crate::train::{
     Boundary, Control, EnvFactory, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
-    progress_remaining, steps_per_second,
-    make_vector_env, notify, state_bytes,
+    make_vector_env, notify, progress_remaining, state_bytes, steps_per_second,
 };
 use rlforge_nn::engine::Loss;
 
@@ -455,23 +454,15 @@ impl Algorithm for A3c {
         (config.envs_per_worker * config.n_steps) as u64
     }
 
+    /// Trains with a callback, a custom env factory (called with the global env index
+    /// `w * envs_per_worker + i`) or a checkpoint to resume from; with one worker a pure
+    /// function of `(config, seed)`.
     fn train_with(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-        train_with(config, seed, opts)
+        Ok(train_with_stats(config, seed, opts)?.result)
     }
 }
 
 crate::run_config!(A3cConfig);
-
-/// Trains A3C from scratch (with one worker a pure function of `(config, seed)`).
-pub fn train(config: &A3cConfig, seed: u64) -> Result<TrainResult> {
-    train_with(config, seed, RunOptions::default())
-}
-
-/// [`train`] with a callback, a custom env factory (called with the global env index
-/// `w * envs_per_worker + i`) or a checkpoint to resume from.
-pub fn train_with(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-    Ok(train_with_stats(config, seed, opts)?.result)
-}
 
 /// The state behind the lock.
 struct Shared {

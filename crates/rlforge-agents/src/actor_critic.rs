@@ -78,9 +78,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
+use rlforge_nn::Architecture;
 use rlforge_nn::engine::{Engine, EngineConfig, Loss};
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, GroupOptimizer, Optimizer};
-use rlforge_nn::Architecture;
 
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, check_positive, check_resumed_normalizer, set_field};
@@ -972,137 +972,125 @@ impl Algorithm for ActorCritic {
         (config.num_envs * config.n_steps) as u64
     }
 
+    /// Trains from `config` and `seed` with the run options (callback, env factory,
+    /// resume point).
     fn train_with(
         config: &ActorCriticConfig,
         seed: u64,
         opts: RunOptions<'_>,
     ) -> Result<TrainResult> {
-        train_with(config, seed, opts)
+        let sizes = config.validate()?;
+        let num_updates = sizes.num_iterations;
+        let (mut venv, mut policy, mut rng, mut run) =
+            setup::<ActorCritic>(config, Limit::Updates(num_updates), seed, opts)?;
+        let mut opt = Optimizers::new(&policy, config)?;
+        let engine_config = EngineConfig {
+            shards: config.update_shards,
+            ..EngineConfig::default()
+        };
+        let mut engine = Engine::new(engine_config, &policy, &opt.actor.optimizer)?;
+        let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+        let mut sampler = Sampler {
+            obs: vec![0.0; n * obs_dim],
+            normalizer: Normalizer::new(
+                obs_dim,
+                n,
+                config.normalize_observation,
+                false,
+                config.gamma,
+            ),
+            log_probs: vec![0.0; n],
+            values: vec![0.0; n],
+            handle_timeout_termination: config.handle_timeout_termination,
+            episode_returns: Vec::new(),
+            episode_lengths: Vec::new(),
+        };
+        if let Some(s) = run.resume::<CheckpointConfig>(&mut policy)? {
+            opt.actor.optimizer = s.optimizer;
+            if let (Some(group), Some(saved)) = (&mut opt.critic, s.config.critic_optimizer) {
+                group.optimizer = saved;
+            }
+            let path = run.resume_path().unwrap_or(Path::new(""));
+            check_resumed_normalizer(path, config.normalize_observation, &s.normalizer)?;
+            (rng, sampler.normalizer) = (s.rng, s.normalizer);
+        }
+        sampler.reset(venv.as_mut(), run.reset_seed())?;
+        let steps_per_update = sizes.update_rows / n;
+        let mut buf = Transitions::new(steps_per_update, n, obs_dim, policy.action_dim());
+        let mut fixed = Fixed::default();
+        let mut ev = (Vec::new(), Vec::new());
+
+        while run.next_update() {
+            let frac = run.annealed(1.0, config.anneal_lr);
+            let lr = frac * config.learning_rate;
+            opt.actor.optimizer.set_lr(lr);
+            if let Some(c) = &mut opt.critic {
+                c.optimizer.set_lr(frac * config.critic_learning_rate);
+            }
+            sampler.episode_returns.clear();
+            sampler.episode_lengths.clear();
+            ev.0.clear();
+            ev.1.clear();
+
+            // Rollout and update: one batch, or one update after every step (online).
+            let updates_per_iteration = config.n_steps / steps_per_update;
+            let mut sum = Losses::default();
+            for _ in 0..updates_per_iteration {
+                sampler
+                    .collect(venv.as_mut(), &mut policy, &mut rng, &mut buf)
+                    .map_err(|e| e.at_update(run.update))?;
+                run.global_step += buf.rows as u64;
+                let l = update_on(
+                    &mut engine,
+                    &mut policy,
+                    &mut opt,
+                    &buf,
+                    config,
+                    &mut fixed,
+                    run.update,
+                    &mut ev,
+                )?;
+                sum.policy += l.policy;
+                sum.value += l.value;
+                sum.entropy += l.entropy;
+                sum.grad_norm += l.grad_norm;
+            }
+
+            // Logging.
+            let k = updates_per_iteration as f64;
+            let m = UpdateMetrics {
+                episode_returns: sampler.episode_returns.clone(),
+                episode_lengths: sampler.episode_lengths.clone(),
+                policy_loss: sum.policy / k,
+                value_loss: sum.value / k,
+                entropy: sum.entropy / k,
+                explained_variance: explained_variance(&ev.0, &ev.1),
+                learning_rate: lr,
+                grad_norm: sum.grad_norm / k,
+                ..run.metrics()
+            };
+            let saved = CheckpointConfig {
+                config: config.clone(),
+                critic_optimizer: opt.critic.as_ref().map(|c| c.optimizer.clone()),
+            };
+            let learner = Learner {
+                policy: &policy,
+                rng: &rng,
+                optimizer: &opt.actor.optimizer,
+                normalizer: &sampler.normalizer,
+            };
+            if let Some(s) = run.checkpoint(&m, &saved, learner)? {
+                sampler.reset(venv.as_mut(), s)?;
+            }
+            if run.notify(m, &policy, &sampler.normalizer)? == Control::Stop {
+                break;
+            }
+        }
+        run.finish(policy, sampler.normalizer)
     }
 }
 
 crate::run_config!(ActorCriticConfig, envs);
-
-/// Trains actor-critic from scratch: a pure function of `(config, seed)`.
-pub fn train(config: &ActorCriticConfig, seed: u64) -> Result<TrainResult> {
-    train_with(config, seed, RunOptions::default())
-}
-
-/// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
-pub fn train_with(
-    config: &ActorCriticConfig,
-    seed: u64,
-    opts: RunOptions<'_>,
-) -> Result<TrainResult> {
-    let sizes = config.validate()?;
-    let num_updates = sizes.num_iterations;
-    let (mut venv, mut policy, mut rng, mut run) =
-        setup::<ActorCritic>(config, Limit::Updates(num_updates), seed, opts)?;
-    let mut opt = Optimizers::new(&policy, config)?;
-    let engine_config = EngineConfig {
-        shards: config.update_shards,
-        ..EngineConfig::default()
-    };
-    let mut engine = Engine::new(engine_config, &policy, &opt.actor.optimizer)?;
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-    let mut sampler = Sampler {
-        obs: vec![0.0; n * obs_dim],
-        normalizer: Normalizer::new(
-            obs_dim,
-            n,
-            config.normalize_observation,
-            false,
-            config.gamma,
-        ),
-        log_probs: vec![0.0; n],
-        values: vec![0.0; n],
-        handle_timeout_termination: config.handle_timeout_termination,
-        episode_returns: Vec::new(),
-        episode_lengths: Vec::new(),
-    };
-    if let Some(s) = run.resume::<CheckpointConfig>(&mut policy)? {
-        opt.actor.optimizer = s.optimizer;
-        if let (Some(group), Some(saved)) = (&mut opt.critic, s.config.critic_optimizer) {
-            group.optimizer = saved;
-        }
-        let path = run.resume_path().unwrap_or(Path::new(""));
-        check_resumed_normalizer(path, config.normalize_observation, &s.normalizer)?;
-        (rng, sampler.normalizer) = (s.rng, s.normalizer);
-    }
-    sampler.reset(venv.as_mut(), run.reset_seed())?;
-    let steps_per_update = sizes.update_rows / n;
-    let mut buf = Transitions::new(steps_per_update, n, obs_dim, policy.action_dim());
-    let mut fixed = Fixed::default();
-    let mut ev = (Vec::new(), Vec::new());
-
-    while run.next_update() {
-        let frac = run.annealed(1.0, config.anneal_lr);
-        let lr = frac * config.learning_rate;
-        opt.actor.optimizer.set_lr(lr);
-        if let Some(c) = &mut opt.critic {
-            c.optimizer.set_lr(frac * config.critic_learning_rate);
-        }
-        sampler.episode_returns.clear();
-        sampler.episode_lengths.clear();
-        ev.0.clear();
-        ev.1.clear();
-
-        // Rollout and update: one batch, or one update after every step (online).
-        let updates_per_iteration = config.n_steps / steps_per_update;
-        let mut sum = Losses::default();
-        for _ in 0..updates_per_iteration {
-            sampler
-                .collect(venv.as_mut(), &mut policy, &mut rng, &mut buf)
-                .map_err(|e| e.at_update(run.update))?;
-            run.global_step += buf.rows as u64;
-            let l = update_on(
-                &mut engine,
-                &mut policy,
-                &mut opt,
-                &buf,
-                config,
-                &mut fixed,
-                run.update,
-                &mut ev,
-            )?;
-            sum.policy += l.policy;
-            sum.value += l.value;
-            sum.entropy += l.entropy;
-            sum.grad_norm += l.grad_norm;
-        }
-
-        // Logging.
-        let k = updates_per_iteration as f64;
-        let m = UpdateMetrics {
-            episode_returns: sampler.episode_returns.clone(),
-            episode_lengths: sampler.episode_lengths.clone(),
-            policy_loss: sum.policy / k,
-            value_loss: sum.value / k,
-            entropy: sum.entropy / k,
-            explained_variance: explained_variance(&ev.0, &ev.1),
-            learning_rate: lr,
-            grad_norm: sum.grad_norm / k,
-            ..run.metrics()
-        };
-        let saved = CheckpointConfig {
-            config: config.clone(),
-            critic_optimizer: opt.critic.as_ref().map(|c| c.optimizer.clone()),
-        };
-        let learner = Learner {
-            policy: &policy,
-            rng: &rng,
-            optimizer: &opt.actor.optimizer,
-            normalizer: &sampler.normalizer,
-        };
-        if let Some(s) = run.checkpoint(&m, &saved, learner)? {
-            sampler.reset(venv.as_mut(), s)?;
-        }
-        if run.notify(m, &policy, &sampler.normalizer)? == Control::Stop {
-            break;
-        }
-    }
-    run.finish(policy, sampler.normalizer)
-}
 
 // ---------------------------------------------------------------------------------------
 // Tests
@@ -1111,8 +1099,8 @@ pub fn train_with(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rlforge_nn::Parameters;
     use rlforge_core::Space;
+    use rlforge_nn::Parameters;
 
     #[test]
     fn validation_names_field_value_and_expectation() {
@@ -1426,9 +1414,9 @@ mod tests {
             ..ActorCriticConfig::default()
         };
         let (a, b, one) = (
-            train(&c(2), 5).unwrap(),
-            train(&c(2), 5).unwrap(),
-            train(&c(1), 5).unwrap(),
+            ActorCritic::train(&c(2), 5).unwrap(),
+            ActorCritic::train(&c(2), 5).unwrap(),
+            ActorCritic::train(&c(1), 5).unwrap(),
         );
         assert_eq!(a.policy.net().params(), b.policy.net().params());
         let diff = a

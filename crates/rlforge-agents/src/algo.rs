@@ -74,6 +74,10 @@ pub trait Algorithm {
     /// resume point): a pure function of `(config, seed)` unless the algorithm's docs say
     /// otherwise (A3C with several workers).
     fn train_with(config: &Self::Config, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult>;
+    /// Trains from scratch with the default run options: [`Algorithm::train_with`].
+    fn train(config: &Self::Config, seed: u64) -> Result<TrainResult> {
+        Self::train_with(config, seed, RunOptions::default())
+    }
 }
 
 /// Calls `$body` with `$c` bound to the typed config inside an [`AlgoConfig`] (and `$A`,

@@ -20,17 +20,18 @@
 //! Run folders, presets, TensorBoard events and curves live in `rlforge-run`, apart from the
 //! algorithms.
 //!
-//! Every `train(config, seed)` is a pure function of its arguments: bit-identical results
+//! Every `Algorithm::train(config, seed)` is a pure function of its arguments: bit-identical results
 //! run to run and at any env thread count (A3C: with one worker; with several, the order in
 //! which their gradients are applied varies, see [`a3c`]).
 //!
 //! ```no_run
-//! use rlforge_agents::ppo::{self, PpoConfig};
+//! use rlforge_agents::Algorithm;
 //! use rlforge_agents::eval::evaluate;
+//! use rlforge_agents::ppo::{Ppo, PpoConfig};
 //! # fn main() -> rlforge_agents::Result<()> {
 //! let mut config = PpoConfig::zoo_cartpole();
 //! config.set("total_timesteps", "50000")?;
-//! let mut result = ppo::train(&config, 0)?;
+//! let mut result = Ppo::train(&config, 0)?;
 //! let eval = evaluate(&mut result.policy, "CartPole-v1", 10, true, 0, Some(&result.normalizer))?;
 //! println!("mean return {}", eval.mean);
 //! # Ok(())
@@ -58,4 +59,5 @@ pub mod tabular;
 pub mod td;
 pub mod train;
 
+pub use algo::Algorithm;
 pub use error::{AgentsError, Result};

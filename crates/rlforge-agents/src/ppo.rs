@@ -310,128 +310,120 @@ impl Algorithm for Ppo {
         (config.num_envs * config.n_steps) as u64
     }
 
+    /// Trains from `config` and `seed` with the run options (callback, env factory,
+    /// resume point).
     fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-        train_with(config, seed, opts)
+        let PpoSizes {
+            batch_size,
+            minibatch_size,
+            num_updates,
+        } = config.validate()?;
+        let (mut venv, mut policy, mut rng, mut run) =
+            setup::<Ppo>(config, Limit::Updates(num_updates), seed, opts)?;
+        let adam = AdamConfig {
+            eps: config.adam_eps,
+            ..AdamConfig::cleanrl(config.learning_rate)
+        };
+        let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
+        let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+        let normalizer = Normalizer::new(
+            obs_dim,
+            n,
+            config.normalize_observation,
+            config.normalize_reward,
+            config.gamma,
+        );
+        let mut collector = Collector::new(
+            venv.as_ref(),
+            config.n_steps,
+            policy.action_dim(),
+            normalizer,
+        )?;
+        collector.handle_timeout_termination = config.handle_timeout_termination;
+        if let Some(s) = run.resume::<PpoConfig>(&mut policy)? {
+            (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
+        }
+        collector.reset(venv.as_mut(), Some(run.reset_seed()))?;
+        let mut engine = Engine::new(config.engine(), &policy, &optimizer)?;
+        let mut inds: Vec<usize> = (0..batch_size).collect();
+
+        while run.next_update() {
+            // Annealing (CleanRL: frac = 1 - (update - 1) / num_updates).
+            let frac = run.progress_remaining();
+            let lr = run.annealed(config.learning_rate, config.anneal_lr);
+            optimizer.set_lr(lr);
+            let clip = clip_of(config, frac);
+
+            // Rollout.
+            collector
+                .collect(venv.as_mut(), &mut policy, &mut rng)
+                .map_err(|e| e.at_update(run.update))?;
+            run.global_step += batch_size as u64;
+
+            // Advantages.
+            let b = &mut collector.buffer;
+            b.compute_gae(config.gamma as f32, config.gae_lambda as f32)
+                .map_err(|e| e.at_update(run.update))?;
+
+            // Update: epochs of shuffled minibatches, one clipped gradient step each.
+            let loss = PpoLoss::new(config, &collector.buffer, clip);
+            let max_norm = Some(config.max_grad_norm as f32);
+            let mut session = engine.session(&mut policy, &mut optimizer, max_norm)?;
+            let (mut last, mut grad_norm) = (LossSums::default().mean(1), 0.0f32);
+            let (mut clipfracs, mut minibatches) = (0.0f64, 0usize);
+            // CleanRL: `b_inds = np.arange(batch_size)` each update, shuffled in place per epoch.
+            for (k, i) in inds.iter_mut().enumerate() {
+                *i = k;
+            }
+            for _epoch in 0..config.n_epochs {
+                rng.shuffle(&mut inds);
+                for rows in inds.chunks_exact(minibatch_size) {
+                    let step = session
+                        .step(&loss, rows)
+                        .map_err(|e| e.at_update(run.update))?;
+                    (last, grad_norm) = (step.sums.mean(minibatch_size), step.grad_norm);
+                    clipfracs += last.clip_fraction;
+                    minibatches += 1;
+                }
+                if config.target_kl.is_some_and(|kl| last.approx_kl > kl) {
+                    break;
+                }
+            }
+            session.finish(&loss)?;
+
+            // Logging.
+            let b = &collector.buffer;
+            let m = UpdateMetrics {
+                episode_returns: collector.episode_returns.clone(),
+                episode_lengths: collector.episode_lengths.clone(),
+                policy_loss: last.policy_loss,
+                value_loss: last.value_loss,
+                entropy: last.entropy,
+                approx_kl: last.approx_kl,
+                clip_fraction: clipfracs / minibatches.max(1) as f64,
+                explained_variance: explained_variance(&b.values, &b.returns),
+                learning_rate: lr,
+                grad_norm: grad_norm as f64,
+                ..run.metrics()
+            };
+            let learner = Learner {
+                policy: &policy,
+                rng: &rng,
+                optimizer: &optimizer,
+                normalizer: &collector.normalizer,
+            };
+            if let Some(s) = run.checkpoint(&m, config, learner)? {
+                collector.reset(venv.as_mut(), Some(s))?;
+            }
+            if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
+                break;
+            }
+        }
+        run.finish(policy, collector.normalizer)
     }
 }
 
 crate::run_config!(PpoConfig, envs);
-
-/// Trains PPO from scratch: a pure function of `(config, seed)`.
-pub fn train(config: &PpoConfig, seed: u64) -> Result<TrainResult> {
-    train_with(config, seed, RunOptions::default())
-}
-
-/// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
-pub fn train_with(config: &PpoConfig, seed: u64, opts: RunOptions<'_>) -> Result<TrainResult> {
-    let PpoSizes {
-        batch_size,
-        minibatch_size,
-        num_updates,
-    } = config.validate()?;
-    let (mut venv, mut policy, mut rng, mut run) =
-        setup::<Ppo>(config, Limit::Updates(num_updates), seed, opts)?;
-    let adam = AdamConfig {
-        eps: config.adam_eps,
-        ..AdamConfig::cleanrl(config.learning_rate)
-    };
-    let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-    let normalizer = Normalizer::new(
-        obs_dim,
-        n,
-        config.normalize_observation,
-        config.normalize_reward,
-        config.gamma,
-    );
-    let mut collector = Collector::new(
-        venv.as_ref(),
-        config.n_steps,
-        policy.action_dim(),
-        normalizer,
-    )?;
-    collector.handle_timeout_termination = config.handle_timeout_termination;
-    if let Some(s) = run.resume::<PpoConfig>(&mut policy)? {
-        (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
-    }
-    collector.reset(venv.as_mut(), Some(run.reset_seed()))?;
-    let mut engine = Engine::new(config.engine(), &policy, &optimizer)?;
-    let mut inds: Vec<usize> = (0..batch_size).collect();
-
-    while run.next_update() {
-        // Annealing (CleanRL: frac = 1 - (update - 1) / num_updates).
-        let frac = run.progress_remaining();
-        let lr = run.annealed(config.learning_rate, config.anneal_lr);
-        optimizer.set_lr(lr);
-        let clip = clip_of(config, frac);
-
-        // Rollout.
-        collector
-            .collect(venv.as_mut(), &mut policy, &mut rng)
-            .map_err(|e| e.at_update(run.update))?;
-        run.global_step += batch_size as u64;
-
-        // Advantages.
-        let b = &mut collector.buffer;
-        b.compute_gae(config.gamma as f32, config.gae_lambda as f32)
-            .map_err(|e| e.at_update(run.update))?;
-
-        // Update: epochs of shuffled minibatches, one clipped gradient step each.
-        let loss = PpoLoss::new(config, &collector.buffer, clip);
-        let max_norm = Some(config.max_grad_norm as f32);
-        let mut session = engine.session(&mut policy, &mut optimizer, max_norm)?;
-        let (mut last, mut grad_norm) = (LossSums::default().mean(1), 0.0f32);
-        let (mut clipfracs, mut minibatches) = (0.0f64, 0usize);
-        // CleanRL: `b_inds = np.arange(batch_size)` each update, shuffled in place per epoch.
-        for (k, i) in inds.iter_mut().enumerate() {
-            *i = k;
-        }
-        for _epoch in 0..config.n_epochs {
-            rng.shuffle(&mut inds);
-            for rows in inds.chunks_exact(minibatch_size) {
-                let step = session
-                    .step(&loss, rows)
-                    .map_err(|e| e.at_update(run.update))?;
-                (last, grad_norm) = (step.sums.mean(minibatch_size), step.grad_norm);
-                clipfracs += last.clip_fraction;
-                minibatches += 1;
-            }
-            if config.target_kl.is_some_and(|kl| last.approx_kl > kl) {
-                break;
-            }
-        }
-        session.finish(&loss)?;
-
-        // Logging.
-        let b = &collector.buffer;
-        let m = UpdateMetrics {
-            episode_returns: collector.episode_returns.clone(),
-            episode_lengths: collector.episode_lengths.clone(),
-            policy_loss: last.policy_loss,
-            value_loss: last.value_loss,
-            entropy: last.entropy,
-            approx_kl: last.approx_kl,
-            clip_fraction: clipfracs / minibatches.max(1) as f64,
-            explained_variance: explained_variance(&b.values, &b.returns),
-            learning_rate: lr,
-            grad_norm: grad_norm as f64,
-            ..run.metrics()
-        };
-        let learner = Learner {
-            policy: &policy,
-            rng: &rng,
-            optimizer: &optimizer,
-            normalizer: &collector.normalizer,
-        };
-        if let Some(s) = run.checkpoint(&m, config, learner)? {
-            collector.reset(venv.as_mut(), Some(s))?;
-        }
-        if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
-            break;
-        }
-    }
-    run.finish(policy, collector.normalizer)
-}
 
 impl PpoConfig {
     /// The gradient engine of the update ([`PpoConfig::update_shards`],
@@ -1010,8 +1002,8 @@ mod tests {
             total_timesteps: 2048,
             ..PpoConfig::default()
         };
-        let one = train(&c, 4).unwrap();
-        let two = train(
+        let one = Ppo::train(&c, 4).unwrap();
+        let two = Ppo::train(
             &PpoConfig {
                 update_threads: 2,
                 ..c.clone()
@@ -1047,7 +1039,7 @@ mod tests {
         };
         let mut hashes = Vec::new();
         for threads in [1, 2] {
-            let r = train(
+            let r = Ppo::train(
                 &PpoConfig {
                     update_threads: threads,
                     ..c.clone()
@@ -1064,7 +1056,7 @@ mod tests {
         }
         assert_eq!(hashes[0], hashes[1]);
         // Without the target the same run ends elsewhere (more minibatches ran).
-        let full = train(
+        let full = Ppo::train(
             &PpoConfig {
                 target_kl: None,
                 ..c.clone()

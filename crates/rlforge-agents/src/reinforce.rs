@@ -499,108 +499,97 @@ impl Algorithm for Reinforce {
         (config.episodes_per_update * 100) as u64
     }
 
+    /// Trains from `config` and `seed` with the run options (callback, env factory,
+    /// resume point).
     fn train_with(
         config: &ReinforceConfig,
         seed: u64,
         opts: RunOptions<'_>,
     ) -> Result<TrainResult> {
-        train_with(config, seed, opts)
+        config.validate()?;
+        let limit = Limit::Steps(config.total_timesteps);
+        let (mut venv, mut policy, mut rng, mut run) =
+            setup::<Reinforce>(config, limit, seed, opts)?;
+        let adam = AdamConfig {
+            lr: config.learning_rate,
+            eps: config.adam_eps,
+            ..AdamConfig::default()
+        };
+        let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
+        let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
+        let normalizer = Normalizer::new(
+            obs_dim,
+            n,
+            config.normalize_observation,
+            false,
+            config.gamma,
+        );
+        let mut collector = EpisodeCollector::new(venv.as_ref(), policy.action_dim(), normalizer)?;
+        collector.handle_timeout_termination = config.bootstraps();
+        if let Some(s) = run.resume::<ReinforceConfig>(&mut policy)? {
+            (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
+        }
+        let mut reset_seed = run.reset_seed();
+        let mut scratch = Scratch::default();
+
+        while run.next_update() {
+            let lr = run.annealed(config.learning_rate, config.anneal_lr);
+            optimizer.set_lr(lr);
+
+            // Rollout: whole episodes from freshly reset envs.
+            collector.reset(venv.as_mut(), reset_seed)?;
+            run.global_step += collector
+                .collect(
+                    venv.as_mut(),
+                    &mut policy,
+                    &mut rng,
+                    config.episodes_per_update,
+                    config.total_timesteps.max(1_000_000),
+                )
+                .map_err(|e| e.at_update(run.update))?;
+
+            // Returns, baseline, loss and gradient.
+            let out = reinforce_gradient(&mut policy, &collector.batch, config, &mut scratch)?;
+
+            // Update.
+            let (params, grads) = policy.net_mut().params_and_grads_mut();
+            let max_norm = config.max_grad_norm.map(|m| m as f32);
+            let norm = clip_checked(grads, max_norm)
+                .map_err(|e| AgentsError::from(e).at_update(run.update))?;
+            optimizer.step(params, grads)?;
+
+            // Logging.
+            let m = UpdateMetrics {
+                episode_returns: collector.episode_returns.clone(),
+                episode_lengths: collector.episode_lengths.clone(),
+                policy_loss: out.policy_loss,
+                value_loss: out.value_loss,
+                entropy: out.entropy,
+                explained_variance: out.explained_variance,
+                learning_rate: lr,
+                grad_norm: norm as f64,
+                ..run.metrics()
+            };
+            let learner = Learner {
+                policy: &policy,
+                rng: &rng,
+                optimizer: &optimizer,
+                normalizer: &collector.normalizer,
+            };
+            // Every update starts from fresh episodes (see the module docs), seeded as the
+            // boundary would seed them, so a resumed run sees the same envs.
+            reset_seed = run
+                .checkpoint(&m, config, learner)?
+                .unwrap_or_else(|| run.boundary_seed());
+            if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
+                break;
+            }
+        }
+        run.finish(policy, collector.normalizer)
     }
 }
 
 crate::run_config!(ReinforceConfig, envs);
-
-/// Trains REINFORCE from scratch: a pure function of `(config, seed)`.
-pub fn train(config: &ReinforceConfig, seed: u64) -> Result<TrainResult> {
-    train_with(config, seed, RunOptions::default())
-}
-
-/// [`train`] with a callback, a custom env factory or a checkpoint to resume from.
-pub fn train_with(
-    config: &ReinforceConfig,
-    seed: u64,
-    opts: RunOptions<'_>,
-) -> Result<TrainResult> {
-    config.validate()?;
-    let limit = Limit::Steps(config.total_timesteps);
-    let (mut venv, mut policy, mut rng, mut run) = setup::<Reinforce>(config, limit, seed, opts)?;
-    let adam = AdamConfig {
-        lr: config.learning_rate,
-        eps: config.adam_eps,
-        ..AdamConfig::default()
-    };
-    let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
-    let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-    let normalizer = Normalizer::new(
-        obs_dim,
-        n,
-        config.normalize_observation,
-        false,
-        config.gamma,
-    );
-    let mut collector = EpisodeCollector::new(venv.as_ref(), policy.action_dim(), normalizer)?;
-    collector.handle_timeout_termination = config.bootstraps();
-    if let Some(s) = run.resume::<ReinforceConfig>(&mut policy)? {
-        (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
-    }
-    let mut reset_seed = run.reset_seed();
-    let mut scratch = Scratch::default();
-
-    while run.next_update() {
-        let lr = run.annealed(config.learning_rate, config.anneal_lr);
-        optimizer.set_lr(lr);
-
-        // Rollout: whole episodes from freshly reset envs.
-        collector.reset(venv.as_mut(), reset_seed)?;
-        run.global_step += collector
-            .collect(
-                venv.as_mut(),
-                &mut policy,
-                &mut rng,
-                config.episodes_per_update,
-                config.total_timesteps.max(1_000_000),
-            )
-            .map_err(|e| e.at_update(run.update))?;
-
-        // Returns, baseline, loss and gradient.
-        let out = reinforce_gradient(&mut policy, &collector.batch, config, &mut scratch)?;
-
-        // Update.
-        let (params, grads) = policy.net_mut().params_and_grads_mut();
-        let max_norm = config.max_grad_norm.map(|m| m as f32);
-        let norm = clip_checked(grads, max_norm)
-            .map_err(|e| AgentsError::from(e).at_update(run.update))?;
-        optimizer.step(params, grads)?;
-
-        // Logging.
-        let m = UpdateMetrics {
-            episode_returns: collector.episode_returns.clone(),
-            episode_lengths: collector.episode_lengths.clone(),
-            policy_loss: out.policy_loss,
-            value_loss: out.value_loss,
-            entropy: out.entropy,
-            explained_variance: out.explained_variance,
-            learning_rate: lr,
-            grad_norm: norm as f64,
-            ..run.metrics()
-        };
-        let learner = Learner {
-            policy: &policy,
-            rng: &rng,
-            optimizer: &optimizer,
-            normalizer: &collector.normalizer,
-        };
-        // Every update starts from fresh episodes (see the module docs), seeded as the
-        // boundary would seed them, so a resumed run sees the same envs.
-        reset_seed = run
-            .checkpoint(&m, config, learner)?
-            .unwrap_or_else(|| run.boundary_seed());
-        if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
-            break;
-        }
-    }
-    run.finish(policy, collector.normalizer)
-}
 
 // ---------------------------------------------------------------------------------------
 // The gradient

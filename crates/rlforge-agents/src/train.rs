@@ -157,7 +157,6 @@ struct KeptState {
 /// them, as `save` does).
 type KeptConfig = Box<dyn Fn() -> serde_json::Result<Box<serde_json::value::RawValue>>>;
 
-
 /// The fraction of a run of `num_updates` updates still ahead at the start of update
 /// `update` (from 1): `1 - (update - 1) / num_updates`, CleanRL's `frac` for linear
 /// annealing (the harness's and A3C's coordinator-ordered updates).

@@ -4,6 +4,7 @@
 
 mod common;
 
+use rlforge_agents::algo::Algorithm;
 use std::time::Instant;
 
 use rlforge_agents::a2c::{self, A2cConfig};
@@ -53,8 +54,8 @@ fn one_worker_is_a2c_bit_for_bit() {
             ent_coef: 0.01,
             ..A3cConfig::default()
         };
-        let a = a2c::train(&a2c_cfg, 11).unwrap();
-        let b = a3c::train(&a3c_cfg, 11).unwrap();
+        let a = a2c::A2c::train(&a2c_cfg, 11).unwrap();
+        let b = a3c::A3c::train(&a3c_cfg, 11).unwrap();
         assert_eq!(b.updates, steps / 40);
         assert_eq!(b.global_step, steps);
         assert_eq!(a.params_hash(), b.params_hash(), "{env_id}");
@@ -106,9 +107,9 @@ fn one_worker_with_normalised_observations_is_a2c_bit_for_bit() {
         }
     }
     let (mut va, mut vb) = (Views::default(), Views::default());
-    let a = a2c::train_with(&a2c_cfg, 11, with(&mut va)).unwrap();
-    let b = a3c::train_with(&a3c_cfg, 11, with(&mut vb)).unwrap();
-    let c = a3c::train(&a3c_cfg, 11).unwrap();
+    let a = a2c::A2c::train_with(&a2c_cfg, 11, with(&mut va)).unwrap();
+    let b = a3c::A3c::train_with(&a3c_cfg, 11, with(&mut vb)).unwrap();
+    let c = a3c::A3c::train(&a3c_cfg, 11).unwrap();
     assert_eq!(a.params_hash(), b.params_hash());
     assert_eq!(a.params_hash(), c.params_hash());
     assert_eq!(strip(&a.history), strip(&b.history));
@@ -125,7 +126,7 @@ fn one_worker_with_normalised_observations_is_a2c_bit_for_bit() {
         rms.count
     );
     // Without normalisation the run is another one.
-    let plain = a3c::train(
+    let plain = a3c::A3c::train(
         &A3cConfig {
             normalize_observation: false,
             ..a3c_cfg.clone()
@@ -186,12 +187,12 @@ fn shared_observation_statistics_are_those_seen_and_resume() {
         ..A3cConfig::default()
     };
     let r = assert_resume_is_bit_identical("a3c normalised", &path, 8, |opts| {
-        a3c::train_with(&one, 9, opts).unwrap()
+        a3c::A3c::train_with(&one, 9, opts).unwrap()
     });
     assert_eq!(r.resumed.normalizer, r.full.normalizer);
     let ck = checkpoint::load::<A3cConfig>(&path).unwrap();
     assert!(ck.state.normalizer.obs_rms.is_some());
-    let e = a3c::train_with(
+    let e = a3c::A3c::train_with(
         &A3cConfig {
             normalize_observation: false,
             ..one
@@ -223,7 +224,7 @@ fn one_worker_is_deterministic_at_any_env_threads() {
             env_threads,
             ..c.clone()
         };
-        a3c::train(&c, seed).unwrap()
+        a3c::A3c::train(&c, seed).unwrap()
     });
     // Linear annealing over the updates, as A2C / PPO.
     assert_eq!(a.history[0].learning_rate, c.learning_rate);
@@ -299,7 +300,7 @@ fn callback_stops_the_run() {
                 Control::Continue
             }
         };
-        let r = a3c::train_with(
+        let r = a3c::A3c::train_with(
             &c,
             1,
             RunOptions {
@@ -342,7 +343,7 @@ fn callback_sees_the_shared_policy() {
         ..A3cConfig::default()
     };
     let mut last = Last(0);
-    let r = a3c::train_with(
+    let r = a3c::A3c::train_with(
         &c,
         2,
         RunOptions {
@@ -352,7 +353,10 @@ fn callback_sees_the_shared_policy() {
     )
     .unwrap();
     assert_eq!(last.0, r.params_hash());
-    assert_eq!(r.params_hash(), a3c::train(&c, 2).unwrap().params_hash());
+    assert_eq!(
+        r.params_hash(),
+        a3c::A3c::train(&c, 2).unwrap().params_hash()
+    );
 }
 
 /// Resuming a one-worker run is bit-identical to never stopping; resuming a two-worker run
@@ -369,7 +373,7 @@ fn resume_is_bit_identical_with_one_worker() {
         ..A3cConfig::default()
     };
     let r = assert_resume_is_bit_identical("a3c", &one, 8, |opts| {
-        a3c::train_with(&base, 9, opts).unwrap()
+        a3c::A3c::train_with(&base, 9, opts).unwrap()
     });
     assert_eq!(r.resumed.updates, 24);
     assert_eq!(r.resumed.global_step, r.full.global_step);
@@ -385,7 +389,7 @@ fn resume_is_bit_identical_with_one_worker() {
         ..base.clone()
     };
     let mut cb = stop_at(8);
-    let part = a3c::train_with(
+    let part = a3c::A3c::train_with(
         &two,
         9,
         RunOptions {
@@ -396,7 +400,7 @@ fn resume_is_bit_identical_with_one_worker() {
     .unwrap();
     assert!(part.stopped_early);
     for workers in [2, 3] {
-        let r = a3c::train_with(
+        let r = a3c::A3c::train_with(
             &A3cConfig {
                 workers,
                 checkpoint_path: None,
@@ -415,7 +419,7 @@ fn resume_is_bit_identical_with_one_worker() {
     }
 
     // Mismatches.
-    let e = a3c::train_with(
+    let e = a3c::A3c::train_with(
         &A3cConfig {
             envs_per_worker: 2,
             ..base.clone()
@@ -425,9 +429,9 @@ fn resume_is_bit_identical_with_one_worker() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("num_envs"), "{e}");
-    let e = a3c::train_with(&base, 10, resume()).unwrap_err();
+    let e = a3c::A3c::train_with(&base, 10, resume()).unwrap_err();
     assert!(e.to_string().contains("seed"), "{e}");
-    let e = a3c::train_with(
+    let e = a3c::A3c::train_with(
         &A3cConfig {
             optimizer: A3cOptimizer::Adam,
             ..base.clone()
@@ -438,7 +442,7 @@ fn resume_is_bit_identical_with_one_worker() {
     .unwrap_err();
     assert!(e.to_string().contains("optimizer"), "{e}");
     let a2c_ck = dir.join("a2c.safetensors");
-    a2c::train(
+    a2c::A2c::train(
         &A2cConfig {
             total_timesteps: 40 * 2,
             num_envs: 4,
@@ -449,7 +453,7 @@ fn resume_is_bit_identical_with_one_worker() {
         9,
     )
     .unwrap();
-    let e = a3c::train_with(
+    let e = a3c::A3c::train_with(
         &base,
         9,
         RunOptions {
@@ -486,7 +490,7 @@ fn phase_values(handle_timeout: bool) -> [f64; common::PHASES] {
         ..A3cConfig::default()
     };
     config.policy.hidden = vec![64];
-    common::phase_values(|opts| a3c::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| a3c::A3c::train_with(&config, 0, opts).unwrap())
 }
 
 /// Truncations bootstrap from V(final observation) with two workers (see
@@ -524,11 +528,11 @@ fn a_failing_worker_stops_the_run_with_its_error() {
             callback: if callback { Some(&mut cb) } else { None },
             ..RunOptions::default()
         };
-        let e = a3c::train_with(&c, 0, opts).unwrap_err();
+        let e = a3c::A3c::train_with(&c, 0, opts).unwrap_err();
         assert!(matches!(e, AgentsError::Diverged { .. }), "{e}");
     }
     // Invalid configs and unknown envs fail before any step.
-    let e = a3c::train(
+    let e = a3c::A3c::train(
         &A3cConfig {
             gamma: 1.5,
             env_id: "NoSuchEnv-v0".into(),
@@ -538,7 +542,7 @@ fn a_failing_worker_stops_the_run_with_its_error() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("gamma = 1.5"), "{e}");
-    let e = a3c::train(
+    let e = a3c::A3c::train(
         &A3cConfig {
             env_id: "NoSuchEnv-v0".into(),
             ..A3cConfig::default()
@@ -607,7 +611,7 @@ fn a_panicking_worker_propagates_its_panic() {
         callback: Some(&mut cb),
         ..RunOptions::default()
     };
-    let _ = a3c::train_with(&c, 0, opts);
+    let _ = a3c::A3c::train_with(&c, 0, opts);
 }
 
 /// CartPole-v1 with the default 2 workers x 4 envs: the mean of the last 100 training
@@ -632,7 +636,7 @@ fn two_workers_learn_cartpole() {
         }
     };
     let t = Instant::now();
-    let mut r = a3c::train_with(
+    let mut r = a3c::A3c::train_with(
         &config,
         0,
         RunOptions {
@@ -673,7 +677,7 @@ fn grid_run(seed: u64, workers: usize) -> TrainResult {
         env_factory: Some(&lecture_grid_factory),
         ..RunOptions::default()
     };
-    a3c::train_with(&config, seed, opts).unwrap()
+    a3c::A3c::train_with(&config, seed, opts).unwrap()
 }
 
 fn grid_check(name: &str, mut result: TrainResult) {
@@ -716,7 +720,7 @@ fn five_seeds_to_the_cartpole_threshold() {
     println!("|---|---|---|---|---|");
     for seed in 0..5u64 {
         let t = Instant::now();
-        let mut r = a3c::train(&config, seed).unwrap();
+        let mut r = a3c::A3c::train(&config, seed).unwrap();
         let total = t.elapsed().as_secs_f64();
         let e = evaluate(&mut r.policy, "CartPole-v1", 100, true, 1000 + seed, None).unwrap();
         let (steps, secs) = match threshold_crossing(&r.history) {

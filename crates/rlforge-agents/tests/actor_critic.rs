@@ -4,6 +4,7 @@
 
 mod common;
 
+use rlforge_agents::algo::Algorithm;
 use std::time::Instant;
 
 use rlforge_agents::actor_critic::{self, ActorCriticConfig, CriticTarget, Mode};
@@ -29,7 +30,7 @@ fn run_to_threshold(config: &ActorCriticConfig, seed: u64) -> (Option<u64>, Trai
         }
         Control::Continue
     };
-    let r = actor_critic::train_with(
+    let r = actor_critic::ActorCritic::train_with(
         config,
         seed,
         RunOptions {
@@ -118,7 +119,7 @@ fn batch_actor_critic_learns_cartpole() {
         total_timesteps: 150_000,
         ..ActorCriticConfig::default()
     };
-    let mut r = actor_critic::train(&config, 0).unwrap();
+    let mut r = actor_critic::ActorCritic::train(&config, 0).unwrap();
     let e = eval_cartpole(&mut r);
     eprintln!("batch 150k: eval mean {e}");
     assert!(e >= 300.0, "batch actor-critic eval mean {e}");
@@ -132,7 +133,7 @@ fn shared_trunk_and_online_learn_cartpole() {
         ..ActorCriticConfig::default()
     };
     shared.policy.architecture = Architecture::Shared;
-    let mut r = actor_critic::train(&shared, 0).unwrap();
+    let mut r = actor_critic::ActorCritic::train(&shared, 0).unwrap();
     let e = eval_cartpole(&mut r);
     eprintln!("shared batch 150k: eval mean {e}");
     assert!(e >= 150.0, "shared-trunk eval mean {e}");
@@ -141,7 +142,7 @@ fn shared_trunk_and_online_learn_cartpole() {
         total_timesteps: 60_000,
         ..ActorCriticConfig::online()
     };
-    let mut r = actor_critic::train(&online, 0).unwrap();
+    let mut r = actor_critic::ActorCritic::train(&online, 0).unwrap();
     let e = eval_cartpole(&mut r);
     eprintln!("online 60k: eval mean {e}");
     assert!(e >= 100.0, "online eval mean {e}");
@@ -152,7 +153,7 @@ fn phase_values(mut config: ActorCriticConfig, handle_timeout: bool) -> [f64; co
     config.gamma = common::PHASE_GAMMA;
     config.handle_timeout_termination = handle_timeout;
     config.policy.hidden = vec![64];
-    common::phase_values(|opts| actor_critic::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| actor_critic::ActorCritic::train_with(&config, 0, opts).unwrap())
 }
 
 /// Truncations bootstrap from V(final observation) in the batch form (TD(0) and Monte
@@ -218,7 +219,7 @@ fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
                 env_threads,
                 ..c.clone()
             };
-            actor_critic::train(&c, seed).unwrap()
+            actor_critic::ActorCritic::train(&c, seed).unwrap()
         });
         assert_eq!(a.global_step, c.total_timesteps);
     }
@@ -238,11 +239,11 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
             ..base
         };
         assert_resume_is_bit_identical(name, &path, 2, |opts| {
-            actor_critic::train_with(&base, 5, opts).unwrap()
+            actor_critic::ActorCritic::train_with(&base, 5, opts).unwrap()
         });
     }
     // A checkpoint of the other architecture is refused, naming the network.
-    let e = actor_critic::train_with(
+    let e = actor_critic::ActorCritic::train_with(
         &small_batch(),
         5,
         RunOptions {
@@ -262,7 +263,7 @@ fn invalid_config_fails_before_any_work() {
         env_id: "NoSuchEnv-v0".into(),
         ..ActorCriticConfig::default()
     };
-    let e = actor_critic::train(&c, 0).unwrap_err();
+    let e = actor_critic::ActorCritic::train(&c, 0).unwrap_err();
     assert!(e.to_string().contains("gamma = 1.5"), "{e}");
     let c = ActorCriticConfig {
         mode: Mode::Online,
@@ -270,9 +271,9 @@ fn invalid_config_fails_before_any_work() {
         env_id: "NoSuchEnv-v0".into(),
         ..ActorCriticConfig::default()
     };
-    let e = actor_critic::train(&c, 0).unwrap_err();
+    let e = actor_critic::ActorCritic::train(&c, 0).unwrap_err();
     assert!(e.to_string().contains("critic_target"), "{e}");
-    let e = actor_critic::train(
+    let e = actor_critic::ActorCritic::train(
         &ActorCriticConfig {
             env_id: "NoSuchEnv-v0".into(),
             ..small_batch()
@@ -313,7 +314,7 @@ fn continuous_actions_learn_the_identity_env() {
             env_factory: Some(&identity_box),
             ..RunOptions::default()
         };
-        let r = actor_critic::train_with(&config, 0, opts).unwrap();
+        let r = actor_critic::ActorCritic::train_with(&config, 0, opts).unwrap();
         let first: f64 = r.history[..3]
             .iter()
             .flat_map(|m| &m.episode_returns)
@@ -406,7 +407,7 @@ fn observation_normalisation_tracks_the_observations_and_resumes_bit_identically
             seen: Vec::new(),
             stop: 2,
         };
-        let part = actor_critic::train_with(
+        let part = actor_critic::ActorCritic::train_with(
             &config,
             5,
             RunOptions {
@@ -428,7 +429,7 @@ fn observation_normalisation_tracks_the_observations_and_resumes_bit_identically
         assert_statistics_of(name, saved, before_reset, 4);
 
         let r = assert_resume_is_bit_identical(name, &path, 2, |opts| {
-            actor_critic::train_with(&config, 5, opts).unwrap()
+            actor_critic::ActorCritic::train_with(&config, 5, opts).unwrap()
         });
         assert_eq!(r.resumed.normalizer, r.full.normalizer, "{name}");
         // The statistics are used: the run differs from the unnormalised one.
@@ -436,7 +437,7 @@ fn observation_normalisation_tracks_the_observations_and_resumes_bit_identically
             normalize_observation: false,
             ..config.clone()
         };
-        let p = actor_critic::train(&plain, 5).unwrap();
+        let p = actor_critic::ActorCritic::train(&plain, 5).unwrap();
         assert_ne!(p.params_hash(), r.full.params_hash(), "{name}");
         assert!(p.normalizer.obs_rms.is_none());
     }
@@ -448,7 +449,7 @@ fn observation_normalisation_tracks_the_observations_and_resumes_bit_identically
         ..small_batch()
     };
     let mut cb = stop_at(2);
-    actor_critic::train_with(
+    actor_critic::ActorCritic::train_with(
         &plain,
         5,
         RunOptions {
@@ -457,7 +458,7 @@ fn observation_normalisation_tracks_the_observations_and_resumes_bit_identically
         },
     )
     .unwrap();
-    let e = actor_critic::train_with(
+    let e = actor_critic::ActorCritic::train_with(
         &ActorCriticConfig {
             normalize_observation: true,
             ..plain
@@ -482,7 +483,7 @@ fn batch_actor_critic_learns_cartpole_with_normalised_observations() {
         normalize_observation: true,
         ..ActorCriticConfig::default()
     };
-    let mut r = actor_critic::train(&config, 0).unwrap();
+    let mut r = actor_critic::ActorCritic::train(&config, 0).unwrap();
     let e = evaluate(
         &mut r.policy,
         "CartPole-v1",
@@ -511,7 +512,7 @@ fn grid_run(mut config: ActorCriticConfig, seed: u64) -> TabularReport {
         env_factory: Some(&lecture_grid_factory),
         ..RunOptions::default()
     };
-    let mut r = actor_critic::train_with(&config, seed, opts).unwrap();
+    let mut r = actor_critic::ActorCritic::train_with(&config, seed, opts).unwrap();
     compare_with_exact(&mut r.policy, &lecture_grid(), 1e-6).unwrap()
 }
 
@@ -570,7 +571,7 @@ fn curve() {
         }
         Control::Continue
     };
-    actor_critic::train_with(
+    actor_critic::ActorCritic::train_with(
         &c,
         seed,
         RunOptions {

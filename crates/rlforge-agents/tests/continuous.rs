@@ -17,6 +17,7 @@
 //! Pendulum-v1 and −500 (the time limit, never reaching the goal) on Acrobot-v1; the
 //! issue's targets are −250 and −100 (Acrobot's registry threshold).
 
+use rlforge_agents::algo::Algorithm;
 use std::time::Instant;
 
 use rlforge_agents::a2c::{self, A2cConfig};
@@ -195,7 +196,7 @@ fn measure(
 }
 
 fn run_ppo(config: &PpoConfig, seed: u64, cb: &mut PeriodicEval) -> TrainResult {
-    ppo::train_with(
+    ppo::Ppo::train_with(
         config,
         seed,
         RunOptions {
@@ -207,7 +208,7 @@ fn run_ppo(config: &PpoConfig, seed: u64, cb: &mut PeriodicEval) -> TrainResult 
 }
 
 fn run_a2c(config: &A2cConfig, seed: u64, cb: &mut PeriodicEval) -> TrainResult {
-    a2c::train_with(
+    a2c::A2c::train_with(
         config,
         seed,
         RunOptions {
@@ -255,7 +256,7 @@ fn presets_parse_validate_and_name_their_env() {
 #[test]
 fn ppo_pendulum_preset_reaches_minus_250() {
     let config = ppo_preset(PPO_PENDULUM);
-    let mut r = ppo::train(&config, 0).unwrap();
+    let mut r = ppo::Ppo::train(&config, 0).unwrap();
     let e = evaluate(
         &mut r.policy,
         "Pendulum-v1",
@@ -275,7 +276,7 @@ fn ppo_pendulum_preset_reaches_minus_250() {
 fn ppo_acrobot_preset_learns_in_82k_steps() {
     let mut config = ppo_preset(PPO_ACROBOT);
     config.total_timesteps = 81_920;
-    let mut r = ppo::train(&config, 0).unwrap();
+    let mut r = ppo::Ppo::train(&config, 0).unwrap();
     let e = evaluate(
         &mut r.policy,
         "Acrobot-v1",

@@ -8,6 +8,7 @@
 //! One-hot observations, γ = 0.9 as the model, a 100-step time limit (bootstrapped).
 
 use rlforge_agents::a2c::{self, A2cConfig};
+use rlforge_agents::algo::Algorithm;
 use rlforge_agents::ppo::{self, PpoConfig};
 use rlforge_agents::tabular::{TabularReport, compare_with_exact};
 use rlforge_agents::train::{RunOptions, TrainResult};
@@ -81,7 +82,7 @@ fn ppo_run(seed: u64) -> TrainResult {
         ..PpoConfig::default()
     };
     config.policy.hidden = vec![64];
-    ppo::train_with(&config, seed, opts()).unwrap()
+    ppo::Ppo::train_with(&config, seed, opts()).unwrap()
 }
 
 fn a2c_run(seed: u64) -> TrainResult {
@@ -96,7 +97,7 @@ fn a2c_run(seed: u64) -> TrainResult {
         ..A2cConfig::default()
     };
     config.policy.hidden = vec![64];
-    a2c::train_with(&config, seed, opts()).unwrap()
+    a2c::A2c::train_with(&config, seed, opts()).unwrap()
 }
 
 #[test]

@@ -4,6 +4,7 @@ mod common;
 
 use rlforge_agents::AgentsError;
 use rlforge_agents::a2c::{self, A2cConfig};
+use rlforge_agents::algo::Algorithm;
 use rlforge_agents::eval::evaluate;
 use rlforge_agents::ppo::{self, PpoConfig};
 use rlforge_agents::train::{Control, RunOptions, UpdateMetrics};
@@ -15,7 +16,7 @@ fn ppo_learns_cartpole_in_50k_steps() {
         total_timesteps: 50_000,
         ..PpoConfig::default()
     };
-    let mut r = ppo::train(&config, 1).unwrap();
+    let mut r = ppo::Ppo::train(&config, 1).unwrap();
     let e = evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None).unwrap();
     eprintln!("ppo 50k: eval mean {} std {}", e.mean, e.std);
     assert!(e.mean >= 300.0, "PPO eval mean {} after 50k steps", e.mean);
@@ -27,7 +28,7 @@ fn a2c_learns_cartpole() {
         total_timesteps: 300_000,
         ..A2cConfig::zoo_cartpole()
     };
-    let mut r = a2c::train(&config, 0).unwrap();
+    let mut r = a2c::A2c::train(&config, 0).unwrap();
     let e = evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None).unwrap();
     eprintln!("a2c 300k: eval mean {} std {}", e.mean, e.std);
     // Seeds 0, 1, 2 all evaluate at 500 after 300k steps (about 1 s).
@@ -53,7 +54,7 @@ fn phase_values_ppo(handle_timeout: bool) -> [f64; common::PHASES] {
         ..PpoConfig::default()
     };
     config.policy.hidden = vec![64];
-    common::phase_values(|opts| ppo::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| ppo::Ppo::train_with(&config, 0, opts).unwrap())
 }
 
 /// Truncations bootstrap from V(final observation), not from the reset or the pre-step
@@ -79,7 +80,7 @@ fn phase_values_a2c(handle_timeout: bool) -> [f64; common::PHASES] {
         ..A2cConfig::default()
     };
     config.policy.hidden = vec![64];
-    common::phase_values(|opts| a2c::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| a2c::A2c::train_with(&config, 0, opts).unwrap())
 }
 
 #[test]
@@ -102,9 +103,9 @@ fn strip(h: &[UpdateMetrics]) -> Vec<UpdateMetrics> {
 #[test]
 fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
     let c = small_ppo();
-    let a = ppo::train(&c, 7).unwrap();
-    let b = ppo::train(&c, 7).unwrap();
-    let threaded = ppo::train(
+    let a = ppo::Ppo::train(&c, 7).unwrap();
+    let b = ppo::Ppo::train(&c, 7).unwrap();
+    let threaded = ppo::Ppo::train(
         &PpoConfig {
             env_threads: 2,
             ..c.clone()
@@ -116,15 +117,15 @@ fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
     assert_eq!(a.params_hash(), threaded.params_hash());
     assert_eq!(strip(&a.history), strip(&b.history));
     assert_eq!(strip(&a.history), strip(&threaded.history));
-    let other = ppo::train(&c, 8).unwrap();
+    let other = ppo::Ppo::train(&c, 8).unwrap();
     assert_ne!(a.params_hash(), other.params_hash());
     let ca = A2cConfig {
         total_timesteps: 2_000,
         ..A2cConfig::default()
     };
     assert_eq!(
-        a2c::train(&ca, 3).unwrap().params_hash(),
-        a2c::train(&ca, 3).unwrap().params_hash()
+        a2c::A2c::train(&ca, 3).unwrap().params_hash(),
+        a2c::A2c::train(&ca, 3).unwrap().params_hash()
     );
 }
 
@@ -136,8 +137,8 @@ fn sharded_update_is_bit_identical_run_to_run() {
         update_shards: 2,
         ..small_ppo()
     };
-    let a = ppo::train(&c, 7).unwrap();
-    let b = ppo::train(
+    let a = ppo::Ppo::train(&c, 7).unwrap();
+    let b = ppo::Ppo::train(
         &PpoConfig {
             env_threads: 2,
             ..c.clone()
@@ -150,7 +151,7 @@ fn sharded_update_is_bit_identical_run_to_run() {
     // A different summation order than the one-pass update, so different bits.
     assert_ne!(
         a.params_hash(),
-        ppo::train(&small_ppo(), 7).unwrap().params_hash()
+        ppo::Ppo::train(&small_ppo(), 7).unwrap().params_hash()
     );
 }
 
@@ -162,7 +163,7 @@ fn ppo_with_two_update_shards_learns_cartpole_in_50k_steps() {
         update_shards: 2,
         ..PpoConfig::default()
     };
-    let mut r = ppo::train(&config, 1).unwrap();
+    let mut r = ppo::Ppo::train(&config, 1).unwrap();
     let e = evaluate(&mut r.policy, "CartPole-v1", 10, true, 123, None).unwrap();
     eprintln!(
         "ppo 50k, 2 update shards: eval mean {} std {}",
@@ -183,7 +184,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
         normalize_reward: true,
         ..small_ppo()
     };
-    let full = ppo::train(
+    let full = ppo::Ppo::train(
         &PpoConfig {
             checkpoint_path: Some(full_path),
             ..base.clone()
@@ -202,7 +203,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
             Control::Continue
         }
     };
-    let part = ppo::train_with(
+    let part = ppo::Ppo::train_with(
         &part_cfg,
         5,
         RunOptions {
@@ -212,7 +213,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
     )
     .unwrap();
     assert!(part.stopped_early && part.updates == 4);
-    let resumed = ppo::train_with(
+    let resumed = ppo::Ppo::train_with(
         &part_cfg,
         5,
         RunOptions {
@@ -233,7 +234,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
         checkpoint_path: Some(dir.join("a2c.safetensors")),
         ..A2cConfig::default()
     };
-    let a_full = a2c::train(&a_base, 2).unwrap();
+    let a_full = a2c::A2c::train(&a_base, 2).unwrap();
     let mut stop_at_6 = |m: &UpdateMetrics| {
         if m.update == 6 {
             Control::Stop
@@ -241,7 +242,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
             Control::Continue
         }
     };
-    a2c::train_with(
+    a2c::A2c::train_with(
         &a_base,
         2,
         RunOptions {
@@ -250,7 +251,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
         },
     )
     .unwrap();
-    let a_res = a2c::train_with(
+    let a_res = a2c::A2c::train_with(
         &a_base,
         2,
         RunOptions {
@@ -266,7 +267,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
         env_id: "Acrobot-v1".into(),
         ..part_cfg.clone()
     };
-    let e = ppo::train_with(
+    let e = ppo::Ppo::train_with(
         &wrong_env,
         5,
         RunOptions {
@@ -278,7 +279,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
     assert!(e.to_string().contains("env_id"), "{e}");
     let mut wide = part_cfg.clone();
     wide.policy.hidden = vec![32, 32];
-    let e = ppo::train_with(
+    let e = ppo::Ppo::train_with(
         &wide,
         5,
         RunOptions {
@@ -288,7 +289,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("network"), "{e}");
-    let e = a2c::train_with(
+    let e = a2c::A2c::train_with(
         &a_base,
         2,
         RunOptions {
@@ -314,9 +315,9 @@ fn invalid_config_fails_before_any_work() {
         env_id: "NoSuchEnv-v0".into(),
         ..PpoConfig::default()
     };
-    let e = ppo::train(&c, 0).unwrap_err();
+    let e = ppo::Ppo::train(&c, 0).unwrap_err();
     assert!(e.to_string().contains("gamma = 1.5"), "{e}");
-    let e = ppo::train(
+    let e = ppo::Ppo::train(
         &PpoConfig {
             env_id: "NoSuchEnv-v0".into(),
             ..small_ppo()
@@ -387,18 +388,30 @@ fn a_nan_observation_or_reward_is_named_with_its_update() {
             ..ReinforceConfig::default()
         };
         let errors = [
-            ("ppo", 4, ppo::train_with(&ppo_cfg, 0, opts()).unwrap_err()),
-            ("a2c", 4, a2c::train_with(&a2c_cfg, 0, opts()).unwrap_err()),
-            ("a3c", 4, a3c::train_with(&a3c_cfg, 0, opts()).unwrap_err()),
+            (
+                "ppo",
+                4,
+                ppo::Ppo::train_with(&ppo_cfg, 0, opts()).unwrap_err(),
+            ),
+            (
+                "a2c",
+                4,
+                a2c::A2c::train_with(&a2c_cfg, 0, opts()).unwrap_err(),
+            ),
+            (
+                "a3c",
+                4,
+                a3c::A3c::train_with(&a3c_cfg, 0, opts()).unwrap_err(),
+            ),
             (
                 "actor-critic",
                 4,
-                actor_critic::train_with(&ac_cfg, 0, opts()).unwrap_err(),
+                actor_critic::ActorCritic::train_with(&ac_cfg, 0, opts()).unwrap_err(),
             ),
             (
                 "reinforce",
                 1,
-                reinforce::train_with(&reinforce_cfg, 0, opts()).unwrap_err(),
+                reinforce::Reinforce::train_with(&reinforce_cfg, 0, opts()).unwrap_err(),
             ),
         ];
         for (name, want, e) in errors {

@@ -1,6 +1,7 @@
 //! Measurements behind `#[ignore]` (run with `--ignored --nocapture`): learning curves and
 //! training throughput of the presets on CartPole-v1.
 
+use rlforge_agents::algo::Algorithm;
 use std::time::Instant;
 
 use rlforge_agents::eval::evaluate;
@@ -24,7 +25,7 @@ fn run_ppo(name: &str, config: &PpoConfig, seeds: &[u64]) {
             Control::Continue
         };
         let t = Instant::now();
-        let mut r = ppo::train_with(
+        let mut r = ppo::Ppo::train_with(
             config,
             seed,
             RunOptions {
@@ -77,7 +78,7 @@ fn measure_a2c_cartpole() {
                 ..A2cConfig::zoo_cartpole()
             };
             let t = Instant::now();
-            let mut r = a2c::train(&c, seed).unwrap();
+            let mut r = a2c::A2c::train(&c, seed).unwrap();
             let secs = t.elapsed().as_secs_f64();
             let e = evaluate(&mut r.policy, "CartPole-v1", 20, true, 1000 + seed, None).unwrap();
             println!(
@@ -170,15 +171,15 @@ fn throughput() {
     let only = std::env::var("RLFORGE_MEASURE_ONLY").ok();
     let run = |name: &str| only.as_deref().is_none_or(|o| o == name);
     if run("zoo") {
-        let z = best(&|| ppo::train(&zoo, 0).unwrap().global_step);
+        let z = best(&|| ppo::Ppo::train(&zoo, 0).unwrap().global_step);
         println!("ppo zoo 8x32, 20 epochs of 256: {z}");
     }
     if run("purejaxrl") {
-        let p = best(&|| ppo::train(&purejax, 0).unwrap().global_step);
+        let p = best(&|| ppo::Ppo::train(&purejax, 0).unwrap().global_step);
         println!("ppo purejaxrl 4x128, 4 epochs x 4 minibatches: {p}");
     }
     if run("a2c") {
-        let a = best(&|| a2c::train(&a2c_cfg, 0).unwrap().global_step);
+        let a = best(&|| a2c::A2c::train(&a2c_cfg, 0).unwrap().global_step);
         println!("a2c zoo 8x5: {a}");
     }
 }
@@ -266,7 +267,7 @@ fn time_to_solve() {
                 started_cpu: thread_cpu_secs(),
                 eval_secs: 0.0,
             };
-            ppo::train_with(
+            ppo::Ppo::train_with(
                 &config,
                 seed,
                 RunOptions {

@@ -4,6 +4,7 @@
 
 mod common;
 
+use rlforge_agents::algo::Algorithm;
 use std::time::Instant;
 
 use rlforge_agents::eval::{evaluate, evaluate_env};
@@ -34,7 +35,7 @@ fn steps_to_threshold(config: &ReinforceConfig, seed: u64) -> (Option<u64>, f64,
         Control::Continue
     };
     let t = Instant::now();
-    let mut r = reinforce::train_with(
+    let mut r = reinforce::Reinforce::train_with(
         config,
         seed,
         RunOptions {
@@ -86,7 +87,7 @@ fn reinforce_with_value_baseline_learns_cartpole() {
         total_timesteps: 150_000,
         ..ReinforceConfig::default()
     };
-    let mut r = reinforce::train(&config, 0).unwrap();
+    let mut r = reinforce::Reinforce::train(&config, 0).unwrap();
     let e = evaluate(&mut r.policy, "CartPole-v1", 20, true, 123, None).unwrap();
     eprintln!("reinforce 150k: eval mean {} std {}", e.mean, e.std);
     assert!(e.mean >= 400.0, "REINFORCE eval mean {}", e.mean);
@@ -117,7 +118,7 @@ fn validation_names_field_and_value_before_any_work() {
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains(needle), "{k}={v}: {e}");
         // train() rejects it before building the (unknown) env.
-        let e = reinforce::train(&c, 0).unwrap_err().to_string();
+        let e = reinforce::Reinforce::train(&c, 0).unwrap_err().to_string();
         assert!(e.contains(needle), "{k}={v}: {e}");
     }
     let mut c = ReinforceConfig {
@@ -181,7 +182,7 @@ fn training_is_bit_identical_for_a_seed_and_any_thread_count() {
                 env_threads,
                 ..c.clone()
             };
-            reinforce::train(&c, seed).unwrap()
+            reinforce::Reinforce::train(&c, seed).unwrap()
         });
         assert!(a.updates > 5);
     }
@@ -198,7 +199,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
         ..small()
     };
     let r = assert_resume_is_bit_identical("reinforce", &path, 6, |opts| {
-        reinforce::train_with(&base, 5, opts).unwrap()
+        reinforce::Reinforce::train_with(&base, 5, opts).unwrap()
     });
     let (full, resumed) = (r.full, r.resumed);
     assert_eq!(resumed.global_step, full.global_step);
@@ -206,7 +207,7 @@ fn resuming_from_a_checkpoint_is_bit_identical_to_never_stopping() {
     // A checkpoint of another architecture is refused, naming what differs.
     let mut wide = base.clone();
     wide.policy.hidden = vec![32, 32];
-    let e = reinforce::train_with(
+    let e = reinforce::Reinforce::train_with(
         &wide,
         5,
         RunOptions {
@@ -233,7 +234,7 @@ fn phase_values(handle_timeout: bool) -> [f64; common::PHASES] {
         ..ReinforceConfig::default()
     };
     config.policy.hidden = vec![64];
-    common::phase_values(|opts| reinforce::train_with(&config, 0, opts).unwrap())
+    common::phase_values(|opts| reinforce::Reinforce::train_with(&config, 0, opts).unwrap())
 }
 
 /// Truncations bootstrap from V(final observation) (see
@@ -266,7 +267,7 @@ fn gaussian_policy_learns_the_continuous_identity_env() {
         env_factory: Some(&identity_box),
         ..RunOptions::default()
     };
-    let mut r = reinforce::train_with(&config, 0, opts).unwrap();
+    let mut r = reinforce::Reinforce::train_with(&config, 0, opts).unwrap();
     let mut env = identity_box(0).unwrap();
     let e = evaluate_env(&mut r.policy, env.as_mut(), 20, true, 9, None).unwrap();
     let first = r.history[0].episode_returns[0];
@@ -357,7 +358,7 @@ fn grid_world_matches_the_exact_solvers() {
         env_factory: Some(&grid_factory),
         ..RunOptions::default()
     };
-    let mut r = reinforce::train_with(&config, 0, opts).unwrap();
+    let mut r = reinforce::Reinforce::train_with(&config, 0, opts).unwrap();
     let env = grid();
     let rep = compare_with_exact(&mut r.policy, &env, 1e-6).unwrap();
     eprintln!(
@@ -439,7 +440,7 @@ fn fixed_cartpole_policy() -> Policy {
         total_timesteps: 20_000,
         ..ReinforceConfig::default()
     };
-    reinforce::train(&warm, 0).unwrap().policy
+    reinforce::Reinforce::train(&warm, 0).unwrap().policy
 }
 
 /// The lecture's claim, per parameter: `b_j = E[g_j² r] / E[g_j²]` minimises
@@ -597,7 +598,7 @@ fn measure_baselines_at_a_fixed_budget() {
                 window.extend(&m.episode_returns);
                 Control::Continue
             };
-            let mut r = reinforce::train_with(
+            let mut r = reinforce::Reinforce::train_with(
                 &c,
                 seed,
                 RunOptions {

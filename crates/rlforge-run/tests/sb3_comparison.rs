@@ -28,6 +28,7 @@
 //! The one test that is not ignored, `recorded_sb3_curves_are_complete`, only reads the JSON
 //! (milliseconds): every recorded seed of both algorithms has an evaluation at each mark.
 
+use rlforge_agents::algo::Algorithm;
 use std::path::Path;
 
 use rlforge_agents::a2c::{self, A2cConfig};
@@ -109,10 +110,10 @@ fn curve(algo: &str, seed: u64) -> Vec<(u64, f64)> {
     };
     match algo {
         "ppo" => {
-            ppo::train_with(&ppo_config, seed, opts).unwrap();
+            ppo::Ppo::train_with(&ppo_config, seed, opts).unwrap();
         }
         _ => {
-            a2c::train_with(&a2c_config, seed, opts).unwrap();
+            a2c::A2c::train_with(&a2c_config, seed, opts).unwrap();
         }
     }
     cb.points
