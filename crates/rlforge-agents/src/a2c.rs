@@ -17,12 +17,15 @@ use rlforge_nn::engine::{Engine, EngineConfig, Loss};
 use rlforge_nn::optim::{AnyOptimizer, Optimizer, RmsProp, RmsPropConfig, RmsPropStyle};
 
 use crate::algo::Algorithm;
-use crate::config::{Common, check_common, check_positive, check_unit, set_field};
-use crate::error::{AgentsError, Result, invalid};
-use crate::gae::{MinibatchConsts, explained_variance, normalize_advantages};
+use crate::config::{
+    Common, check_common, check_engine, check_normalizable, check_num_updates, check_rms_prop,
+    check_unit, set_field,
+};
+use crate::error::{AgentsError, Result};
+use crate::gae::{MinibatchConsts, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
-use crate::rollout::{Collector, Normalizer, RolloutBuffer};
-use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
+use crate::rollout::{Collector, RolloutBuffer};
+use crate::train::{Control, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -150,39 +153,22 @@ impl A2cConfig {
             adam_eps: None,
         })?;
         check_unit("gae_lambda", self.gae_lambda)?;
-        check_unit("rms_prop_alpha", self.rms_prop_alpha)?;
-        check_positive("rms_prop_eps", self.rms_prop_eps)?;
+        check_rms_prop(self.rms_prop_alpha, self.rms_prop_eps)?;
         self.policy.validate()?;
         let batch = self.num_envs * self.n_steps;
-        if batch == 1 && self.normalize_advantage {
-            return Err(invalid(
-                "n_steps",
-                self.n_steps,
-                "a rollout of at least 2 rows when normalize_advantage = true",
-            ));
-        }
-        if self.update_threads > 2 {
-            return Err(invalid(
-                "update_threads",
-                self.update_threads,
-                "1 or 2 (one thread per network: the actor and the critic)",
-            ));
-        }
-        if self.update_shards > batch {
-            return Err(invalid(
-                "update_shards",
-                self.update_shards,
-                &format!("at most num_envs * n_steps = {batch} (one row per shard)"),
-            ));
-        }
-        let num_updates = self.total_timesteps / batch as u64;
-        if num_updates == 0 {
-            return Err(invalid(
-                "total_timesteps",
-                self.total_timesteps,
-                &format!("at least num_envs * n_steps = {batch}"),
-            ));
-        }
+        check_normalizable(
+            self.normalize_advantage,
+            batch,
+            ("n_steps", self.n_steps),
+            "a rollout",
+        )?;
+        check_engine(
+            self.update_shards,
+            Some(self.update_threads),
+            batch,
+            "num_envs * n_steps",
+        )?;
+        let num_updates = check_num_updates(self.total_timesteps, batch, "num_envs * n_steps")?;
         Ok((batch, num_updates))
     }
 }
@@ -222,21 +208,9 @@ impl Algorithm for A2c {
             ..RmsPropConfig::default()
         };
         let mut optimizer = AnyOptimizer::RmsProp(RmsProp::new(rms, policy.net().num_params())?);
-        let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-        let normalizer = Normalizer::new(
-            obs_dim,
-            n,
-            config.normalize_observation,
-            config.normalize_reward,
-            config.gamma,
-        );
-        let mut collector = Collector::new(
-            venv.as_ref(),
-            config.n_steps,
-            policy.action_dim(),
-            normalizer,
-        )?;
-        collector.handle_timeout_termination = config.handle_timeout_termination;
+        let settings = config.collector_settings();
+        let mut collector =
+            Collector::with_settings(venv.as_ref(), policy.action_dim(), &settings)?;
         if let Some(s) = run.resume::<A2cConfig>(&mut policy)? {
             (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
         }
@@ -279,28 +253,17 @@ impl Algorithm for A2c {
             let (loss, norm) = (step.sums.mean(batch), step.grad_norm);
 
             // Logging.
-            let b = &collector.buffer;
             let m = UpdateMetrics {
-                episode_returns: collector.episode_returns.clone(),
-                episode_lengths: collector.episode_lengths.clone(),
                 policy_loss: loss.policy,
                 value_loss: loss.value,
                 entropy: loss.entropy,
-                explained_variance: explained_variance(&b.values, &b.returns),
                 learning_rate: lr,
                 grad_norm: norm as f64,
-                ..run.metrics()
+                ..collector.rollout_metrics(run.metrics())
             };
-            let learner = Learner {
-                policy: &policy,
-                rng: &rng,
-                optimizer: &optimizer,
-                normalizer: &collector.normalizer,
-            };
-            if let Some(s) = run.checkpoint(&m, config, learner)? {
-                collector.reset(venv.as_mut(), Some(s))?;
-            }
-            if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
+            let learner = (&policy, &rng, &optimizer);
+            let control = collector.end_update(&mut run, m, config, venv.as_mut(), learner)?;
+            if control == Control::Stop {
                 break;
             }
         }
@@ -308,7 +271,7 @@ impl Algorithm for A2c {
     }
 }
 
-crate::run_config!(A2cConfig, envs);
+crate::run_config!(A2cConfig, envs, rollout);
 
 // ---------------------------------------------------------------------------------------
 // Loss (shared with A3C, whose per-worker gradient is this one)
@@ -539,6 +502,7 @@ impl Loss<Policy> for A2cLoss<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::invalid;
 
     #[test]
     fn defaults_are_sb3_and_validation_names_fields() {

@@ -115,10 +115,10 @@ use crate::a2c::{A2cLoss, LossCoefs, LossScratch};
 use crate::algo::Algorithm;
 use crate::checkpoint;
 use crate::config::{
-    Common, check_common, check_positive, check_resumed_normalizer, check_unit, set_field,
+    Common, check_common, check_normalizable, check_num_updates, check_resumed_normalizer,
+    check_rms_prop, check_unit, set_field,
 };
-use crate::error::{AgentsError, Result, invalid};
-use crate::gae::explained_variance;
+use crate::error::{AgentsError, Result};
 use crate::policy::{Policy, PolicyConfig};
 use crate::rollout::{Collector, Normalizer};
 use crate::train::{
@@ -254,32 +254,18 @@ impl A3cConfig {
             adam_eps: Some(self.adam_eps),
         })?;
         check_unit("gae_lambda", self.gae_lambda)?;
-        if !(0.0..1.0).contains(&self.rms_prop_alpha) {
-            return Err(invalid(
-                "rms_prop_alpha",
-                self.rms_prop_alpha,
-                "a value in [0, 1)",
-            ));
-        }
-        check_positive("rms_prop_eps", self.rms_prop_eps)?;
+        check_rms_prop(self.rms_prop_alpha, self.rms_prop_eps)?;
         self.policy.validate()?;
         let batch = self.envs_per_worker * self.n_steps;
-        if batch == 1 && self.normalize_advantage {
-            return Err(invalid(
-                "n_steps",
-                self.n_steps,
-                "a rollout of at least 2 rows (envs_per_worker * n_steps) when \
-                 normalize_advantage = true",
-            ));
-        }
-        let num_updates = self.total_timesteps / batch as u64;
-        if num_updates == 0 {
-            return Err(invalid(
-                "total_timesteps",
-                self.total_timesteps,
-                &format!("at least envs_per_worker * n_steps = {batch}"),
-            ));
-        }
+        let rows_of = "a rollout (envs_per_worker * n_steps)";
+        check_normalizable(
+            self.normalize_advantage,
+            batch,
+            ("n_steps", self.n_steps),
+            rows_of,
+        )?;
+        let num_updates =
+            check_num_updates(self.total_timesteps, batch, "envs_per_worker * n_steps")?;
         Ok((batch, num_updates))
     }
 
@@ -971,22 +957,17 @@ fn worker_loop(
         stats.max_staleness = stats.max_staleness.max(staleness);
 
         // Logging.
-        let b = &collector.buffer;
-        let m = UpdateMetrics {
+        let m = collector.rollout_metrics(UpdateMetrics {
             update,
             global_step,
-            episode_returns: collector.episode_returns.clone(),
-            episode_lengths: collector.episode_lengths.clone(),
             policy_loss: loss.policy,
             value_loss: loss.value,
             entropy: loss.entropy,
-            approx_kl: 0.0,
-            clip_fraction: 0.0,
-            explained_variance: explained_variance(&b.values, &b.returns),
             learning_rate: lr,
             grad_norm: norm as f64,
             fps: steps_per_second(global_step - ctx.first_step, Some(ctx.started)),
-        };
+            ..UpdateMetrics::default()
+        });
         if let Some(optimizer) = &snapshot {
             let boundary = Boundary {
                 algorithm: "a3c",

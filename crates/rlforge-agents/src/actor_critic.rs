@@ -83,7 +83,10 @@ use rlforge_nn::engine::{Engine, EngineConfig, Loss};
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, GroupOptimizer, Optimizer};
 
 use crate::algo::Algorithm;
-use crate::config::{Common, check_common, check_positive, check_resumed_normalizer, set_field};
+use crate::config::{
+    Common, check_common, check_engine, check_normalizable, check_num_updates, check_positive,
+    check_resumed_normalizer, set_field,
+};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{explained_variance, n_step_returns};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
@@ -364,28 +367,14 @@ impl ActorCriticConfig {
             Mode::Batch => iteration_steps,
             Mode::Online => self.num_envs,
         };
-        if update_rows == 1 && self.normalize_advantage {
-            return Err(invalid(
-                "normalize_advantage",
-                true,
-                "false when an update has one row (the std of one advantage is undefined)",
-            ));
-        }
-        if self.update_shards > update_rows {
-            return Err(invalid(
-                "update_shards",
-                self.update_shards,
-                &format!("at most the {update_rows} rows of an update (one row per shard)"),
-            ));
-        }
-        let num_iterations = self.total_timesteps / iteration_steps as u64;
-        if num_iterations == 0 {
-            return Err(invalid(
-                "total_timesteps",
-                self.total_timesteps,
-                &format!("at least num_envs * n_steps = {iteration_steps}"),
-            ));
-        }
+        let (rows_of, field) = match self.mode {
+            Mode::Batch => ("num_envs * n_steps", ("n_steps", self.n_steps)),
+            Mode::Online => ("num_envs", ("num_envs", self.num_envs)),
+        };
+        check_normalizable(self.normalize_advantage, update_rows, field, "an update")?;
+        check_engine(self.update_shards, None, update_rows, rows_of)?;
+        let num_iterations =
+            check_num_updates(self.total_timesteps, iteration_steps, "num_envs * n_steps")?;
         Ok(ActorCriticSizes {
             update_rows,
             iteration_steps,
@@ -1432,7 +1421,7 @@ mod tests {
         bad.update_shards = 300;
         let e = bad.validate().unwrap_err().to_string();
         assert!(
-            e.contains("update_shards = 300") && e.contains("256 rows"),
+            e.contains("update_shards = 300") && e.contains("n_steps = 256"),
             "{e}"
         );
     }

@@ -142,10 +142,27 @@ pub trait EnvConfig: RunConfig {
 
 /// Implements [`RunConfig`] for a config struct with the common fields `env_id`,
 /// `total_timesteps`, `checkpoint_every`, `checkpoint_path` and `policy` (and, with `envs`,
-/// [`EnvConfig`] from `num_envs` and `env_threads`).
+/// [`EnvConfig`] from `num_envs` and `env_threads`; with `rollout` also `collector_settings`,
+/// the [`CollectorSettings`](crate::rollout::CollectorSettings) of its fields `n_steps`,
+/// `gamma`, `normalize_observation`, `normalize_reward` and `handle_timeout_termination`).
 #[macro_export]
 #[doc(hidden)]
 macro_rules! run_config {
+    ($t:ty, envs, rollout) => {
+        $crate::run_config!($t, envs);
+        impl $t {
+            /// The rollout collector's settings from this config.
+            pub fn collector_settings(&self) -> $crate::rollout::CollectorSettings {
+                $crate::rollout::CollectorSettings {
+                    n_steps: self.n_steps,
+                    gamma: self.gamma,
+                    normalize_observation: self.normalize_observation,
+                    normalize_reward: self.normalize_reward,
+                    handle_timeout_termination: self.handle_timeout_termination,
+                }
+            }
+        }
+    };
     ($t:ty, envs) => {
         $crate::run_config!($t);
         impl $crate::config::EnvConfig for $t {
@@ -277,6 +294,76 @@ pub fn check_common(c: &Common<'_>) -> Result<()> {
         check_positive("adam_eps", e)?;
     }
     Ok(())
+}
+
+/// The number of updates `total_timesteps` env steps make at `per_update` steps each
+/// (`what` names that product in the error): at least one.
+pub fn check_num_updates(total_timesteps: u64, per_update: usize, what: &str) -> Result<u64> {
+    match total_timesteps / per_update as u64 {
+        0 => Err(invalid(
+            "total_timesteps",
+            total_timesteps,
+            &format!("at least {what} = {per_update}"),
+        )),
+        n => Ok(n),
+    }
+}
+
+/// Advantages are normalised over the `rows` of a gradient (`rows_of`: "a rollout", "a
+/// minibatch", ...) only if there are at least two: the std of one is undefined. The error
+/// names `field = value`, the setting that made the rows.
+pub fn check_normalizable(
+    normalize_advantage: bool,
+    rows: usize,
+    (field, value): (&str, usize),
+    rows_of: &str,
+) -> Result<()> {
+    if normalize_advantage && rows == 1 {
+        return Err(invalid(
+            field,
+            value,
+            &format!(
+                "{rows_of} of at least 2 rows when normalize_advantage = true (the std of one \
+                 advantage is undefined)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The gradient engine's settings: `update_threads` (where the config has it) 1 or 2, one
+/// thread per network; `update_shards` at most the `rows` of a gradient (`what` names them),
+/// one row per shard.
+pub fn check_engine(
+    update_shards: usize,
+    update_threads: Option<usize>,
+    rows: usize,
+    what: &str,
+) -> Result<()> {
+    if let Some(t) = update_threads.filter(|&t| t > 2) {
+        return Err(invalid(
+            "update_threads",
+            t,
+            "1 or 2 (one thread per network: the actor and the critic)",
+        ));
+    }
+    if update_shards > rows {
+        return Err(invalid(
+            "update_shards",
+            update_shards,
+            &format!("at most {what} = {rows} (one row per shard)"),
+        ));
+    }
+    Ok(())
+}
+
+/// RMSprop's `rms_prop_alpha` in `[0, 1)` (at 1 the square average never moves from 0) and
+/// `rms_prop_eps > 0`.
+pub fn check_rms_prop(alpha: f64, eps: f64) -> Result<()> {
+    if !(0.0..1.0).contains(&alpha) {
+        return Err(invalid("rms_prop_alpha", alpha, "a value in [0, 1)"));
+    }
+    check_positive("rms_prop_eps", eps)
 }
 
 /// On resume: the checkpoint's normalisation state must be the one the config asks for

@@ -29,12 +29,15 @@ use rlforge_nn::engine::{Engine, EngineConfig, Loss};
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer};
 
 use crate::algo::Algorithm;
-use crate::config::{Common, check_common, check_positive, check_unit, set_field};
+use crate::config::{
+    Common, check_common, check_engine, check_normalizable, check_num_updates, check_positive,
+    check_unit, set_field,
+};
 use crate::error::{AgentsError, Result, invalid};
-use crate::gae::{MinibatchConsts, explained_variance, normalize_advantages};
+use crate::gae::{MinibatchConsts, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
-use crate::rollout::{Collector, Normalizer, RolloutBuffer};
-use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
+use crate::rollout::{Collector, RolloutBuffer};
+use crate::train::{Control, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -235,13 +238,6 @@ impl PpoConfig {
             max_grad_norm: Some(self.max_grad_norm),
             adam_eps: Some(self.adam_eps),
         })?;
-        if self.update_threads > 2 {
-            return Err(invalid(
-                "update_threads",
-                self.update_threads,
-                "1 or 2 (one thread per network: the actor and the critic)",
-            ));
-        }
         check_unit("gae_lambda", self.gae_lambda)?;
         check_positive("clip_range", self.clip_range)?;
         if let Some(kl) = self.target_kl {
@@ -259,28 +255,16 @@ impl PpoConfig {
             ));
         }
         let minibatch_size = batch_size / self.num_minibatches;
-        if self.update_shards > minibatch_size {
-            return Err(invalid(
-                "update_shards",
-                self.update_shards,
-                &format!("at most minibatch_size = {minibatch_size} (one row per shard)"),
-            ));
-        }
-        if minibatch_size == 1 && self.normalize_advantage {
-            return Err(invalid(
-                "num_minibatches",
-                self.num_minibatches,
-                "a minibatch of at least 2 rows when normalize_advantage = true (the std of one advantage is undefined)",
-            ));
-        }
-        let num_updates = self.total_timesteps / batch_size as u64;
-        if num_updates == 0 {
-            return Err(invalid(
-                "total_timesteps",
-                self.total_timesteps,
-                &format!("at least batch_size = {batch_size}"),
-            ));
-        }
+        let field = ("num_minibatches", self.num_minibatches);
+        check_normalizable(
+            self.normalize_advantage,
+            minibatch_size,
+            field,
+            "a minibatch",
+        )?;
+        let (threads, what) = (Some(self.update_threads), "minibatch_size");
+        check_engine(self.update_shards, threads, minibatch_size, what)?;
+        let num_updates = check_num_updates(self.total_timesteps, batch_size, "batch_size")?;
         Ok(PpoSizes {
             batch_size,
             minibatch_size,
@@ -325,21 +309,9 @@ impl Algorithm for Ppo {
             ..AdamConfig::cleanrl(config.learning_rate)
         };
         let mut optimizer = AnyOptimizer::Adam(Adam::new(adam, policy.net().num_params())?);
-        let (n, obs_dim) = (venv.num_envs(), venv.obs_dim());
-        let normalizer = Normalizer::new(
-            obs_dim,
-            n,
-            config.normalize_observation,
-            config.normalize_reward,
-            config.gamma,
-        );
-        let mut collector = Collector::new(
-            venv.as_ref(),
-            config.n_steps,
-            policy.action_dim(),
-            normalizer,
-        )?;
-        collector.handle_timeout_termination = config.handle_timeout_termination;
+        let settings = config.collector_settings();
+        let mut collector =
+            Collector::with_settings(venv.as_ref(), policy.action_dim(), &settings)?;
         if let Some(s) = run.resume::<PpoConfig>(&mut policy)? {
             (optimizer, rng, collector.normalizer) = (s.optimizer, s.rng, s.normalizer);
         }
@@ -392,30 +364,19 @@ impl Algorithm for Ppo {
             session.finish(&loss)?;
 
             // Logging.
-            let b = &collector.buffer;
             let m = UpdateMetrics {
-                episode_returns: collector.episode_returns.clone(),
-                episode_lengths: collector.episode_lengths.clone(),
                 policy_loss: last.policy_loss,
                 value_loss: last.value_loss,
                 entropy: last.entropy,
                 approx_kl: last.approx_kl,
                 clip_fraction: clipfracs / minibatches.max(1) as f64,
-                explained_variance: explained_variance(&b.values, &b.returns),
                 learning_rate: lr,
                 grad_norm: grad_norm as f64,
-                ..run.metrics()
+                ..collector.rollout_metrics(run.metrics())
             };
-            let learner = Learner {
-                policy: &policy,
-                rng: &rng,
-                optimizer: &optimizer,
-                normalizer: &collector.normalizer,
-            };
-            if let Some(s) = run.checkpoint(&m, config, learner)? {
-                collector.reset(venv.as_mut(), Some(s))?;
-            }
-            if run.notify(m, &policy, &collector.normalizer)? == Control::Stop {
+            let learner = (&policy, &rng, &optimizer);
+            let control = collector.end_update(&mut run, m, config, venv.as_mut(), learner)?;
+            if control == Control::Stop {
                 break;
             }
         }
@@ -423,7 +384,7 @@ impl Algorithm for Ppo {
     }
 }
 
-crate::run_config!(PpoConfig, envs);
+crate::run_config!(PpoConfig, envs, rollout);
 
 impl PpoConfig {
     /// The gradient engine of the update ([`PpoConfig::update_shards`],

@@ -17,8 +17,12 @@ use serde::{Deserialize, Serialize};
 
 use rlforge_core::{AutoresetMode, Rng, RunningMeanStd, Status, VectorEnv};
 
+use rlforge_nn::optim::AnyOptimizer;
+
 use crate::error::{AgentsError, Result, invalid};
+use crate::gae::explained_variance;
 use crate::policy::Policy;
+use crate::train::{Control, Learner, Run, UpdateMetrics};
 
 /// Observation and reward normalisation shared by all envs of a vector env (one set of
 /// statistics, updated with every batch of observations, as SB3's `VecNormalize`), with
@@ -251,6 +255,21 @@ impl Minibatch {
     }
 }
 
+/// What a [`Collector`] takes from an on-policy config (PPO's, A2C's).
+#[derive(Clone, Copy, Debug)]
+pub struct CollectorSettings {
+    /// Steps per env per rollout.
+    pub n_steps: usize,
+    /// The discount of the reward normaliser's returns.
+    pub gamma: f64,
+    /// Normalise observations with running statistics.
+    pub normalize_observation: bool,
+    /// Normalise rewards by the running std of the discounted return.
+    pub normalize_reward: bool,
+    /// Bootstrap truncated episodes from `V(final obs)`.
+    pub handle_timeout_termination: bool,
+}
+
 /// Fills a [`RolloutBuffer`] from a `SameStep` vector env with a [`Policy`].
 #[derive(Clone, Debug)]
 pub struct Collector {
@@ -311,6 +330,57 @@ impl Collector {
             handle_timeout_termination: true,
             final_normed: Vec::with_capacity(n * od),
         })
+    }
+
+    /// A collector of `settings.n_steps` steps for `venv` with a fresh normaliser as
+    /// `settings` asks (observations and rewards; rewards with the discount `gamma`).
+    pub fn with_settings(
+        venv: &dyn VectorEnv,
+        action_dim: usize,
+        settings: &CollectorSettings,
+    ) -> Result<Self> {
+        let s = settings;
+        let (od, n) = (venv.obs_dim(), venv.num_envs());
+        let normalizer =
+            Normalizer::new(od, n, s.normalize_observation, s.normalize_reward, s.gamma);
+        let mut collector = Self::new(venv, s.n_steps, action_dim, normalizer)?;
+        collector.handle_timeout_termination = s.handle_timeout_termination;
+        Ok(collector)
+    }
+
+    /// The metrics of the latest rollout over `base`: the episodes it finished and the
+    /// explained variance of its values against its value targets.
+    pub fn rollout_metrics(&self, base: UpdateMetrics) -> UpdateMetrics {
+        let b = &self.buffer;
+        UpdateMetrics {
+            episode_returns: self.episode_returns.clone(),
+            episode_lengths: self.episode_lengths.clone(),
+            explained_variance: explained_variance(&b.values, &b.returns),
+            ..base
+        }
+    }
+
+    /// The end of an update: `run`'s checkpoint boundary (recording `config`; the envs
+    /// start fresh episodes from the boundary seed there), then the callback and the
+    /// history, whose verdict it returns.
+    pub(crate) fn end_update<C: Serialize + Clone + 'static>(
+        &mut self,
+        run: &mut Run<'_>,
+        metrics: UpdateMetrics,
+        config: &C,
+        venv: &mut dyn VectorEnv,
+        (policy, rng, optimizer): (&Policy, &Rng, &AnyOptimizer),
+    ) -> Result<Control> {
+        let learner = Learner {
+            policy,
+            rng,
+            optimizer,
+            normalizer: &self.normalizer,
+        };
+        if let Some(seed) = run.checkpoint(&metrics, config, learner)? {
+            self.reset(venv, Some(seed))?;
+        }
+        run.notify(metrics, policy, &self.normalizer)
     }
 
     /// Resets the envs (env `i` with `seed + i`) and takes their first observations.
