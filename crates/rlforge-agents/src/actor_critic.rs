@@ -720,14 +720,26 @@ impl Scratch {
     }
 }
 
-/// The critic's fitting loss `½ mean_i (V̂(s_i) − y_i)²` (separate networks), the targets
-/// held fixed: semi-gradient TD for bootstrapped targets.
-struct CriticLoss<'b> {
-    buf: &'b Transitions,
-    fixed: &'b Fixed,
+/// One of actor-critic's two losses, `Â` and `y` held fixed ([`Fixed`]).
+#[derive(Clone, Copy, Debug)]
+enum Terms {
+    /// The critic's fitting loss `½ mean_i (V̂(s_i) − y_i)²` (separate networks):
+    /// semi-gradient TD for bootstrapped targets.
+    Critic,
+    /// The actor's loss `−mean_i(Â_i log π(a_i|s_i)) − c_e mean_i H_i`, plus
+    /// `vf_coef · ½ mean_i (V̂(s_i) − y_i)²` with a shared trunk (`vf_coef = 0` with
+    /// separate networks: no critic terms).
+    Actor { ent_coef: f32, vf_coef: f32 },
 }
 
-impl Loss<Policy> for CriticLoss<'_> {
+/// A loss of one update on the rollout `buf`, through the engine.
+struct AcLoss<'b> {
+    buf: &'b Transitions,
+    fixed: &'b Fixed,
+    terms: Terms,
+}
+
+impl Loss<Policy> for AcLoss<'_> {
     type Consts = f32;
     type Sums = Sums;
     type Scratch = Scratch;
@@ -744,97 +756,45 @@ impl Loss<Policy> for CriticLoss<'_> {
         inv: &f32,
         s: &mut Scratch,
     ) -> Result<Sums> {
-        if let Some((_, mut critic)) = policy.split_mut() {
-            return self.critic_gradient(&mut critic, rows, inv, s);
+        if let Some((mut actor, mut critic)) = policy.split_mut() {
+            return match self.terms {
+                Terms::Critic => self.critic_gradient(&mut critic, rows, inv, s),
+                Terms::Actor { .. } => self.actor_gradient(&mut actor, rows, inv, s),
+            };
         }
-        s.gather(self.buf, rows, false);
         let m = rows.len();
-        policy.values(&s.obs, m, &mut s.values)?;
-        let value = s.value_terms(self.fixed, rows, 1.0, *inv);
-        policy.net_mut().backward(None, Some(&s.d_v))?;
-        Ok(Sums {
-            value,
-            ..Sums::default()
-        })
-    }
-
-    fn actor_gradient(
-        &self,
-        _: &mut ActorPart<'_>,
-        _: &[usize],
-        _: &f32,
-        _: &mut Scratch,
-    ) -> Result<Sums> {
-        Ok(Sums::default())
-    }
-
-    fn critic_gradient(
-        &self,
-        critic: &mut CriticPart<'_>,
-        rows: &[usize],
-        inv: &f32,
-        s: &mut Scratch,
-    ) -> Result<Sums> {
-        s.gather(self.buf, rows, false);
-        critic.values(&s.obs, rows.len(), &mut s.values)?;
-        let value = s.value_terms(self.fixed, rows, 1.0, *inv);
-        critic.backward(&s.d_v)?;
-        Ok(Sums {
-            value,
-            ..Sums::default()
-        })
-    }
-}
-
-/// The actor's loss `−mean_i(Â_i log π(a_i|s_i)) − c_e mean_i H_i`, plus
-/// `vf_coef · ½ mean_i (V̂(s_i) − y_i)²` with a shared trunk, `Â` and `y` held fixed.
-struct ActorLoss<'b> {
-    buf: &'b Transitions,
-    fixed: &'b Fixed,
-    ent_coef: f32,
-    /// The value coefficient (shared trunk; 0 with separate networks: no critic terms).
-    vf_coef: f32,
-}
-
-impl Loss<Policy> for ActorLoss<'_> {
-    type Consts = f32;
-    type Sums = Sums;
-    type Scratch = Scratch;
-    type Error = AgentsError;
-
-    fn consts(&self, rows: &[usize]) -> f32 {
-        1.0 / rows.len() as f32
-    }
-
-    fn gradient(
-        &self,
-        policy: &mut Policy,
-        rows: &[usize],
-        inv: &f32,
-        s: &mut Scratch,
-    ) -> Result<Sums> {
-        if let Some((mut actor, _)) = policy.split_mut() {
-            return self.actor_gradient(&mut actor, rows, inv, s);
+        match self.terms {
+            Terms::Critic => {
+                s.gather(self.buf, rows, false);
+                policy.values(&s.obs, m, &mut s.values)?;
+                let value = s.value_terms(self.fixed, rows, 1.0, *inv);
+                policy.net_mut().backward(None, Some(&s.d_v))?;
+                Ok(Sums {
+                    value,
+                    ..Sums::default()
+                })
+            }
+            Terms::Actor { ent_coef, vf_coef } => {
+                s.gather(self.buf, rows, true);
+                let Scratch {
+                    obs,
+                    actions,
+                    log_prob,
+                    entropy,
+                    values,
+                    ..
+                } = s;
+                policy.evaluate_actions(obs, actions, m, log_prob, entropy, values)?;
+                let (policy_loss, entropy) = s.policy_terms(self.fixed, rows, ent_coef, *inv);
+                let value = s.value_terms(self.fixed, rows, vf_coef, *inv);
+                policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
+                Ok(Sums {
+                    policy: policy_loss,
+                    value,
+                    entropy,
+                })
+            }
         }
-        s.gather(self.buf, rows, true);
-        let m = rows.len();
-        let Scratch {
-            obs,
-            actions,
-            log_prob,
-            entropy,
-            values,
-            ..
-        } = s;
-        policy.evaluate_actions(obs, actions, m, log_prob, entropy, values)?;
-        let (policy_loss, entropy) = s.policy_terms(self.fixed, rows, self.ent_coef, *inv);
-        let value = s.value_terms(self.fixed, rows, self.vf_coef, *inv);
-        policy.backward(&s.d_logp, &s.d_ent, &s.d_v)?;
-        Ok(Sums {
-            policy: policy_loss,
-            value,
-            entropy,
-        })
     }
 
     fn actor_gradient(
@@ -844,6 +804,9 @@ impl Loss<Policy> for ActorLoss<'_> {
         inv: &f32,
         s: &mut Scratch,
     ) -> Result<Sums> {
+        let Terms::Actor { ent_coef, .. } = self.terms else {
+            return Ok(Sums::default());
+        };
         s.gather(self.buf, rows, true);
         let m = rows.len();
         let Scratch {
@@ -854,7 +817,7 @@ impl Loss<Policy> for ActorLoss<'_> {
             ..
         } = s;
         actor.evaluate_actions(obs, actions, m, log_prob, entropy)?;
-        let (policy_loss, entropy) = s.policy_terms(self.fixed, rows, self.ent_coef, *inv);
+        let (policy_loss, entropy) = s.policy_terms(self.fixed, rows, ent_coef, *inv);
         actor.backward(&s.d_logp, &s.d_ent)?;
         Ok(Sums {
             policy: policy_loss,
@@ -865,12 +828,22 @@ impl Loss<Policy> for ActorLoss<'_> {
 
     fn critic_gradient(
         &self,
-        _: &mut CriticPart<'_>,
-        _: &[usize],
-        _: &f32,
-        _: &mut Scratch,
+        critic: &mut CriticPart<'_>,
+        rows: &[usize],
+        inv: &f32,
+        s: &mut Scratch,
     ) -> Result<Sums> {
-        Ok(Sums::default())
+        let Terms::Critic = self.terms else {
+            return Ok(Sums::default());
+        };
+        s.gather(self.buf, rows, false);
+        critic.values(&s.obs, rows.len(), &mut s.values)?;
+        let value = s.value_terms(self.fixed, rows, 1.0, *inv);
+        critic.backward(&s.d_v)?;
+        Ok(Sums {
+            value,
+            ..Sums::default()
+        })
     }
 }
 
@@ -910,7 +883,8 @@ fn update_on(
                 ev.0.extend_from_slice(&fixed.values[..buf.rows]);
                 ev.1.extend_from_slice(&fixed.targets);
             }
-            let loss = CriticLoss { buf, fixed };
+            let (terms, fixed) = (Terms::Critic, &*fixed);
+            let loss = AcLoss { buf, fixed, terms };
             let mut session = engine.session(policy, critic, max_norm)?;
             let step = session.step(&loss, &rows).map_err(at)?;
             session.finish(&loss)?;
@@ -923,12 +897,11 @@ fn update_on(
         ev.0.extend_from_slice(&fixed.values[..buf.rows]);
         ev.1.extend_from_slice(&fixed.targets);
     }
-    let loss = ActorLoss {
-        buf,
-        fixed,
+    let terms = Terms::Actor {
         ent_coef: config.ent_coef as f32,
         vf_coef: if shared { config.vf_coef as f32 } else { 0.0 },
     };
+    let loss = AcLoss { buf, fixed, terms };
     let mut session = engine.session(policy, &mut opt.actor, max_norm)?;
     let step = session.step(&loss, &rows).map_err(at)?;
     session.finish(&loss)?;
@@ -1311,7 +1284,11 @@ mod tests {
         f.evaluate(p, b, config, false).unwrap();
         let rows: Vec<usize> = (0..b.rows).collect();
         p.net_mut().zero_grad();
-        let loss = CriticLoss { buf: b, fixed: &f };
+        let loss = AcLoss {
+            buf: b,
+            fixed: &f,
+            terms: Terms::Critic,
+        };
         let inv = loss.consts(&rows);
         loss.gradient(p, &rows, &inv, &mut Scratch::default())
             .unwrap();
@@ -1329,11 +1306,14 @@ mod tests {
         f.evaluate(p, b, config, true).unwrap();
         let rows: Vec<usize> = (0..b.rows).collect();
         p.net_mut().zero_grad();
-        let loss = ActorLoss {
-            buf: b,
-            fixed: &f,
+        let terms = Terms::Actor {
             ent_coef: config.ent_coef as f32,
             vf_coef: vf,
+        };
+        let loss = AcLoss {
+            buf: b,
+            fixed: &f,
+            terms,
         };
         let inv = loss.consts(&rows);
         loss.gradient(p, &rows, &inv, &mut Scratch::default())
@@ -1365,18 +1345,19 @@ mod tests {
                 for rows in [&[0usize, 1, 2][..], &[3, 4, 5]] {
                     p.net_mut().zero_grad();
                     let mut sc = Scratch::default();
-                    if actor {
-                        let loss = ActorLoss {
-                            buf: &b,
-                            fixed: &f,
+                    let terms = match actor {
+                        true => Terms::Actor {
                             ent_coef: 0.05,
                             vf_coef: 0.5,
-                        };
-                        loss.gradient(&mut p, rows, &inv, &mut sc).unwrap();
-                    } else {
-                        let loss = CriticLoss { buf: &b, fixed: &f };
-                        loss.gradient(&mut p, rows, &inv, &mut sc).unwrap();
-                    }
+                        },
+                        false => Terms::Critic,
+                    };
+                    let loss = AcLoss {
+                        buf: &b,
+                        fixed: &f,
+                        terms,
+                    };
+                    loss.gradient(&mut p, rows, &inv, &mut sc).unwrap();
                     for (s, g) in sum.iter_mut().zip(p.net().grads()) {
                         *s += g;
                     }
@@ -1550,9 +1531,10 @@ mod tests {
         };
         let fixed = critic_gradient(&mut p, &b, &config);
         let mut engine = Engine::new(EngineConfig::default(), &p, &opt.actor.optimizer).unwrap();
-        let loss = CriticLoss {
+        let loss = AcLoss {
             buf: &b,
             fixed: &fixed,
+            terms: Terms::Critic,
         };
         let c = opt.critic.as_mut().unwrap();
         let mut session = engine.session(&mut p, c, Some(0.5)).unwrap();
