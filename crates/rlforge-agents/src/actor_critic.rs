@@ -88,7 +88,7 @@ use crate::config::{
     check_resumed_normalizer, set_field,
 };
 use crate::error::{AgentsError, Result, invalid};
-use crate::gae::{explained_variance, n_step_returns};
+use crate::gae::{bootstrap, explained_variance, n_step_returns};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
 use crate::rollout::Normalizer;
 use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
@@ -575,15 +575,6 @@ fn critic_targets(
             gamma,
             out,
         ),
-    }
-}
-
-#[inline]
-fn bootstrap(status: Status, next_value: f32) -> f32 {
-    if status.is_terminated() {
-        0.0
-    } else {
-        next_value
     }
 }
 

@@ -53,7 +53,7 @@ fn check_lens(
 
 /// The value bootstrapped after step `t`: `next_value` unless the step terminated.
 #[inline]
-fn bootstrap(status: Status, next_value: f32) -> f32 {
+pub(crate) fn bootstrap(status: Status, next_value: f32) -> f32 {
     if status.is_terminated() {
         0.0
     } else {

@@ -245,6 +245,16 @@ impl Policy {
         self.action_dim
     }
 
+    /// The network's forward pass over `batch` observations: the values into `values`,
+    /// the policy outputs into the head.
+    fn forward(&mut self, obs: &[f32], batch: usize, values: &mut [f32]) -> Result<()> {
+        let (out, v) = self.net.forward(obs, batch)?;
+        values[..batch].copy_from_slice(&v[..batch]);
+        self.head.out.clear();
+        self.head.out.extend_from_slice(out);
+        Ok(())
+    }
+
     /// Samples (or, `deterministic`, takes the mode of) an action for each of `batch`
     /// observations, writing the actions `[batch * action_dim]`, their log-probabilities and
     /// the values `[batch]`.
@@ -258,10 +268,7 @@ impl Policy {
         log_probs: &mut [f32],
         values: &mut [f32],
     ) -> Result<()> {
-        let (out, v) = self.net.forward(obs, batch)?;
-        values[..batch].copy_from_slice(&v[..batch]);
-        self.head.out.clear();
-        self.head.out.extend_from_slice(out);
+        self.forward(obs, batch, values)?;
         self.sample_head(batch, deterministic, rng, actions, log_probs)
     }
 
@@ -372,10 +379,7 @@ impl Policy {
         entropy: &mut [f32],
         values: &mut [f32],
     ) -> Result<()> {
-        let (out, v) = self.net.forward(obs, batch)?;
-        values[..batch].copy_from_slice(&v[..batch]);
-        self.head.out.clear();
-        self.head.out.extend_from_slice(out);
+        self.forward(obs, batch, values)?;
         self.head.evaluate(
             &self.dist,
             self.net.log_std(),
