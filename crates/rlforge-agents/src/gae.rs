@@ -44,7 +44,7 @@ fn check_lens(
             return Err(invalid(
                 what,
                 format!("{len} elements"),
-                &format!("{n} elements (num_steps * num_envs)"),
+                &format!("{n} elements (n_steps * num_envs)"),
             ));
         }
     }

@@ -113,11 +113,11 @@ impl Normalizer {
     }
 }
 
-/// One rollout of `num_steps` steps of `num_envs` envs, time-major.
+/// One rollout of `n_steps` steps of `num_envs` envs, time-major.
 #[derive(Clone, Debug)]
 pub struct RolloutBuffer {
     /// Steps per env.
-    pub num_steps: usize,
+    pub n_steps: usize,
     /// Envs.
     pub num_envs: usize,
     /// Values per observation.
@@ -147,10 +147,10 @@ pub struct RolloutBuffer {
 
 impl RolloutBuffer {
     /// A zeroed buffer.
-    pub fn new(num_steps: usize, num_envs: usize, obs_dim: usize, action_dim: usize) -> Self {
-        let n = num_steps * num_envs;
+    pub fn new(n_steps: usize, num_envs: usize, obs_dim: usize, action_dim: usize) -> Self {
+        let n = n_steps * num_envs;
         Self {
-            num_steps,
+            n_steps,
             num_envs,
             obs_dim,
             action_dim,
@@ -166,9 +166,9 @@ impl RolloutBuffer {
         }
     }
 
-    /// Rows (`num_steps * num_envs`).
+    /// Rows (`n_steps * num_envs`).
     pub fn len(&self) -> usize {
-        self.num_steps * self.num_envs
+        self.n_steps * self.num_envs
     }
 
     /// Whether the buffer has no rows.
@@ -295,10 +295,10 @@ pub struct Collector {
 }
 
 impl Collector {
-    /// A collector of `num_steps` steps for `venv` (which must be in `SameStep` mode).
+    /// A collector of `n_steps` steps for `venv` (which must be in `SameStep` mode).
     pub fn new(
         venv: &dyn VectorEnv,
-        num_steps: usize,
+        n_steps: usize,
         action_dim: usize,
         normalizer: Normalizer,
     ) -> Result<Self> {
@@ -318,7 +318,7 @@ impl Collector {
             ));
         }
         Ok(Self {
-            buffer: RolloutBuffer::new(num_steps, n, od, action_dim),
+            buffer: RolloutBuffer::new(n_steps, n, od, action_dim),
             normalizer,
             next_obs: vec![0.0; n * od],
             final_obs: Vec::with_capacity(n * od),
@@ -391,7 +391,7 @@ impl Collector {
         Ok(())
     }
 
-    /// Collects one rollout of `num_steps` steps, sampling actions with `rng`.
+    /// Collects one rollout of `n_steps` steps, sampling actions with `rng`.
     pub fn collect(
         &mut self,
         venv: &mut dyn VectorEnv,
@@ -405,7 +405,7 @@ impl Collector {
         // With separate networks the values do not influence the actions: the critic runs
         // once over the whole rollout after it (same bits per row as step by step).
         let batched_values = policy.has_separate_networks();
-        for t in 0..b.num_steps {
+        for t in 0..b.n_steps {
             let r0 = t * n;
             // Rollout step: act in the current observations.
             b.obs[r0 * od..(r0 + n) * od].copy_from_slice(&self.next_obs);
@@ -473,15 +473,15 @@ impl Collector {
                 .observe_obs(venv.observations(), &mut self.next_obs);
         }
         if batched_values {
-            policy.values(&b.obs, b.num_steps * n, &mut b.values)?;
+            policy.values(&b.obs, b.n_steps * n, &mut b.values)?;
         }
         // Bootstrap values of running steps: the next row's value, or V(last obs).
         policy.values(&self.next_obs, n, &mut self.last_values)?;
-        for t in 0..b.num_steps {
+        for t in 0..b.n_steps {
             for e in 0..n {
                 let i = t * n + e;
                 if b.statuses[i] == Status::Running {
-                    b.next_values[i] = if t + 1 < b.num_steps {
+                    b.next_values[i] = if t + 1 < b.n_steps {
                         b.values[i + n]
                     } else {
                         self.last_values[e]
