@@ -21,6 +21,7 @@ mod output;
 mod plot;
 mod presets;
 mod render;
+mod resume;
 mod run_policy;
 mod solve;
 mod train;
@@ -54,7 +55,7 @@ enum Command {
     /// Train an agent into a run folder (config, checkpoints, metrics, curve).
     Train(train::TrainArgs),
     /// Continue a run from its latest checkpoint.
-    Resume(train::ResumeArgs),
+    Resume(resume::ResumeArgs),
     /// Evaluate a run's policy over N episodes.
     Eval(eval::Args),
     /// Overlay the evaluation curves of runs in one PNG.
@@ -74,7 +75,7 @@ fn run() -> anyhow::Result<ExitCode> {
         Command::Render(args) => render::run(args),
         Command::BenchEnv(args) => bench_env::run(args),
         Command::Train(args) => train::run(args),
-        Command::Resume(args) => train::resume(args),
+        Command::Resume(args) => resume::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Plot(args) => plot::run(args),
         Command::Presets(args) => presets::run(args),

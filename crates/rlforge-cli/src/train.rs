@@ -1,5 +1,5 @@
-//! `rlforge train <algo> <env>` and `rlforge resume <run>` (which continues a train run
-//! through the same session code): build the
+//! `rlforge train <algo> <env>` (and the session code `rlforge resume` continues a run
+//! through): build the
 //! config (preset or defaults, then `--config`, `--set`, `--steps`, `--envs`), validate it
 //! before any step, train into a run folder with periodic deterministic evaluation and a
 //! progress bar, and print a summary.
@@ -11,7 +11,6 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rlforge_agents::algo::{Algo, AlgoConfig};
-use rlforge_agents::checkpoint;
 use rlforge_agents::train::RunOptions;
 use rlforge_envs::registry;
 use rlforge_run::presets::{self, Source};
@@ -104,22 +103,6 @@ pub struct TrainArgs {
     quiet: bool,
     /// Pause at the first checkpoint boundary at or after this many env steps, leaving the
     /// run resumable (used to test `resume`).
-    #[arg(long, hide = true)]
-    stop_after_steps: Option<u64>,
-}
-
-/// Arguments of `rlforge resume`.
-#[derive(Debug, clap::Args)]
-pub struct ResumeArgs {
-    /// The run folder.
-    run: PathBuf,
-    /// New total env steps (default: the config's total_timesteps).
-    #[arg(long)]
-    steps: Option<u64>,
-    /// No progress bar or progress lines.
-    #[arg(long, short)]
-    quiet: bool,
-    /// Pause again at this many env steps (see `train --stop-after-steps`).
     #[arg(long, hide = true)]
     stop_after_steps: Option<u64>,
 }
@@ -245,71 +228,16 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
     })
 }
 
-/// Runs `rlforge resume`.
-pub fn resume(args: ResumeArgs) -> anyhow::Result<ExitCode> {
-    let dir = RunDir::open(&args.run)?;
-    let mut info = dir.read_info()?;
-    let algo: Algo = info.algo.parse()?;
-    let mut config = dir.read_config(algo)?;
-    if let Some(s) = args.steps {
-        config.set_total_timesteps(s);
-    }
-    config.validate()?;
-    let latest = dir.file(runlog::LATEST_CHECKPOINT);
-    if !latest.is_file() {
-        bail!(
-            "{} has no checkpoint yet (checkpoints/latest.safetensors); start it again with `rlforge train`",
-            dir.path().display()
-        );
-    }
-    let ck = checkpoint::load::<serde_json::Value>(&latest)?;
-    let (update, step) = (ck.state.update, ck.state.global_step);
-    if !args.quiet {
-        eprintln!(
-            "resuming {} from update {update} ({step} steps) to {} steps",
-            dir.path().display(),
-            config.total_timesteps()
-        );
-    }
-    if let AlgoConfig::A3c(c) = &config {
-        if c.workers > 1 {
-            // Printed even with --quiet: it qualifies what the resumed run is.
-            eprintln!(
-                "note: A3C with {} workers is not bit-identical to an uninterrupted run \
-                 (its workers' updates apply in the order they finish); with workers = 1 it is",
-                c.workers
-            );
-        }
-    }
-    info.command_line.push(std::env::args().collect());
-    info.status = RunStatus::Running;
-    info.error = None;
-    info.finished_utc = None;
-    dir.write_info(&info)?;
-    // Wall time so far is carried by the logs; resumes add to it.
-    let logger = RunLogger::resume(&dir, &config, info.eval, update, step)?;
-    let seed = info.seed;
-    session(Session {
-        dir,
-        config,
-        seed,
-        info,
-        logger,
-        resume_from: Some(latest),
-        quiet: args.quiet,
-        pause_at: args.stop_after_steps,
-    })
-}
-
-struct Session<'a> {
-    dir: RunDir,
-    config: AlgoConfig,
-    seed: u64,
-    info: RunInfo,
-    logger: RunLogger<'a>,
-    resume_from: Option<PathBuf>,
-    quiet: bool,
-    pause_at: Option<u64>,
+/// One training session into a run folder (a new run or a resumed one).
+pub(crate) struct Session<'a> {
+    pub(crate) dir: RunDir,
+    pub(crate) config: AlgoConfig,
+    pub(crate) seed: u64,
+    pub(crate) info: RunInfo,
+    pub(crate) logger: RunLogger<'a>,
+    pub(crate) resume_from: Option<PathBuf>,
+    pub(crate) quiet: bool,
+    pub(crate) pause_at: Option<u64>,
 }
 
 fn fmt_return(x: f64) -> String {
@@ -332,7 +260,7 @@ fn fmt_eval(e: &EvalSummary) -> String {
 }
 
 /// Trains, records the outcome in `run.json` and prints the summary.
-fn session(s: Session<'_>) -> anyhow::Result<ExitCode> {
+pub(crate) fn session(s: Session<'_>) -> anyhow::Result<ExitCode> {
     let Session {
         dir,
         config,
