@@ -24,7 +24,7 @@ use crate::config::{
 use crate::error::{AgentsError, Result};
 use crate::gae::{MinibatchConsts, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
-use crate::rollout::{Collector, RolloutBuffer};
+use crate::rollout::{Collector, RolloutBuffer, check_loss};
 use crate::train::{Control, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
@@ -443,6 +443,10 @@ impl Loss<Policy> for A2cLoss<'_> {
 
     fn consts(&self, rows: &[usize]) -> MinibatchConsts {
         MinibatchConsts::of(&self.buf.advantages, rows, self.coefs.normalize_advantage)
+    }
+
+    fn check(&self, s: &Losses) -> Result<()> {
+        check_loss(&[s.policy, s.value, s.entropy])
     }
 
     fn gradient(

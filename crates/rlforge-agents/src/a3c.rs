@@ -120,7 +120,7 @@ use crate::config::{
 };
 use crate::error::{AgentsError, Result};
 use crate::policy::{Policy, PolicyConfig};
-use crate::rollout::{Collector, Normalizer};
+use crate::rollout::{Collector, Normalizer, check_finite};
 use crate::train::{
     Boundary, Control, EnvFactory, Learner, RunOptions, TrainResult, UpdateMetrics, boundary_seed,
     make_vector_env, notify, progress_remaining, state_bytes, steps_per_second,
@@ -573,6 +573,8 @@ struct Ctx<'a> {
     /// With [`RunOptions::keep_final_state`]: what a checkpoint of the latest applied
     /// update would hold beyond the shared section.
     last: Option<Mutex<Option<LastUpdate>>>,
+    /// [`RunOptions::fault`], armed on every worker thread.
+    fault: Option<(&'static str, u64)>,
 }
 
 /// The state of the worker that applied update `update`, taken where a checkpoint boundary
@@ -598,7 +600,9 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         resume_from,
         keep_final_state,
         vector_env,
+        fault,
     } = opts;
+    crate::train::check_fault(fault)?;
     if vector_env.is_some() {
         return Err(crate::error::invalid(
             "vector_env",
@@ -680,6 +684,7 @@ pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> 
         first_step: global_step,
         rngs,
         last: keep_final_state.then(|| Mutex::new(None)),
+        fault,
     };
     let mut view = policy.clone();
     let mut history = Vec::new();
@@ -864,6 +869,7 @@ fn worker_loop(
     collector.handle_timeout_termination = c.handle_timeout_termination;
     let mut rng = ctx.rngs[w].clone();
     let env_seed = |base: u64| base.wrapping_add(offset as u64);
+    rlforge_core::fault::arm(ctx.fault);
 
     // First sync and slot claim.
     let asked = Instant::now();
@@ -888,6 +894,7 @@ fn worker_loop(
         // Rollout with the local parameters (a non-finite input is reported at the update
         // after the one these parameters come from).
         let at = |e: AgentsError| e.at_update(synced_at + 1);
+        rlforge_core::fault::set_update(synced_at + 1);
         collector
             .collect(venv.as_mut(), policy, &mut rng)
             .map_err(at)?;
@@ -904,10 +911,12 @@ fn worker_loop(
             coefs,
         };
         policy.net_mut().zero_grad();
-        let loss = a2c
-            .gradient(policy, &rows, &a2c.consts(&rows), &mut scratch)?
-            .mean(batch);
-        let norm = clip_checked(policy.net_mut().grads_mut(), Some(c.max_grad_norm as f32))
+        let sums = a2c.gradient(policy, &rows, &a2c.consts(&rows), &mut scratch)?;
+        a2c.check(&sums).map_err(at)?;
+        let loss = sums.mean(batch);
+        let grads = policy.net_mut().grads_mut();
+        rlforge_core::fault::poison("gradient", grads);
+        let norm = clip_checked(grads, Some(c.max_grad_norm as f32))
             .map_err(|e| AgentsError::from(e).at_update(synced_at + 1))?;
 
         // Apply to the shared parameters, sync back, claim the next slot (one lock hold).
@@ -929,6 +938,19 @@ fn worker_loop(
         };
         s.optimizer.set_lr(lr);
         s.optimizer.step(&mut s.params, policy.net().grads())?;
+        rlforge_core::fault::set_update(update);
+        rlforge_core::fault::poison("parameters", &mut s.params);
+        rlforge_core::fault::poison("optimizer state", s.optimizer.state_mut()[0]);
+        let shared_params = s.params.iter().map(|&x| x as f64);
+        let state = s.optimizer.state().into_iter().flatten().map(|&x| x as f64);
+        let finite = check_finite("parameters", shared_params)
+            .and_then(|()| check_finite("optimizer state", state));
+        if let Err(e) = finite {
+            // The run ends here, before this update's boundary checkpoint: the latest file
+            // is the last good one.
+            ctx.stop.store(true, Ordering::SeqCst);
+            return Err(e.at_update(update));
+        }
         s.applied = update;
         s.global_step += batch as u64;
         let global_step = s.global_step;

@@ -78,9 +78,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
-use rlforge_nn::Architecture;
 use rlforge_nn::engine::{Engine, EngineConfig, Loss};
 use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, GroupOptimizer, Optimizer};
+use rlforge_nn::{Architecture, Parameters};
 
 use crate::algo::Algorithm;
 use crate::config::{
@@ -90,7 +90,7 @@ use crate::config::{
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{bootstrap, explained_variance, n_step_returns};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
-use crate::rollout::Normalizer;
+use crate::rollout::{Normalizer, check_finite, check_loss};
 use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
@@ -633,9 +633,13 @@ impl Fixed {
         policy.values(&buf.obs, 2 * rows, &mut self.values)?;
         let (values, targets) = (&self.values, &mut self.targets);
         critic_targets(buf, &values[rows..], config.critic_target, gamma, targets)?;
+        rlforge_core::fault::poison("value target", targets);
+        check_finite("value target", targets.iter().map(|&x| x as f64))?;
         if advantages {
             let normalize = config.normalize_advantage;
             td_advantages(buf, values, gamma, normalize, &mut self.advantages);
+            rlforge_core::fault::poison("advantage", &mut self.advantages);
+            check_finite("advantage", self.advantages.iter().map(|&x| x as f64))?;
         }
         Ok(())
     }
@@ -738,6 +742,10 @@ impl Loss<Policy> for AcLoss<'_> {
 
     fn consts(&self, rows: &[usize]) -> f32 {
         1.0 / rows.len() as f32
+    }
+
+    fn check(&self, s: &Sums) -> Result<()> {
+        check_loss(&[s.policy, s.value, s.entropy])
     }
 
     fn gradient(
@@ -869,7 +877,7 @@ fn update_on(
     let r = buf.rows as f64;
     if let Some(critic) = &mut opt.critic {
         for k in 0..config.critic_steps {
-            fixed.evaluate(policy, buf, config, false)?;
+            fixed.evaluate(policy, buf, config, false).map_err(at)?;
             if k == 0 {
                 ev.0.extend_from_slice(&fixed.values[..buf.rows]);
                 ev.1.extend_from_slice(&fixed.targets);
@@ -882,7 +890,7 @@ fn update_on(
             out.value = step.sums.value / r;
         }
     }
-    fixed.evaluate(policy, buf, config, true)?;
+    fixed.evaluate(policy, buf, config, true).map_err(at)?;
     let shared = opt.critic.is_none();
     if shared {
         ev.0.extend_from_slice(&fixed.values[..buf.rows]);
@@ -901,6 +909,9 @@ fn update_on(
         out.value = step.sums.value / r;
     }
     out.grad_norm = step.grad_norm as f64;
+    // The fault hook's end-of-update sites (the engine leaves parameter groups alone).
+    rlforge_core::fault::poison("parameters", policy.net_mut().params_mut());
+    rlforge_core::fault::poison("optimizer state", opt.actor.optimizer.state_mut()[0]);
     Ok(out)
 }
 

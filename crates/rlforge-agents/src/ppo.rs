@@ -36,7 +36,7 @@ use crate::config::{
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::{MinibatchConsts, normalize_advantages};
 use crate::policy::{ActorPart, CriticPart, Policy, PolicyConfig};
-use crate::rollout::{Collector, RolloutBuffer};
+use crate::rollout::{Collector, RolloutBuffer, check_loss};
 use crate::train::{Control, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
 
 // ---------------------------------------------------------------------------------------
@@ -645,6 +645,10 @@ impl Loss<Policy> for PpoLoss<'_> {
 
     fn consts(&self, rows: &[usize]) -> MinibatchConsts {
         MinibatchConsts::of(&self.buf.advantages, rows, self.normalize_advantage)
+    }
+
+    fn check(&self, s: &LossSums) -> Result<()> {
+        check_loss(&[s.policy_loss, s.value_loss, s.entropy])
     }
 
     fn gradient(

@@ -80,15 +80,17 @@ use serde::{Deserialize, Serialize};
 
 use rlforge_core::{Rng, Status, VectorEnv};
 use rlforge_nn::Parameters;
-use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer, clip_checked};
+use rlforge_nn::optim::{Adam, AdamConfig, AnyOptimizer, Optimizer};
 
 use crate::algo::Algorithm;
 use crate::config::{Common, check_common, set_field};
 use crate::error::{AgentsError, Result, invalid};
 use crate::gae::explained_variance;
 use crate::policy::{Policy, PolicyConfig};
-use crate::rollout::Normalizer;
-use crate::train::{Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, setup};
+use crate::rollout::{Normalizer, check_finite, check_loss};
+use crate::train::{
+    Control, Learner, Limit, RunOptions, TrainResult, UpdateMetrics, clip_and_step, setup,
+};
 
 // ---------------------------------------------------------------------------------------
 // Config
@@ -549,14 +551,14 @@ impl Algorithm for Reinforce {
                 .map_err(|e| e.at_update(run.update))?;
 
             // Returns, baseline, loss and gradient.
-            let out = reinforce_gradient(&mut policy, &collector.batch, config, &mut scratch)?;
+            let at = |e: AgentsError| e.at_update(run.update);
+            let out = reinforce_gradient(&mut policy, &collector.batch, config, &mut scratch)
+                .map_err(at)?;
+            check_loss(&[out.policy_loss, out.value_loss, out.entropy]).map_err(at)?;
 
-            // Update.
-            let (params, grads) = policy.net_mut().params_and_grads_mut();
+            // Update: one clipped step.
             let max_norm = config.max_grad_norm.map(|m| m as f32);
-            let norm = clip_checked(grads, max_norm)
-                .map_err(|e| AgentsError::from(e).at_update(run.update))?;
-            optimizer.step(params, grads)?;
+            let norm = clip_and_step(&mut policy, &mut optimizer, max_norm).map_err(at)?;
 
             // Logging.
             let m = UpdateMetrics {
@@ -682,7 +684,9 @@ pub fn reinforce_gradient(
         &mut s.v,
     )?;
     let inv_m = 1.0 / m as f64;
-    let targets: Vec<f32> = s.g.iter().map(|&g| g as f32).collect();
+    let mut targets: Vec<f32> = s.g.iter().map(|&g| g as f32).collect();
+    rlforge_core::fault::poison("value target", &mut targets);
+    check_finite("value target", targets.iter().map(|&x| x as f64))?;
     let value_loss =
         s.v.iter()
             .zip(&targets)
@@ -737,6 +741,8 @@ pub fn reinforce_gradient(
             if config.normalize_advantage {
                 crate::gae::normalize(&mut s.adv);
             }
+            rlforge_core::fault::poison("advantage", &mut s.adv);
+            check_finite("advantage", s.adv.iter().map(|&x| x as f64))?;
             let mut pl = 0.0f64;
             for i in 0..m {
                 pl -= (s.adv[i] * s.logp[i]) as f64;

@@ -189,6 +189,8 @@ impl RolloutBuffer {
             &mut self.advantages,
             &mut self.returns,
         )?;
+        rlforge_core::fault::poison("value target", &mut self.returns);
+        rlforge_core::fault::poison("advantage", &mut self.advantages);
         check_finite("value target", self.returns.iter().map(|&x| x as f64))?;
         check_finite("advantage", self.advantages.iter().map(|&x| x as f64))
     }
@@ -493,8 +495,6 @@ impl Collector {
     }
 }
 
-/// `Err(NonFinite)` naming `what` at the first non-finite value (the training loops name the
-/// update: [`AgentsError::at_update`] makes it [`AgentsError::Diverged`]).
 /// Checks what the last step of `venv` returned: the observations, the rewards and the
 /// final observations of the envs it finished (see [`check_finite`]).
 pub(crate) fn check_step(venv: &dyn VectorEnv) -> Result<()> {
@@ -510,6 +510,16 @@ pub(crate) fn check_step(venv: &dyn VectorEnv) -> Result<()> {
     Ok(())
 }
 
+/// The loss of a minibatch, the sum of its terms' row sums, is finite (where the fault
+/// hook's `"loss"` site is).
+pub(crate) fn check_loss(terms: &[f64]) -> Result<()> {
+    let mut total: f64 = terms.iter().sum();
+    rlforge_core::fault::poison_f64("loss", &mut total);
+    check_finite("loss", std::iter::once(total))
+}
+
+/// `Err(NonFinite)` naming `what` at the first non-finite value (the training loops name the
+/// update: [`AgentsError::at_update`] makes it [`AgentsError::Diverged`]).
 pub(crate) fn check_finite(what: &'static str, values: impl Iterator<Item = f64>) -> Result<()> {
     for v in values {
         if !v.is_finite() {

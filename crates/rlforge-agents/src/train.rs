@@ -12,7 +12,7 @@ use serde::de::DeserializeOwned;
 use rlforge_core::{AutoresetMode, Env, Rng, SyncVectorEnv, ThreadedVectorEnv, VectorEnv};
 use rlforge_envs::registry::{MakeOptions, make};
 use rlforge_nn::Parameters;
-use rlforge_nn::optim::AnyOptimizer;
+use rlforge_nn::optim::{AnyOptimizer, Optimizer};
 
 use crate::algo::Algorithm;
 use crate::checkpoint::{self, FORMAT_VERSION, TrainState};
@@ -43,7 +43,10 @@ where
         resume_from,
         keep_final_state,
         vector_env,
+        fault,
     } = opts;
+    check_fault(fault)?;
+    rlforge_core::fault::arm(fault);
     let venv = match vector_env {
         Some(v) if v.num_envs() != config.num_envs() => {
             return Err(crate::error::invalid(
@@ -87,6 +90,50 @@ where
         kept: None,
     };
     Ok((venv, policy, Rng::child(seed, 1), run))
+}
+
+/// A fault site the hook knows ([`RunOptions::fault`]), at an update from 1.
+pub(crate) fn check_fault(fault: Option<(&'static str, u64)>) -> Result<()> {
+    match fault {
+        Some((site, update)) if !rlforge_core::fault::SITES.contains(&site) || update == 0 => {
+            Err(crate::error::invalid(
+                "fault",
+                format!("{site}@{update}"),
+                &format!(
+                    "one of {} at an update >= 1",
+                    rlforge_core::fault::SITES.join(", ")
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Clips the policy's gradient to the global norm `max_norm` and takes one `optimizer` step
+/// (the engine's one pass, for a gradient computed outside it); returns the norm before
+/// clipping. A non-finite norm takes no step. (With the fault hook's `"gradient"`,
+/// `"parameters"` and `"optimizer state"` sites.)
+pub(crate) fn clip_and_step(
+    policy: &mut Policy,
+    optimizer: &mut AnyOptimizer,
+    max_norm: Option<f32>,
+) -> Result<f32> {
+    let (params, grads) = policy.net_mut().params_and_grads_mut();
+    rlforge_core::fault::poison("gradient", grads);
+    let norm = rlforge_nn::optim::clip_checked(grads, max_norm)?;
+    optimizer.step(params, grads)?;
+    rlforge_core::fault::poison("parameters", params);
+    rlforge_core::fault::poison("optimizer state", optimizer.state_mut()[0]);
+    Ok(norm)
+}
+
+/// The learner's parameters and optimizer state are finite (checked at the end of every
+/// update, before its checkpoint boundary: a non-finite one is never saved).
+pub(crate) fn check_learner(learner: &Learner<'_>) -> Result<()> {
+    let params = learner.policy.net().params().iter();
+    crate::rollout::check_finite("parameters", params.map(|&x| x as f64))?;
+    let state = learner.optimizer.state().into_iter().flatten();
+    crate::rollout::check_finite("optimizer state", state.map(|&x| x as f64))
 }
 
 /// When a run ends: after a number of updates, or once the env steps reach a total.
@@ -169,6 +216,12 @@ pub fn steps_per_second(steps: u64, started: Option<Instant>) -> f64 {
     steps as f64 / started.map_or(0.0, |t| t.elapsed().as_secs_f64()).max(1e-9)
 }
 
+impl Drop for Run<'_> {
+    fn drop(&mut self) {
+        rlforge_core::fault::arm(None);
+    }
+}
+
 impl Run<'_> {
     /// Resuming: loads the checkpoint named in the run options (checked against this run:
     /// algorithm, env, network, number of envs, seed), its weights into `policy`, and the
@@ -220,6 +273,7 @@ impl Run<'_> {
         if more {
             self.update += 1;
             self.started.get_or_insert_with(Instant::now);
+            rlforge_core::fault::set_update(self.update);
         }
         more
     }
@@ -263,6 +317,7 @@ impl Run<'_> {
         config: &C,
         learner: Learner<'_>,
     ) -> Result<Option<u64>> {
+        check_learner(&learner).map_err(|e| e.at_update(metrics.update))?;
         if self.keep_final_state {
             let copy = config.clone();
             let config: KeptConfig = Box::new(move || serde_json::value::to_raw_value(&copy));
@@ -324,7 +379,7 @@ impl Run<'_> {
 
     /// The result of the run (with [`RunOptions::keep_final_state`], its final state as
     /// checkpoint bytes).
-    pub fn finish(self, policy: Policy, normalizer: Normalizer) -> Result<TrainResult> {
+    pub fn finish(mut self, policy: Policy, normalizer: Normalizer) -> Result<TrainResult> {
         let final_checkpoint = match &self.kept {
             Some(k) => {
                 let config = (k.config)().map_err(|e| AgentsError::CheckpointFormat {
@@ -355,7 +410,7 @@ impl Run<'_> {
         Ok(TrainResult {
             policy,
             normalizer,
-            history: self.history,
+            history: std::mem::take(&mut self.history),
             global_step: self.global_step,
             updates: self.update,
             stopped_early: self.stopped_early,
@@ -607,6 +662,11 @@ pub struct RunOptions<'a> {
     /// one from `env_factory` or the registry (a Python package's vector env). A3C, whose
     /// workers build their own envs, rejects it.
     pub vector_env: Option<Box<dyn VectorEnv + 'a>>,
+    /// A test hook: writes a NaN into the quantity `site` (one of
+    /// [`rlforge_core::fault::SITES`]) at update `update`, to check that the run stops
+    /// there with [`AgentsError::Diverged`] naming both, before any checkpoint of that update
+    /// (the CLI's hidden `--inject-fault SITE@UPDATE`).
+    pub fault: Option<(&'static str, u64)>,
 }
 
 impl std::fmt::Debug for RunOptions<'_> {

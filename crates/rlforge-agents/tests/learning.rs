@@ -424,3 +424,69 @@ fn a_nan_observation_or_reward_is_named_with_its_update() {
         }
     }
 }
+
+/// A NaN injected at each internal site (value target, advantage, loss, gradient,
+/// parameters, optimizer state; `RunOptions::fault`) stops every algorithm at that update
+/// with a `Diverged` error naming the site, and no checkpoint of that update or later is
+/// written: with a boundary after every update, the latest file holds the update before.
+#[test]
+fn a_nan_at_each_internal_site_stops_the_run_before_its_checkpoint() {
+    use rlforge_agents::algo::Algo;
+    const AT: u64 = 3;
+    for algo in [
+        Algo::Ppo,
+        Algo::A2c,
+        Algo::A3c,
+        Algo::ActorCritic,
+        Algo::Reinforce,
+    ] {
+        for site in rlforge_core::fault::SITES {
+            let dir = common::temp_dir("fault");
+            let path = dir.join("latest.safetensors");
+            let mut c = algo.default_config();
+            c.set("total_timesteps", "4000").unwrap();
+            if algo == Algo::A3c {
+                c.set("workers", "1").unwrap();
+            }
+            c.set_checkpoint(1, Some(path.clone()));
+            let opts = RunOptions {
+                fault: Some((site, AT)),
+                ..RunOptions::default()
+            };
+            let e = c.train_with(0, opts).unwrap_err();
+            let want = if site == "gradient" {
+                "gradient norm"
+            } else {
+                site
+            };
+            match &e {
+                AgentsError::Diverged {
+                    update,
+                    what,
+                    value,
+                } => {
+                    assert_eq!((*update, *what), (AT, want), "{algo:?} {site}: {e}");
+                    assert!(value.is_nan(), "{algo:?} {site}: {e}");
+                }
+                other => panic!("{algo:?} {site}: {other}"),
+            }
+            let ck = rlforge_agents::checkpoint::load::<serde_json::Value>(&path).unwrap();
+            assert_eq!(ck.state.update, AT - 1, "{algo:?} {site}");
+            std::fs::remove_dir_all(&dir).ok();
+        }
+    }
+    // Unknown sites and update 0 are refused up front.
+    let mut c = Algo::Ppo.default_config();
+    c.set("total_timesteps", "4000").unwrap();
+    for fault in [("weights", 3), ("loss", 0)] {
+        let opts = RunOptions {
+            fault: Some(fault),
+            ..RunOptions::default()
+        };
+        let e = c.train_with(0, opts).unwrap_err().to_string();
+        assert!(
+            e.contains("fault") && e.contains("one of value target"),
+            "{e}"
+        );
+    }
+}

@@ -80,5 +80,6 @@ pub fn run(args: ResumeArgs) -> anyhow::Result<ExitCode> {
         resume_from: Some(latest),
         quiet: args.quiet,
         pause_at: args.stop_after_steps,
+        fault: None,
     })
 }

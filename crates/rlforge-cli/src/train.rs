@@ -105,6 +105,28 @@ pub struct TrainArgs {
     /// run resumable (used to test `resume`).
     #[arg(long, hide = true)]
     stop_after_steps: Option<u64>,
+    /// A test hook: a NaN in `SITE` (value target, advantage, loss, gradient, parameters,
+    /// optimizer state) at update `UPDATE`; the run must stop there with exit code 2.
+    #[arg(long, hide = true, value_name = "SITE@UPDATE", value_parser = parse_fault)]
+    inject_fault: Option<(&'static str, u64)>,
+}
+
+/// `SITE@UPDATE` of `--inject-fault`.
+fn parse_fault(s: &str) -> Result<(&'static str, u64), String> {
+    let (site, update) = s
+        .rsplit_once('@')
+        .ok_or_else(|| format!("{s:?}: expected SITE@UPDATE"))?;
+    let site = rlforge_core::fault::SITES
+        .into_iter()
+        .find(|&k| k == site)
+        .ok_or_else(|| {
+            let sites = rlforge_core::fault::SITES.join(", ");
+            format!("{site:?}: expected one of {sites}")
+        })?;
+    let update = update
+        .parse()
+        .map_err(|_| format!("{update:?}: expected an update number"))?;
+    Ok((site, update))
 }
 
 /// The config of `rlforge train`'s arguments, validated, and where it started from.
@@ -225,6 +247,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<ExitCode> {
         resume_from: None,
         quiet: args.quiet,
         pause_at: args.stop_after_steps,
+        fault: args.inject_fault,
     })
 }
 
@@ -238,6 +261,7 @@ pub(crate) struct Session<'a> {
     pub(crate) resume_from: Option<PathBuf>,
     pub(crate) quiet: bool,
     pub(crate) pause_at: Option<u64>,
+    pub(crate) fault: Option<(&'static str, u64)>,
 }
 
 fn fmt_return(x: f64) -> String {
@@ -270,6 +294,7 @@ pub(crate) fn session(s: Session<'_>) -> anyhow::Result<ExitCode> {
         resume_from,
         quiet,
         pause_at,
+        fault,
     } = s;
     // Runs do whole updates: the bar ends at the last update's step.
     let spu = config.steps_per_update().max(1);
@@ -324,6 +349,7 @@ pub(crate) fn session(s: Session<'_>) -> anyhow::Result<ExitCode> {
         RunOptions {
             callback: Some(&mut logger),
             resume_from,
+            fault,
             ..RunOptions::default()
         },
     );

@@ -690,3 +690,73 @@ fn resume_of_multi_worker_a3c_says_it_is_not_bit_identical() {
         assert_eq!(note, workers == "2", "workers {workers}: {}", stderr(&o));
     }
 }
+
+/// A NaN injected at an internal site (`--inject-fault SITE@UPDATE`, a hidden test hook)
+/// ends `rlforge train` with exit code 2 and a message naming the site and the update; no
+/// checkpoint of that update is written, and `rlforge resume` from the last good one ends
+/// with exactly the weights of a run that had no fault. For every algorithm, at a site
+/// the run reaches at its 6th update (a boundary every 4 updates: the latest file is the
+/// 4th).
+#[test]
+fn a_nan_fault_exits_2_and_the_last_good_checkpoint_resumes_to_the_faultless_run() {
+    let d = scratch("fault");
+    let cases = [
+        ("ppo", "advantage", "advantage"),
+        ("a2c", "loss", "loss"),
+        ("a3c", "parameters", "parameters"),
+        ("actor_critic", "gradient", "gradient norm"),
+        ("reinforce", "optimizer state", "optimizer state"),
+    ];
+    for (algo, site, what) in cases {
+        let (a, b) = (d.join(format!("{algo}-a")), d.join(format!("{algo}-b")));
+        let mut common = vec![
+            "train",
+            algo,
+            "CartPole-v1",
+            "--steps",
+            "8000",
+            "--checkpoint-every",
+            "4",
+            "--eval-every",
+            "0",
+            "--eval-episodes",
+            "2",
+            "--seed",
+            "2",
+            "--quiet",
+        ];
+        if algo == "a3c" {
+            common.extend(["--set", "workers=1"]);
+        }
+        assert_ok(&rlforge(&[&common[..], &["--out", &s(&a)]].concat()));
+        let fault = format!("{site}@6");
+        let o = rlforge(&[&common[..], &["--out", &s(&b), "--inject-fault", &fault]].concat());
+        assert_eq!(o.status.code(), Some(2), "{algo}: {}", stderr(&o));
+        let msg = format!("training diverged at update 6: {what} is NaN");
+        assert!(stderr(&o).contains(&msg), "{algo}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+        assert!(!b.join("final.safetensors").exists());
+        let latest = b.join("checkpoints").join("latest.safetensors");
+        let ck = rlforge_agents::checkpoint::load::<serde_json::Value>(&latest).unwrap();
+        assert_eq!(ck.state.update, 4, "{algo}");
+        let info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(b.join("run.json")).unwrap()).unwrap();
+        assert_eq!(info["status"], "failed", "{algo}");
+        assert_ok(&rlforge(&["resume", &s(&b), "--quiet"]));
+        let fa = std::fs::read(a.join("final.safetensors")).unwrap();
+        let fb = std::fs::read(b.join("final.safetensors")).unwrap();
+        assert!(
+            fa == fb,
+            "{algo}: final.safetensors differ after the resume"
+        );
+    }
+    // A site the hook does not know is refused by the argument parser.
+    let o = rlforge(&["train", "ppo", "CartPole-v1", "--inject-fault", "weights@3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("expected one of value target"),
+        "{}",
+        stderr(&o)
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -64,6 +64,7 @@
 pub mod checker;
 pub mod env;
 pub mod error;
+pub mod fault;
 pub mod fs;
 pub mod mem;
 pub mod numpy_random;

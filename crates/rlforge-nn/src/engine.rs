@@ -25,6 +25,7 @@ use std::ops::{AddAssign, Range};
 use std::sync::{Mutex, MutexGuard};
 use std::time::Duration;
 
+use rlforge_core::fault;
 use rlforge_core::vector::pool::Pool;
 
 use crate::actor_critic::{ActorCritic, Architecture, NetPart};
@@ -120,6 +121,12 @@ pub trait Loss<M: Model>: Sync {
         k: &Self::Consts,
         s: &mut Self::Scratch,
     ) -> Result<Self::Sums, Self::Error>;
+    /// Checks the sums of one minibatch before its gradient is clipped and stepped (e.g.
+    /// that the loss is finite); the default accepts them.
+    fn check(&self, sums: &Self::Sums) -> Result<(), Self::Error> {
+        let _ = sums;
+        Ok(())
+    }
     /// The critic's terms of [`Loss::gradient`] (split models only).
     fn critic_gradient(
         &self,
@@ -145,6 +152,8 @@ pub trait Stepper: Send {
     ) -> Result<f32, NnError>;
     /// The whole model's optimizer (`None` for a parameter group).
     fn whole(&mut self) -> Option<&mut AnyOptimizer>;
+    /// The optimizer that steps (the group's own for a parameter group).
+    fn optimizer_mut(&mut self) -> &mut AnyOptimizer;
 }
 
 impl Stepper for AnyOptimizer {
@@ -162,6 +171,10 @@ impl Stepper for AnyOptimizer {
     fn whole(&mut self) -> Option<&mut AnyOptimizer> {
         Some(self)
     }
+
+    fn optimizer_mut(&mut self) -> &mut AnyOptimizer {
+        self
+    }
 }
 
 impl Stepper for GroupOptimizer {
@@ -176,6 +189,10 @@ impl Stepper for GroupOptimizer {
 
     fn whole(&mut self) -> Option<&mut AnyOptimizer> {
         None
+    }
+
+    fn optimizer_mut(&mut self) -> &mut AnyOptimizer {
+        &mut self.optimizer
     }
 }
 
@@ -525,7 +542,9 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
             } => {
                 model.network_mut().zero_grad();
                 let sums = loss.gradient(model, rows, &k, scratch)?;
+                loss.check(&sums)?;
                 let (params, grads) = model.network_mut().params_and_grads_mut();
+                fault::poison("gradient", grads);
                 let grad_norm = optimizer.clip_and_step(params, grads, *max_norm)?;
                 Ok(Stepped { sums, grad_norm })
             }
@@ -579,7 +598,9 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
                         }
                     }
                 }
+                loss.check(&sums)?;
                 let (params, grads) = model.network_mut().params_and_grads_mut();
+                fault::poison("gradient", grads);
                 let grad_norm = optimizer.clip_and_step(params, grads, *max_norm)?;
                 Ok(Stepped { sums, grad_norm })
             }
@@ -587,7 +608,9 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
         }
     }
 
-    /// Ends the update: applies a split session's pending step.
+    /// Ends the update: applies a split session's pending step. (The fault hook's
+    /// `"parameters"` and `"optimizer state"` sites, [`rlforge_core::fault`], are here, for
+    /// the whole model's optimizer.)
     pub fn finish(self, loss: &L) -> Result<(), L::Error> {
         match self.0 {
             SessionInner::Split(mut s) => {
@@ -595,7 +618,20 @@ impl<'s, M: Model + 's, L: Loss<M>> Session<'s, M, L> {
                 s.pending = None;
                 out
             }
-            _ => Ok(()),
+            SessionInner::OnePass {
+                model, optimizer, ..
+            }
+            | SessionInner::Sharded {
+                model, optimizer, ..
+            } => {
+                // (A parameter group's session is one of several in an update: its caller
+                // places these sites at the update's end.)
+                if let Some(whole) = optimizer.whole() {
+                    fault::poison("parameters", model.network_mut().params_mut());
+                    fault::poison("optimizer state", whole.state_mut()[0]);
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -658,10 +694,11 @@ impl<'s, M: Model + 's, L: Loss<M>> SplitSession<'s, M, L> {
             }
             .into());
         }
-        let coef = self.max_norm.and_then(|m| clip_coefficient(norm, m));
-        self.pending = Some((coef, self.steps.begin_step()));
         let mut sums = a;
         sums += c;
+        loss.check(&sums)?;
+        let coef = self.max_norm.and_then(|m| clip_coefficient(norm, m));
+        self.pending = Some((coef, self.steps.begin_step()));
         Ok(Stepped {
             sums,
             grad_norm: norm,
@@ -692,12 +729,18 @@ fn run_job<'s, 'p, P: Part<'p>, L: Loss<M>, M: Model>(
         }
         step.apply(p, g, state)?;
         step.apply(lp, lg, state_log_std)?;
+        if input.is_none() {
+            // The update's last step (`Session::finish`).
+            fault::poison("parameters", p);
+            fault::poison("optimizer state", state[0]);
+        }
     }
     let Some((rows, k)) = input else {
         return Ok((L::Sums::default(), 0.0, 0.0));
     };
     part.net_part().zero_grad();
     let sums = gradient(part, rows, k, scratch)?;
+    fault::poison("gradient", part.net_part().params_and_grads_mut().1);
     let net = part.net_part();
     Ok((
         sums,

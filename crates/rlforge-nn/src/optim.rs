@@ -680,6 +680,29 @@ pub enum AnyOptimizer {
     Sgd(Sgd),
 }
 
+impl AnyOptimizer {
+    /// The optimizer's state buffers (Adam: the two moments; RMSprop: the square average,
+    /// the momentum and the gradient average; SGD: the momentum), empty ones included.
+    pub fn state(&self) -> [&[f32]; 3] {
+        match self {
+            AnyOptimizer::Adam(o) => [&o.exp_avg, &o.exp_avg_sq, &[]],
+            AnyOptimizer::RmsProp(o) => [&o.square_avg, &o.momentum_buffer, &o.grad_avg],
+            AnyOptimizer::Sgd(o) => [&o.momentum_buffer, &[], &[]],
+        }
+    }
+
+    /// [`AnyOptimizer::state`], mutable.
+    pub fn state_mut(&mut self) -> [&mut [f32]; 3] {
+        match self {
+            AnyOptimizer::Adam(o) => [&mut o.exp_avg, &mut o.exp_avg_sq, &mut []],
+            AnyOptimizer::RmsProp(o) => {
+                [&mut o.square_avg, &mut o.momentum_buffer, &mut o.grad_avg]
+            }
+            AnyOptimizer::Sgd(o) => [&mut o.momentum_buffer, &mut [], &mut []],
+        }
+    }
+}
+
 impl Optimizer for AnyOptimizer {
     fn step(&mut self, params: &mut [f32], grads: &[f32]) -> Result<()> {
         match self {

@@ -211,6 +211,7 @@ impl Agent {
             resume_from: resume.as_ref().map(|t| t.path.clone()),
             keep_final_state: true,
             vector_env,
+            fault: None,
         };
         let result = config.train_with(self.seed, opts)?;
         drop(resume);
