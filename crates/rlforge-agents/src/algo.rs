@@ -16,7 +16,7 @@ use std::str::FromStr;
 use crate::config::RunConfig;
 use crate::error::{AgentsError, Result, invalid};
 use crate::train::{RunOptions, TrainResult};
-use crate::{a2c, a3c, actor_critic, ppo, reinforce};
+use crate::{a2c, a3c, actor_critic, dqn, ppo, reinforce};
 
 /// Merges the table `over` into `base`, recursively (keys of `over` win).
 fn merge_tables(base: &mut toml::Table, over: toml::Table) {
@@ -86,6 +86,7 @@ macro_rules! dispatch {
             AlgoConfig::A3c($c) => $body,
             AlgoConfig::ActorCritic($c) => $body,
             AlgoConfig::Reinforce($c) => $body,
+            AlgoConfig::Dqn($c) => $body,
         }
     };
     ($self:expr, $c:ident, $A:ident => $body:expr) => {
@@ -110,6 +111,10 @@ macro_rules! dispatch {
                 type $A = reinforce::Reinforce;
                 $body
             }
+            AlgoConfig::Dqn($c) => {
+                type $A = dqn::Dqn;
+                $body
+            }
         }
     };
 }
@@ -127,6 +132,8 @@ pub enum Algo {
     ActorCritic,
     /// REINFORCE ([`reinforce::Reinforce`]).
     Reinforce,
+    /// Deep Q-Network ([`dqn::Dqn`]).
+    Dqn,
 }
 
 /// The typed config of one algorithm.
@@ -142,6 +149,8 @@ pub enum AlgoConfig {
     ActorCritic(actor_critic::ActorCriticConfig),
     /// REINFORCE.
     Reinforce(reinforce::ReinforceConfig),
+    /// DQN.
+    Dqn(dqn::DqnConfig),
 }
 
 impl Algo {
@@ -152,6 +161,7 @@ impl Algo {
         Algo::A3c,
         Algo::ActorCritic,
         Algo::Reinforce,
+        Algo::Dqn,
     ];
 
     /// The lower-case name used on the command line and in `presets/<name>/`.
@@ -162,6 +172,7 @@ impl Algo {
             Algo::A3c => a3c::A3c::NAME,
             Algo::ActorCritic => actor_critic::ActorCritic::NAME,
             Algo::Reinforce => reinforce::Reinforce::NAME,
+            Algo::Dqn => dqn::Dqn::NAME,
         }
     }
 
@@ -173,6 +184,7 @@ impl Algo {
             Algo::A3c => a3c::A3c::DESCRIPTION,
             Algo::ActorCritic => actor_critic::ActorCritic::DESCRIPTION,
             Algo::Reinforce => reinforce::Reinforce::DESCRIPTION,
+            Algo::Dqn => dqn::Dqn::DESCRIPTION,
         }
     }
 
@@ -184,6 +196,7 @@ impl Algo {
             Algo::A3c => AlgoConfig::A3c(Default::default()),
             Algo::ActorCritic => AlgoConfig::ActorCritic(Default::default()),
             Algo::Reinforce => AlgoConfig::Reinforce(Default::default()),
+            Algo::Dqn => AlgoConfig::Dqn(Default::default()),
         }
     }
 
@@ -240,6 +253,7 @@ impl AlgoConfig {
             AlgoConfig::A3c(_) => Algo::A3c,
             AlgoConfig::ActorCritic(_) => Algo::ActorCritic,
             AlgoConfig::Reinforce(_) => Algo::Reinforce,
+            AlgoConfig::Dqn(_) => Algo::Dqn,
         }
     }
 

@@ -6,6 +6,8 @@
 //! | [`actor_critic`] | the lecture's batch and online actor-critic (`mode`), Monte Carlo or bootstrapped critic targets, separate actor/critic optimizers or a shared trunk |
 //! | [`reinforce`] | REINFORCE over batches of whole episodes: full return or reward-to-go; baselines none, mean, variance-optimal (per parameter or scalar), learned `V(s)` |
 //! | [`a3c`] | asynchronous A2C: worker threads with their own envs and network copies applying gradients to lock-guarded shared parameters + optimizer; deterministic with one worker |
+//! | [`dqn`] | DQN as SB3's: ε-greedy rollouts into a replay buffer, Huber TD loss against a hard-copied or Polyak target network; Double DQN and dueling head as options |
+//! | [`replay`] | [`ReplayBuffer`](replay::ReplayBuffer): uniform ring of transitions, SB3's timeout handling, byte-exact state |
 //! | [`gae`] | `gae`, `n_step_returns`, `explained_variance`; truncation bootstraps from `V(final obs)` (SB3 #633) |
 //! | [`policy`] | [`Policy`](policy::Policy): `ActorCritic` + Categorical / DiagGaussian from the spaces; `act`, `predict`, `values`, `evaluate_actions` + `backward` |
 //! | [`rollout`] | [`RolloutBuffer`](rollout::RolloutBuffer), [`Collector`](rollout::Collector) over a `SameStep` vector env, [`Normalizer`](rollout::Normalizer) |
@@ -45,12 +47,14 @@ pub mod actor_critic;
 pub mod algo;
 pub mod checkpoint;
 pub mod config;
+pub mod dqn;
 pub mod error;
 pub mod eval;
 pub mod gae;
 pub mod policy;
 pub mod ppo;
 pub mod reinforce;
+pub mod replay;
 pub mod rollout;
 #[cfg(test)]
 mod sb3_reference;
