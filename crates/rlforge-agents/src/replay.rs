@@ -81,6 +81,21 @@ impl Batch {
     }
 }
 
+/// One stored transition.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transition<'a> {
+    /// The observation acted in.
+    pub obs: &'a [f32],
+    /// The action taken.
+    pub action: &'a [f32],
+    /// The reward.
+    pub reward: f32,
+    /// The next observation (the final one at an episode's end).
+    pub next_obs: &'a [f32],
+    /// Whether the episode terminated there (no bootstrap).
+    pub terminated: bool,
+}
+
 /// What a replay-state file records besides the arrays.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -153,17 +168,17 @@ impl ReplayBuffer {
         self.obs_dim
     }
 
-    /// Row `i` as `(obs, action, reward, next_obs, terminated)`.
-    pub fn row(&self, i: usize) -> Option<(&[f32], &[f32], f32, &[f32], bool)> {
+    /// Row `i` of the buffer.
+    pub fn row(&self, i: usize) -> Option<Transition<'_>> {
         (i < self.len()).then(|| {
             let (od, ad) = (self.obs_dim, self.action_dim);
-            (
-                &self.obs[i * od..(i + 1) * od],
-                &self.actions[i * ad..(i + 1) * ad],
-                self.rewards[i],
-                &self.next_obs[i * od..(i + 1) * od],
-                self.terminated[i],
-            )
+            Transition {
+                obs: &self.obs[i * od..(i + 1) * od],
+                action: &self.actions[i * ad..(i + 1) * ad],
+                reward: self.rewards[i],
+                next_obs: &self.next_obs[i * od..(i + 1) * od],
+                terminated: self.terminated[i],
+            }
         })
     }
 
@@ -471,7 +486,13 @@ mod tests {
         // Row r holds the newest transition i with i % 5 == r (i in 7..12).
         for r in 0..5 {
             let i = (7..12).find(|i| i % 5 == r).unwrap();
-            let (o, a, rew, n, t) = b.row(r).unwrap();
+            let Transition {
+                obs: o,
+                action: a,
+                reward: rew,
+                next_obs: n,
+                terminated: t,
+            } = b.row(r).unwrap();
             assert_eq!(o, &[i as f32, -(i as f32)]);
             assert_eq!(a, &[(i % 3) as f32]);
             assert_eq!(rew, 0.5 * i as f32);
@@ -502,11 +523,11 @@ mod tests {
             )
             .unwrap();
             let rows: Vec<_> = (0..3).map(|i| b.row(i).unwrap()).collect();
-            assert_eq!(rows[0].3, &[11.0]);
-            assert_eq!(rows[1].3, &[12.0]);
-            assert_eq!(rows[2].3, &[13.0]);
-            assert!(!rows[0].4 && rows[1].4);
-            assert_eq!(rows[2].4, !handle);
+            assert_eq!(rows[0].next_obs, &[11.0]);
+            assert_eq!(rows[1].next_obs, &[12.0]);
+            assert_eq!(rows[2].next_obs, &[13.0]);
+            assert!(!rows[0].terminated && rows[1].terminated);
+            assert_eq!(rows[2].terminated, !handle);
         }
     }
 
@@ -521,11 +542,11 @@ mod tests {
         assert_eq!(x, y);
         assert_eq!(x.obs.len(), 64 * 2);
         for (k, &i) in x.indices.iter().enumerate() {
-            let (o, a, r, n, t) = b.row(i).unwrap();
-            assert_eq!(&x.obs[2 * k..2 * k + 2], o);
-            assert_eq!(&x.next_obs[2 * k..2 * k + 2], n);
-            assert_eq!((x.actions[k], x.rewards[k]), (a[0], r));
-            assert_eq!(x.terminated[k], t as u8 as f32);
+            let t = b.row(i).unwrap();
+            assert_eq!(&x.obs[2 * k..2 * k + 2], t.obs);
+            assert_eq!(&x.next_obs[2 * k..2 * k + 2], t.next_obs);
+            assert_eq!((x.actions[k], x.rewards[k]), (t.action[0], t.reward));
+            assert_eq!(x.terminated[k], t.terminated as u8 as f32);
         }
         let mut rng = Rng::seed_from_u64(4);
         let mut counts = [0usize; 30];
