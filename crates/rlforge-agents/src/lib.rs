@@ -1,5 +1,5 @@
 //! rlforge-agents: the policy-gradient family ([`reinforce`], [`actor_critic`], [`a2c`],
-//! [`a3c`], [`ppo`]) and the pieces they share.
+//! [`a3c`], [`ppo`]), DQN ([`dqn`] over the [`replay`] buffer) and the pieces they share.
 //!
 //! | module | owns |
 //! |---|---|
