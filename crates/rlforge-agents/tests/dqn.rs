@@ -220,7 +220,9 @@ fn dqn_cartpole_eight_seeds() {
     assert!(solved >= 5, "{solved} of 8 solved: {means:?}");
 }
 
-/// Five seeds, each solving Acrobot-v1 (eval ≥ −100) with the zoo preset.
+/// Five seeds, each solving Acrobot-v1 (eval ≥ −100) with the zoo preset. Measured (10
+/// deterministic episodes each): −86.1, −80.3, −79.1, −66.3, −82.1 (the worst 13.9 above
+/// the threshold). About 4 min per seed on an idle core (100k gradient steps of 128 rows).
 #[test]
 #[ignore]
 fn dqn_solves_acrobot_five_seeds() {
