@@ -41,9 +41,10 @@
 
 mod sincos;
 
+use std::mem::MaybeUninit;
 use std::ops::Range;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicPtr, AtomicUsize, Ordering};
 use std::time::Duration;
 
 use rlforge_core::error::check_len;
@@ -487,6 +488,111 @@ impl RawLanes {
     }
 }
 
+/// Caller-owned buffers that [`CartPoleVec::step_into`] also writes a step's results into,
+/// each thread the rows of the envs it stepped: observations (`4 * num_envs` values, env
+/// after env), rewards, and `terminated`/`truncated` flags (`num_envs` each).
+///
+/// Why: a thread that reads the rows another core has just written pulls each cache line
+/// across (and that core pulls it back when it steps again). Copying every output on the
+/// calling thread after a 2-thread step cost the Python binding, which must hand out fresh
+/// arrays, about a third of the step (`docs/measurements.md`). The buffers may be
+/// uninitialised (a fresh `numpy.empty`): every element is written.
+#[derive(Debug)]
+pub struct StepOutputs<'a> {
+    /// `4 * num_envs` observation values, env after env (as [`VectorEnv::observations`]).
+    pub obs: &'a mut [MaybeUninit<f32>],
+    /// One reward per env.
+    pub rewards: &'a mut [MaybeUninit<f64>],
+    /// `status == Terminated` per env.
+    pub terminated: &'a mut [MaybeUninit<bool>],
+    /// `status == Truncated` per env.
+    pub truncated: &'a mut [MaybeUninit<bool>],
+}
+
+/// The pointers of a [`StepOutputs`] for the step running now (null: none), written by the
+/// caller before a batch and read by the job after the batch's epoch (which orders them).
+#[derive(Debug, Default)]
+struct OutSlot {
+    obs: AtomicPtr<MaybeUninit<f32>>,
+    rewards: AtomicPtr<MaybeUninit<f64>>,
+    terminated: AtomicPtr<MaybeUninit<bool>>,
+    truncated: AtomicPtr<MaybeUninit<bool>>,
+}
+
+impl OutSlot {
+    fn set(&self, out: Option<&mut StepOutputs<'_>>) {
+        let (o, r, te, tr) = match out {
+            Some(out) => (
+                out.obs.as_mut_ptr(),
+                out.rewards.as_mut_ptr(),
+                out.terminated.as_mut_ptr(),
+                out.truncated.as_mut_ptr(),
+            ),
+            None => (
+                std::ptr::null_mut(),
+                std::ptr::null_mut(),
+                std::ptr::null_mut(),
+                std::ptr::null_mut(),
+            ),
+        };
+        self.obs.store(o, Ordering::Relaxed);
+        self.rewards.store(r, Ordering::Relaxed);
+        self.terminated.store(te, Ordering::Relaxed);
+        self.truncated.store(tr, Ordering::Relaxed);
+    }
+
+    /// Writes the results of envs `r` (whose lanes are `l`) into the outputs, if any.
+    ///
+    /// # Safety
+    /// The pointers, if set, come from a [`StepOutputs`] for `n >= r.end` envs that stays
+    /// borrowed while this runs, and no other thread writes rows `r` meanwhile.
+    #[inline]
+    unsafe fn write(&self, l: &LanesMut<'_>, r: Range<usize>) {
+        let obs = self.obs.load(Ordering::Relaxed);
+        if obs.is_null() {
+            return;
+        }
+        let (s, m) = (r.start, r.len());
+        // SAFETY: by the contract, each pointer addresses a buffer covering rows `r`, which
+        // only this thread touches now.
+        unsafe {
+            use std::slice::from_raw_parts_mut as mk;
+            write_outputs(
+                l,
+                mk(obs.add(4 * s), 4 * m),
+                mk(self.rewards.load(Ordering::Relaxed).add(s), m),
+                mk(self.terminated.load(Ordering::Relaxed).add(s), m),
+                mk(self.truncated.load(Ordering::Relaxed).add(s), m),
+            );
+        }
+    }
+}
+
+/// Copies the observations, rewards and statuses (as two flags) of the envs of `l`.
+#[inline]
+fn write_outputs(
+    l: &LanesMut<'_>,
+    obs: &mut [MaybeUninit<f32>],
+    rewards: &mut [MaybeUninit<f64>],
+    terminated: &mut [MaybeUninit<bool>],
+    truncated: &mut [MaybeUninit<bool>],
+) {
+    for (o, &x) in obs.iter_mut().zip(l.obs.iter()) {
+        o.write(x);
+    }
+    for (o, &x) in rewards.iter_mut().zip(l.rewards.iter()) {
+        o.write(x);
+    }
+    for ((te, tr), s) in terminated
+        .iter_mut()
+        .zip(truncated.iter_mut())
+        .zip(l.statuses.iter())
+    {
+        te.write(*s == Status::Terminated);
+        tr.write(*s == Status::Truncated);
+    }
+}
+
 /// `N` CartPole envs with a `max_episode_steps` time limit, stepped as a batch.
 /// See the [module docs](self).
 pub struct CartPoleVec {
@@ -548,6 +654,8 @@ struct StepJob {
     packed: *const u8,
     workers: usize,
     split: AtomicUsize,
+    /// Where the running step also writes its results ([`CartPoleVec::step_into`]).
+    out: OutSlot,
 }
 
 // SAFETY: see `CartPoleVec::step`: a task's lanes and actions are touched only by the thread
@@ -574,13 +682,16 @@ impl StepJob {
         // one thread per batch, and the batch runs only inside `CartPoleVec::step` (a
         // `Gang` claim proves its `run` is live), after the caller packed the actions and
         // while it touches neither the lanes nor the actions.
-        let (lanes, actions) = unsafe {
+        let (mut lanes, actions) = unsafe {
             (
                 self.raw.range(r.clone()),
                 std::slice::from_raw_parts(self.packed.add(r.start), r.len()),
             )
         };
-        step_lanes(&self.cfg, lanes, actions);
+        step_lanes(&self.cfg, lanes.range(0..r.len()), actions);
+        // SAFETY: `step_into` set the pointers (if any) from outputs it borrows until the
+        // batch is over, and rows `r` are this task's alone.
+        unsafe { self.out.write(&lanes, r) };
     }
 }
 
@@ -662,6 +773,7 @@ impl CartPoleVec {
                 packed,
                 workers: threads - 1,
                 split: AtomicUsize::new(split),
+                out: OutSlot::default(),
             });
             let j = Arc::clone(&job);
             let run: Job = Box::new(move |t| j.run(t));
@@ -1125,41 +1237,29 @@ fn physics<const SEMI_IMPLICIT: bool>(
     }
 }
 
-impl VectorEnv for CartPoleVec {
-    fn num_envs(&self) -> usize {
-        self.raw.n
-    }
-    fn single_observation_space(&self) -> &Space {
-        &self.observation_space
-    }
-    fn single_action_space(&self) -> &Space {
-        &self.action_space
-    }
-    fn obs_dim(&self) -> usize {
-        4
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn autoreset_mode(&self) -> AutoresetMode {
-        if self.cfg.next_step {
-            AutoresetMode::NextStep
-        } else {
-            AutoresetMode::SameStep
-        }
-    }
-    fn reset(&mut self, seed: Option<u64>) -> rlforge_core::error::Result<()> {
-        self.reset_seeded(|i| seed.map(|s| s.wrapping_add(i as u64)));
-        Ok(())
+impl CartPoleVec {
+    /// [`VectorEnv::step`], also writing the step's observations, rewards and termination
+    /// flags into `out` (see [`StepOutputs`]): each thread writes the rows of the envs it
+    /// stepped, so that no output crosses cores on its way to the caller's buffers. After an
+    /// error `out`'s contents are unspecified (a bad action: untouched).
+    pub fn step_into(
+        &mut self,
+        actions: ActionsRef<'_>,
+        mut out: StepOutputs<'_>,
+    ) -> rlforge_core::error::Result<()> {
+        let n = self.num_envs();
+        check_len("obs", out.obs.len(), 4 * n)?;
+        check_len("rewards", out.rewards.len(), n)?;
+        check_len("terminated", out.terminated.len(), n)?;
+        check_len("truncated", out.truncated.len(), n)?;
+        self.step_impl(actions, Some(&mut out))
     }
 
-    fn reset_each(&mut self, seeds: &[Option<u64>]) -> rlforge_core::error::Result<()> {
-        check_len("seeds", seeds.len(), self.num_envs())?;
-        self.reset_seeded(|i| seeds[i]);
-        Ok(())
-    }
-
-    fn step(&mut self, actions: ActionsRef<'_>) -> rlforge_core::error::Result<()> {
+    fn step_impl(
+        &mut self,
+        actions: ActionsRef<'_>,
+        out: Option<&mut StepOutputs<'_>>,
+    ) -> rlforge_core::error::Result<()> {
         if !self.ready {
             return Err(CoreError::StepBeforeReset);
         }
@@ -1196,11 +1296,24 @@ impl VectorEnv for CartPoleVec {
                 // SAFETY: as above.
                 let actions = unsafe { std::slice::from_raw_parts(self.packed, n) };
                 step_lanes(&cfg, self.lanes_mut(), actions);
+                if let Some(out) = out {
+                    let l = self.lanes_mut();
+                    write_outputs(&l, out.obs, out.rewards, out.terminated, out.truncated);
+                }
             }
             Some(gang) => {
                 // The workers step their tasks through the same pointers (`StepJob::run`);
-                // `&mut self` keeps every other access out until `run` returns.
-                match gang.run() {
+                // `&mut self` keeps every other access out until `run` returns, and `out`
+                // stays borrowed until then too.
+                let job = self.job.as_ref().map(|j| {
+                    j.out.set(out);
+                    j
+                });
+                let ran = gang.run();
+                if let Some(j) = job {
+                    j.out.set(None);
+                }
+                match ran {
                     Ok(waited) => {
                         if let Some(job) = &self.job {
                             self.balance.record(waited, &job.split);
@@ -1217,6 +1330,45 @@ impl VectorEnv for CartPoleVec {
             }
         }
         Ok(())
+    }
+}
+
+impl VectorEnv for CartPoleVec {
+    fn num_envs(&self) -> usize {
+        self.raw.n
+    }
+    fn single_observation_space(&self) -> &Space {
+        &self.observation_space
+    }
+    fn single_action_space(&self) -> &Space {
+        &self.action_space
+    }
+    fn obs_dim(&self) -> usize {
+        4
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn autoreset_mode(&self) -> AutoresetMode {
+        if self.cfg.next_step {
+            AutoresetMode::NextStep
+        } else {
+            AutoresetMode::SameStep
+        }
+    }
+    fn reset(&mut self, seed: Option<u64>) -> rlforge_core::error::Result<()> {
+        self.reset_seeded(|i| seed.map(|s| s.wrapping_add(i as u64)));
+        Ok(())
+    }
+
+    fn reset_each(&mut self, seeds: &[Option<u64>]) -> rlforge_core::error::Result<()> {
+        check_len("seeds", seeds.len(), self.num_envs())?;
+        self.reset_seeded(|i| seeds[i]);
+        Ok(())
+    }
+
+    fn step(&mut self, actions: ActionsRef<'_>) -> rlforge_core::error::Result<()> {
+        self.step_impl(actions, None)
     }
 
     fn observations(&self) -> &[f32] {
@@ -1392,6 +1544,97 @@ mod tests {
             }
             assert!(failures > 100, "{kernel:?}: {failures}");
         }
+    }
+
+    /// `step_into` writes exactly what the accessors then return (observations, rewards,
+    /// statuses as two flags), for every thread count and both autoreset modes, over enough
+    /// steps for the caller's share to move; a plain `step` in between leaves them alone.
+    #[test]
+    fn step_into_writes_what_the_accessors_return() {
+        use std::mem::MaybeUninit;
+        let n = 700;
+        for autoreset in [AutoresetMode::NextStep, AutoresetMode::SameStep] {
+            for threads in [1, 2, 3] {
+                let mut v = CartPoleVec::with_options(
+                    n,
+                    CartPoleVecOptions {
+                        threads,
+                        autoreset,
+                        ..CartPoleVecOptions::default()
+                    },
+                )
+                .unwrap();
+                v.reset(Some(2)).unwrap();
+                let mut rng = Rng::seed_from_u64(4);
+                let mut actions = vec![0i64; n];
+                // Garbage first, so a row nobody writes would show.
+                let mut obs = vec![MaybeUninit::new(f32::NAN); 4 * n];
+                let mut rewards = vec![MaybeUninit::new(f64::NAN); n];
+                let mut te = vec![MaybeUninit::new(true); n];
+                let mut tr = vec![MaybeUninit::new(true); n];
+                let mut ends = 0;
+                for step in 0..300 {
+                    for a in actions.iter_mut() {
+                        *a = rng.below(2) as i64;
+                    }
+                    if step % 7 == 3 {
+                        v.step(ActionsRef::Discrete(&actions)).unwrap();
+                        continue;
+                    }
+                    let out = StepOutputs {
+                        obs: &mut obs,
+                        rewards: &mut rewards,
+                        terminated: &mut te,
+                        truncated: &mut tr,
+                    };
+                    v.step_into(ActionsRef::Discrete(&actions), out).unwrap();
+                    // SAFETY: `step_into` wrote every element (and they were set before).
+                    let got = |x: &[MaybeUninit<f32>]| -> Vec<u32> {
+                        x.iter()
+                            .map(|o| unsafe { o.assume_init() }.to_bits())
+                            .collect()
+                    };
+                    assert_eq!(got(&obs), bits(v.observations()), "{threads} threads");
+                    for i in 0..n {
+                        // SAFETY: as above.
+                        let (r, t, u) = unsafe {
+                            (
+                                rewards[i].assume_init(),
+                                te[i].assume_init(),
+                                tr[i].assume_init(),
+                            )
+                        };
+                        let s = v.statuses()[i];
+                        assert_eq!(r.to_bits(), v.rewards()[i].to_bits());
+                        assert_eq!((t, u), (s == Status::Terminated, s == Status::Truncated));
+                        ends += usize::from(t || u);
+                    }
+                }
+                assert!(ends > 0);
+                assert_eq!(v.threads(), threads);
+            }
+        }
+    }
+
+    #[test]
+    fn step_into_checks_the_output_lengths() {
+        use std::mem::MaybeUninit;
+        let mut v = CartPoleVec::new(4).unwrap();
+        v.reset(Some(0)).unwrap();
+        let (mut obs, mut r, mut te, mut tr) = (
+            vec![MaybeUninit::new(0.0f32); 15],
+            vec![MaybeUninit::new(0.0f64); 4],
+            vec![MaybeUninit::new(false); 4],
+            vec![MaybeUninit::new(false); 4],
+        );
+        let out = StepOutputs {
+            obs: &mut obs,
+            rewards: &mut r,
+            terminated: &mut te,
+            truncated: &mut tr,
+        };
+        let e = v.step_into(ActionsRef::Discrete(&[0; 4]), out).unwrap_err();
+        assert!(e.to_string().contains("obs"), "{e}");
     }
 
     #[test]
@@ -1574,6 +1817,7 @@ mod tests {
                     packed: std::ptr::null(),
                     workers: threads - 1,
                     split: AtomicUsize::new(split0),
+                    out: OutSlot::default(),
                 };
                 // Every split the controller can produce: split0 +- k*8 clamped.
                 let mut reach = vec![split0, bal.min, bal.max];

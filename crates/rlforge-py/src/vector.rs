@@ -15,7 +15,7 @@ use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use numpy::ndarray::ArrayViewD;
 use numpy::{
-    IxDyn, PyArray1, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
+    IxDyn, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyUntypedArray,
     PyUntypedArrayMethods,
 };
 use pyo3::exceptions::{PyAttributeError, PyTypeError, PyValueError};
@@ -27,7 +27,7 @@ use rlforge_core::{
     ActionsRef, AutoresetMode, CoreError, Dtype, Env, Info, InfoValue, RenderMode, Space, Status,
     SyncVectorEnv, ThreadedVectorEnv, VectorEnv,
 };
-use rlforge_envs::cartpole_vec::CartPoleVecOptions;
+use rlforge_envs::cartpole_vec::{CartPoleVecOptions, StepOutputs};
 use rlforge_envs::registry::{self, EnvKind, MakeOptions};
 use rlforge_envs::{CartPole, CartPoleVec};
 
@@ -154,7 +154,9 @@ impl Backend {
 /// `mode` is `"auto"` (CartPole's struct-of-arrays batch for CartPole ids, the per-env vector
 /// env otherwise), `"batched"` (CartPole only) or `"sync"` (the per-env vector env, on a
 /// thread pool when `threads > 1`); `kwargs` are the env's keywords.
-#[pyclass(module = "rlforge._native", name = "NativeVectorEnv")]
+// `frozen`: every method takes `&self` (the batch is behind its own mutex), so a call skips
+// PyO3's borrow flag.
+#[pyclass(module = "rlforge._native", name = "NativeVectorEnv", frozen)]
 pub struct NativeVectorEnv {
     // A mutex (never contended in practice) makes the batch shareable with the threads that
     // step it while the GIL is released.
@@ -294,17 +296,19 @@ fn actions_from_py<'py>(
             .cast_into::<PyUntypedArray>()
             .map_err(|e| PyTypeError::new_err(format!("actions: {e}")))?,
     };
-    let (shape, kinds, what): (Vec<usize>, &[u8], &str) = match space {
-        Space::Discrete(_) => (vec![num_envs], b"iu", "integers"),
-        Space::Box(b) => (
-            std::iter::once(num_envs)
-                .chain(b.shape().iter().copied())
-                .collect(),
-            b"fiu",
-            "real numbers",
-        ),
-        Space::MultiDiscrete(m) => (vec![num_envs, m.len()], b"iu", "integers"),
-        Space::MultiBinary(m) => (vec![num_envs, m.n()], b"iub", "integers or bools"),
+    // The shape of one env's action (no allocation: this runs on every step).
+    let len;
+    let (one, kinds, what): (&[usize], &[u8], &str) = match space {
+        Space::Discrete(_) => (&[], b"iu", "integers"),
+        Space::Box(b) => (b.shape(), b"fiu", "real numbers"),
+        Space::MultiDiscrete(m) => {
+            len = [m.len()];
+            (&len, b"iu", "integers")
+        }
+        Space::MultiBinary(m) => {
+            len = [m.n()];
+            (&len, b"iub", "integers or bools")
+        }
     };
     if !kinds.contains(&a.dtype().kind()) {
         return Err(PyTypeError::new_err(format!(
@@ -312,7 +316,11 @@ fn actions_from_py<'py>(
             a.dtype()
         )));
     }
-    if a.shape() != shape.as_slice() {
+    let found = a.shape();
+    if found.first() != Some(&num_envs) || &found[1..] != one {
+        let shape: Vec<usize> = std::iter::once(num_envs)
+            .chain(one.iter().copied())
+            .collect();
         return Err(PyValueError::new_err(format!(
             "actions have shape {}, expected {} ({num_envs} envs, action space {space})",
             py_shape(a.shape()),
@@ -381,6 +389,50 @@ fn batch_obs_to_py<'py>(
         Space::MultiBinary(m) => {
             let flat = PyArray1::from_iter(py, obs.iter().map(|&x| x as i8));
             Ok(flat.reshape(IxDyn(&[num_envs, m.n()]))?.into_any())
+        }
+    }
+}
+
+/// Fresh, uninitialised arrays for one step of a CartPole batch (`CartPoleVec::step_into`
+/// writes every element): observations `(n, 4)` float32, rewards float64, `terminated` and
+/// `truncated` bool.
+struct Outputs<'py> {
+    obs: Bound<'py, PyArray2<f32>>,
+    rewards: Bound<'py, PyArray1<f64>>,
+    terminated: Bound<'py, PyArray1<bool>>,
+    truncated: Bound<'py, PyArray1<bool>>,
+}
+
+#[allow(unsafe_code)]
+impl<'py> Outputs<'py> {
+    fn new(py: Python<'py>, n: usize) -> Self {
+        // SAFETY: the arrays are uninitialised, and are returned to Python only after
+        // `step_into` has written every element (on an error they are dropped unread).
+        unsafe {
+            Self {
+                obs: PyArray2::new(py, [n, 4], false),
+                rewards: PyArray1::new(py, n, false),
+                terminated: PyArray1::new(py, n, false),
+                truncated: PyArray1::new(py, n, false),
+            }
+        }
+    }
+
+    /// The arrays' memory as `step_into`'s outputs.
+    fn step_outputs(&self, n: usize) -> StepOutputs<'static> {
+        use std::mem::MaybeUninit;
+        use std::slice::from_raw_parts_mut as mk;
+        // SAFETY: each array is C-contiguous, owns its data (so `data()` is its start) and
+        // has the length given; nothing else can reach these fresh arrays, and they outlive
+        // the step, which is the only user of the slices (the `'static` lifetime never
+        // escapes `step`).
+        unsafe {
+            StepOutputs {
+                obs: mk(self.obs.data().cast::<MaybeUninit<f32>>(), 4 * n),
+                rewards: mk(self.rewards.data().cast::<MaybeUninit<f64>>(), n),
+                terminated: mk(self.terminated.data().cast::<MaybeUninit<bool>>(), n),
+                truncated: mk(self.truncated.data().cast::<MaybeUninit<bool>>(), n),
+            }
         }
     }
 }
@@ -809,20 +861,38 @@ impl NativeVectorEnv {
         let mut guard = self.lock();
         let backend = &mut *guard;
         let (n, dim, space) = (self.num_envs, self.act_dim, &self.action_space);
-        py.detach(|| {
-            if !backend.checks_actions_first() {
-                check_each(space, dim, acts, n)?;
-            }
-            backend.venv().step(acts)
-        })
-        .map_err(vec_err)?;
+        let (obs, rewards, term, trunc) = if let Backend::Batched(v) = backend {
+            // Fresh arrays that the threads stepping the envs fill, each with the rows of
+            // its own envs: copying every output here, after the step, pulled the worker's
+            // half across cores (with 2 threads, 1.4 µs of a 6.4 µs step of 1,024 envs in
+            // pure Rust; 0.6 µs of 8.1 µs on one thread).
+            let out = Outputs::new(py, n);
+            let step = out.step_outputs(n);
+            py.detach(|| v.step_into(acts, step)).map_err(vec_err)?;
+            (
+                out.obs.into_any(),
+                out.rewards,
+                out.terminated,
+                out.truncated,
+            )
+        } else {
+            py.detach(|| {
+                if !backend.checks_actions_first() {
+                    check_each(space, dim, acts, n)?;
+                }
+                backend.venv().step(acts)
+            })
+            .map_err(vec_err)?;
+            let venv = backend.venv_ref();
+            let obs = batch_obs_to_py(py, &self.observation_space, n, venv.observations())?;
+            let rewards = PyArray1::from_slice(py, venv.rewards());
+            let statuses = venv.statuses();
+            let term = PyArray1::from_iter(py, statuses.iter().map(|s| *s == Status::Terminated));
+            let trunc = PyArray1::from_iter(py, statuses.iter().map(|s| *s == Status::Truncated));
+            (obs, rewards, term, trunc)
+        };
         let batched = matches!(backend, Backend::Batched(_));
         let venv = backend.venv_ref();
-        let obs = batch_obs_to_py(py, &self.observation_space, n, venv.observations())?;
-        let rewards = PyArray1::from_slice(py, venv.rewards());
-        let statuses = venv.statuses();
-        let term = PyArray1::from_iter(py, statuses.iter().map(|s| *s == Status::Terminated));
-        let trunc = PyArray1::from_iter(py, statuses.iter().map(|s| *s == Status::Truncated));
         let infos = PyDict::new(py);
         if self.mode == AutoresetMode::SameStep {
             let mask = venv.final_mask();
