@@ -1305,12 +1305,11 @@ impl CartPoleVec {
                 // The workers step their tasks through the same pointers (`StepJob::run`);
                 // `&mut self` keeps every other access out until `run` returns, and `out`
                 // stays borrowed until then too.
-                let job = self.job.as_ref().map(|j| {
+                if let Some(j) = &self.job {
                     j.out.set(out);
-                    j
-                });
+                }
                 let ran = gang.run();
-                if let Some(j) = job {
+                if let Some(j) = &self.job {
                     j.out.set(None);
                 }
                 match ran {
