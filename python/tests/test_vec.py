@@ -184,16 +184,74 @@ def test_unseeded_reset_continues_each_stream() -> None:
 
 
 def test_returned_arrays_are_fresh() -> None:
-    for mode in ["batched", "sync"]:
-        envs = rlforge.make_vec("CartPole-v1", 8, mode=mode)
+    # 512 envs with 2 threads: CartPoleVec's worker fills its half of each array.
+    for n, kwargs in [(8, {"mode": "batched"}), (8, {"mode": "sync"}), (512, {"threads": 2})]:
+        envs = rlforge.make_vec("CartPole-v1", n, **kwargs)
         obs0, _ = envs.reset(seed=0)
         keep = obs0.copy()
-        out = envs.step(np.ones(8, dtype=np.int64))
+        out = envs.step(np.ones(n, dtype=np.int64))
         kept = [x.copy() for x in out[:4]]
-        envs.step(np.zeros(8, dtype=np.int64))
+        later = envs.step(np.zeros(n, dtype=np.int64))
         np.testing.assert_array_equal(obs0, keep)
-        for x, y in zip(out[:4], kept):
+        for x, y, z in zip(out[:4], kept, later[:4]):
             np.testing.assert_array_equal(x, y)
+            # Each its own writeable, C-contiguous array, sharing memory with no other.
+            assert x.flags.c_contiguous and x.flags.writeable, kwargs
+            assert not np.shares_memory(x, z), kwargs
+        for x in out[:4]:
+            assert all(not np.shares_memory(x, y) for y in out[:4] if y is not x)
+        out[0][:] = np.nan  # a returned array is the caller's: writing into it changes no env
+        np.testing.assert_array_equal(envs.step(np.ones(n, dtype=np.int64))[0], _replay(n, kwargs, [1, 0, 1]))
+
+
+def _replay(n: int, kwargs: Any, actions: List[int]) -> np.ndarray:
+    """The observations after a step of all-``a`` for each ``a`` in ``actions``, from
+    ``reset(seed=0)``."""
+    envs = rlforge.make_vec("CartPole-v1", n, **kwargs)
+    obs, _ = envs.reset(seed=0)
+    for a in actions:
+        obs = envs.step(np.full(n, a, dtype=np.int64))[0]
+    return obs
+
+
+def test_step_releases_the_gil() -> None:
+    """Another Python thread runs while the envs step, with one thread and with two. With
+    the switch interval raised out of reach, a thread that holds the GIL keeps it until it
+    releases it itself, so the spinner (which gives the GIL back after each tick) can only
+    tick while a step has released it."""
+    import sys
+    import threading
+    import time
+
+    n = 1 << 18  # about a millisecond a step
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(60.0)
+    try:
+        for threads in (1, 2):
+            envs = rlforge.make_vec("CartPole-v1", n, threads=threads)
+            envs.reset(seed=0)
+            actions = np.ones(n, dtype=np.int64)
+            started, done = threading.Event(), threading.Event()
+            ticks = [0]
+
+            def spin() -> None:
+                started.set()
+                while not done.is_set():
+                    ticks[0] += 1
+                    time.sleep(0)  # releases the GIL
+
+            t = threading.Thread(target=spin)
+            t.start()
+            started.wait()
+            before = ticks[0]
+            for _ in range(50):
+                envs.step(actions)
+            during = ticks[0] - before
+            done.set()
+            t.join()
+            assert during >= 10, (threads, during)
+    finally:
+        sys.setswitchinterval(interval)
 
 
 def test_actions_of_other_dtypes_and_layouts_are_accepted() -> None:

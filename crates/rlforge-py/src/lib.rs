@@ -12,8 +12,11 @@
 //!   carrying the Rust message; nothing reachable from Python panics.
 //! * [`registry`]: the registered specs as Python dicts.
 #![warn(missing_docs)]
-// No unsafe of our own (the numpy arrays are built by safe copies); PyO3's generated code
-// allows itself what it needs.
+// No unsafe of our own (the numpy arrays are built by safe copies; PyO3's generated code
+// allows itself what it needs), but for one exception with its safety argument:
+// `vector::Outputs`, the fresh uninitialised arrays that `make_vec`'s CartPole step has its
+// threads fill, each with its own envs' rows (a copy on the calling thread was a fifth of a
+// 2-thread step).
 #![deny(unsafe_code)]
 
 use pyo3::prelude::*;

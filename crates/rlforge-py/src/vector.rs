@@ -6,7 +6,8 @@
 //! the envs `registry` builds. The binding only converts: actions are read from the caller's
 //! numpy array without a copy when it already has the batch's dtype and layout, the GIL is
 //! released while the envs step, and each step returns fresh arrays (Gymnasium's vector envs
-//! return fresh arrays too, so a caller may keep them). Infos come back in Gymnasium's vector
+//! return fresh arrays too, so a caller may keep them). For CartPole's batch the threads that
+//! step the envs write those arrays directly, each the rows of its own envs. Infos come back in Gymnasium's vector
 //! format (`info[key]` an array over envs, `info["_key"]` the mask of envs that set it), and
 //! `SameStep` mode reports `final_obs`/`final_info` as Gymnasium 1.x's `SyncVectorEnv` does.
 //! `rlforge.vector.RlforgeVectorEnv` (Python) wraps this as a `gymnasium.vector.VectorEnv`.
@@ -403,6 +404,8 @@ struct Outputs<'py> {
     truncated: Bound<'py, PyArray1<bool>>,
 }
 
+// The binding's one use of `unsafe` (see the crate docs): numpy's uninitialised arrays, and
+// their memory as `MaybeUninit` slices for the stepping threads.
 #[allow(unsafe_code)]
 impl<'py> Outputs<'py> {
     fn new(py: Python<'py>, n: usize) -> Self {
