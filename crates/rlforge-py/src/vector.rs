@@ -288,6 +288,15 @@ fn actions_from_py<'py>(
     num_envs: usize,
     obj: &Bound<'py, PyAny>,
 ) -> PyResult<Actions<'py>> {
+    // The common case first, with one type check: a C-contiguous `int64` array of shape
+    // `(num_envs,)` for a `Discrete` space.
+    if let Space::Discrete(_) = space
+        && let Ok(t) = obj.cast::<PyArrayDyn<i64>>()
+        && t.is_c_contiguous()
+        && t.shape() == [num_envs]
+    {
+        return Ok(Actions::Discrete(t.readonly()));
+    }
     let a = match obj.cast::<PyUntypedArray>() {
         Ok(a) => a.clone(),
         Err(_) => obj
