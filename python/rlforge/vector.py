@@ -199,6 +199,11 @@ class RlforgeVectorEnv(gymnasium.vector.VectorEnv):  # type: ignore[type-arg]
         ``Discrete`` single space; it is read in place (no copy) when it is C-contiguous
         ``int64`` (``float32`` for ``Box``), converted otherwise.
 
+        The four arrays are new on every step, never views of the envs' buffers, so results
+        kept from an earlier step do not change (as with Gymnasium's ``SyncVectorEnv`` and
+        its default ``copy=True``). For CartPole the threads stepping the envs write them
+        directly, each the rows of its own envs, so no copy follows the step.
+
         Raises:
             ResetNeeded: before the first ``reset``, or after an env failed mid-step.
             TypeError: actions of the wrong kind or dtype.
