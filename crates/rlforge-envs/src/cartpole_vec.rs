@@ -494,9 +494,10 @@ impl RawLanes {
 ///
 /// Why: a thread that reads the rows another core has just written pulls each cache line
 /// across (and that core pulls it back when it steps again). Copying every output on the
-/// calling thread after a 2-thread step cost the Python binding, which must hand out fresh
-/// arrays, about a third of the step (`docs/measurements.md`). The buffers may be
-/// uninitialised (a fresh `numpy.empty`): every element is written.
+/// calling thread after a 2-thread step of 1,024 envs cost 1.4 µs of 6.4 µs on the
+/// project's 2-core VM (0.6 µs of 8.1 µs on one thread): a fifth of the step for the Python
+/// binding, which must hand out fresh arrays. The buffers may be uninitialised (a fresh
+/// `numpy.empty`): every element is written.
 #[derive(Debug)]
 pub struct StepOutputs<'a> {
     /// `4 * num_envs` observation values, env after env (as [`VectorEnv::observations`]).
