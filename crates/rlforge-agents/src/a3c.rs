@@ -410,7 +410,7 @@ impl WorkerStats {
 /// A training run with its per-worker statistics.
 #[derive(Clone, Debug)]
 pub struct A3cRun {
-    /// The result, as [`train_with`] returns it.
+    /// The result, as [`A3c::train_with`](crate::algo::Algorithm::train_with) returns it.
     pub result: TrainResult,
     /// One entry per worker, by index.
     pub workers: Vec<WorkerStats>,
@@ -592,7 +592,7 @@ fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// [`train_with`], also returning each worker's lock and staleness statistics.
+/// [`A3c::train_with`](crate::algo::Algorithm::train_with), also returning each worker's lock and staleness statistics.
 pub fn train_with_stats(config: &A3cConfig, seed: u64, opts: RunOptions<'_>) -> Result<A3cRun> {
     let RunOptions {
         mut callback,
